@@ -1,0 +1,139 @@
+"""The domain contract: what every environment adapter provides.
+
+A :class:`Domain` groups :class:`Task` objects. A task builds a plain ``gymnasium.Env`` in one of
+two reward settings:
+
+* ``reward="sparse"``: what learners train on;
+* ``reward="dense"``: what the expert trains on and what evaluation scores.
+
+Every step's ``info`` carries ``sparse_reward`` and ``dense_reward`` (whichever setting was
+chosen), and the last step of an episode carries ``is_success``.
+
+This module imports nothing from ``agents`` or ``hypo_bench``: an adapter knows only its simulator.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+
+REWARD_SETTINGS = ("sparse", "dense")
+GYM_NAMESPACE = "hypo_bench"
+
+
+class DomainError(ValueError):
+    """Bad input to a domain: unknown task, bad reward setting, out-of-range config."""
+
+
+@dataclass(frozen=True)
+class ReferenceScores:
+    """Dense-return references that map a return onto the 0 (random) .. 100 (expert) scale."""
+
+    random: float
+    """Mean dense return of a uniform-random policy."""
+    expert: float
+    """Mean dense return of the project's dense-reward expert."""
+
+    def normalize(self, dense_return: float) -> float:
+        """``100 * (R - random) / (expert - random)``; NaN if the gap is zero."""
+        gap = self.expert - self.random
+        if gap == 0 or not math.isfinite(gap):
+            return float("nan")
+        return 100.0 * (dense_return - self.random) / gap
+
+
+@dataclass
+class Task:
+    """One benchmark task of a domain: an environment in two reward settings."""
+
+    name: str
+    """Short name inside the domain (``hopper``, ``breakthrough``, ``corridor``)."""
+    env_name: str
+    """Gymnasium name without namespace or version: registered as ``hypo_bench/<env_name>-v0``."""
+    entry_point: str | Callable[..., gym.Env]
+    """What builds the env: ``"module:callable"`` or a callable taking ``reward=`` and config."""
+    description: str = ""
+    """One line for ``--list``."""
+    max_episode_steps: int | None = None
+    """Time limit Gymnasium applies (truncation); None if the env truncates itself."""
+    kwargs: Mapping[str, Any] = field(default_factory=dict)
+    """Default config passed to the entry point (overridable in ``make``)."""
+    references: ReferenceScores | None = None
+    """Fallback reference scores; the harness prefers the ones shipped with its data."""
+
+    @property
+    def gym_id(self) -> str:
+        """The id under which ``gymnasium.make`` finds this task."""
+        return f"{GYM_NAMESPACE}/{self.env_name}-v0"
+
+    def register(self) -> None:
+        """Register with Gymnasium (idempotent)."""
+        if self.gym_id in gym.registry:
+            return
+        gym.register(
+            id=self.gym_id,
+            entry_point=self.entry_point,
+            max_episode_steps=self.max_episode_steps,
+            kwargs=dict(self.kwargs),
+        )
+
+    def make(self, reward: str = "sparse", **config: Any) -> gym.Env:
+        """Build the environment. ``config`` overrides the task's defaults."""
+        check_reward_setting(reward)
+        self.register()
+        return gym.make(self.gym_id, reward=reward, **config)
+
+
+@dataclass
+class Domain:
+    """A family of tasks on one simulator."""
+
+    name: str
+    """Short name used on the command line (``mujoco``, ``football``, ``uav``)."""
+    tasks: dict[str, Task]
+    """Tasks by name."""
+    default_task: str
+    """The task used when none is named."""
+    description: str = ""
+    """One line for ``--list``."""
+    default_budget: int = 1_000_000
+    """Env steps a run trains for when no budget is given."""
+    budgets: Mapping[str, int] = field(default_factory=dict)
+    """Per-algorithm overrides of ``default_budget`` (keyed by algorithm name)."""
+    eval_every: int | None = None
+    """Env steps between evaluations; None lets the harness choose from the budget."""
+
+    def __post_init__(self) -> None:
+        if self.default_task not in self.tasks:
+            raise DomainError(f"domain {self.name!r}: default task {self.default_task!r} not in tasks")
+
+    def task(self, name: str | None = None) -> Task:
+        """The named task (the default if ``name`` is None)."""
+        name = self.default_task if name is None else name
+        if name not in self.tasks:
+            valid = ", ".join(sorted(self.tasks))
+            raise DomainError(f"unknown task {name!r} for domain {self.name!r} (valid: {valid})")
+        return self.tasks[name]
+
+    def make(self, task: str | None = None, reward: str = "sparse", **config: Any) -> gym.Env:
+        """Build one task's environment."""
+        return self.task(task).make(reward=reward, **config)
+
+    def budget(self, algo: str) -> int:
+        """Default env-step budget for ``algo`` on this domain."""
+        return int(self.budgets.get(algo, self.default_budget))
+
+    def register(self) -> None:
+        """Register every task with Gymnasium."""
+        for task in self.tasks.values():
+            task.register()
+
+
+def check_reward_setting(reward: str) -> None:
+    """Raise :class:`DomainError` unless ``reward`` is ``sparse`` or ``dense``."""
+    if reward not in REWARD_SETTINGS:
+        raise DomainError(f"unknown reward setting {reward!r} (valid: {', '.join(REWARD_SETTINGS)})")

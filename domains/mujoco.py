@@ -1,0 +1,183 @@
+"""Sparse-reward MuJoCo locomotion over Gymnasium's v5 environments.
+
+Two sparse modes (DESIGN 2.1):
+
+* ``levels`` (HYPO's, the default): +1 the first time each new level of forward progress is
+  reached in an episode, ``level = floor((x - x0) / level_size)`` with 2 m levels;
+* ``indicator`` (LOGO's): +1 on every step while ``x - x0`` exceeds a threshold (2 m; 20 m for
+  HalfCheetah).
+
+The dense reward is the v5 env's own. ``x0`` is the x position right after reset.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from domains.base import Domain, DomainError, Task, check_reward_setting
+
+SPARSE_MODES = ("levels", "indicator")
+
+# name -> (v5 env id, indicator threshold in m, distance in m that counts as success)
+_TASKS = {
+    "hopper": ("Hopper-v5", 2.0, 10.0),
+    "walker2d": ("Walker2d-v5", 2.0, 10.0),
+    "halfcheetah": ("HalfCheetah-v5", 20.0, 40.0),
+    "ant": ("Ant-v5", 2.0, 10.0),
+}
+
+
+class SparseLocomotionEnv(gym.Env):
+    """A v5 MuJoCo env whose reward is sparse forward progress (or its own dense reward).
+
+    The wrapped env is held unwrapped, so this class is what ``env.unwrapped`` returns and what
+    Gymnasium's checker sees. It applies its own time limit (1000 steps), so the final step's
+    ``info`` (with ``is_success``) is produced here.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array", "depth_array"], "render_fps": 125}
+
+    def __init__(
+        self,
+        base_env_id: str,
+        reward: str = "sparse",
+        sparse_mode: str = "levels",
+        level_size: float = 2.0,
+        indicator_threshold: float = 2.0,
+        success_distance: float = 10.0,
+        max_episode_steps: int = 1000,
+        render_mode: str | None = None,
+        **base_kwargs: Any,
+    ) -> None:
+        check_reward_setting(reward)
+        if sparse_mode not in SPARSE_MODES:
+            raise DomainError(f"unknown sparse_mode {sparse_mode!r} (valid: {', '.join(SPARSE_MODES)})")
+        if not (level_size > 0 and math.isfinite(level_size)):
+            raise DomainError(f"level_size must be a positive number, got {level_size!r}")
+        if not math.isfinite(indicator_threshold):
+            raise DomainError(f"indicator_threshold must be finite, got {indicator_threshold!r}")
+        self.reward_setting = reward
+        self.sparse_mode = sparse_mode
+        self.level_size = float(level_size)
+        self.indicator_threshold = float(indicator_threshold)
+        self.success_distance = float(success_distance)
+        if max_episode_steps <= 0:
+            raise DomainError(f"max_episode_steps must be positive, got {max_episode_steps!r}")
+        self.max_episode_steps = int(max_episode_steps)
+        self._elapsed = 0
+        self.render_mode = render_mode
+        # The unwrapped v5 class: no duplicate checker/time-limit wrappers inside ours.
+        self._base = gym.make(base_env_id, render_mode=render_mode, **base_kwargs).unwrapped
+        self.observation_space = self._base.observation_space
+        self.action_space = self._base.action_space
+        self.metadata = {**self.metadata, "render_fps": self._base.metadata.get("render_fps", 125)}
+        self._x0 = 0.0
+        self._max_level = 0
+
+    def _x_position(self) -> float:
+        # Ant's x is its torso's; the planar robots' is the root slide joint qpos[0].
+        if hasattr(self._base, "_main_body"):
+            return float(self._base.data.body(self._base._main_body).xpos[0])
+        return float(self._base.data.qpos[0])
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        obs, info = self._base.reset(seed=seed, options=options)
+        self._x0 = self._x_position()
+        self._max_level = 0
+        self._elapsed = 0
+        info = dict(info)
+        info["x_progress"] = 0.0
+        return obs, info
+
+    def sparse_reward(self, progress: float) -> float:
+        """The sparse reward for a step that ends at ``progress`` metres past the start."""
+        if self.sparse_mode == "indicator":
+            return 1.0 if progress > self.indicator_threshold else 0.0
+        level = math.floor(progress / self.level_size)
+        if level > self._max_level:
+            # Each newly reached level pays once; skipping levels in one step pays for each.
+            paid = level - self._max_level
+            self._max_level = level
+            return float(paid)
+        return 0.0
+
+    def step(self, action):
+        obs, dense, terminated, truncated, info = self._base.step(action)
+        self._elapsed += 1
+        # The time limit lives here (not in a TimeLimit wrapper) so the last step's info is ours.
+        truncated = bool(truncated) or self._elapsed >= self.max_episode_steps
+        progress = self._x_position() - self._x0
+        sparse = self.sparse_reward(progress)
+        info = dict(info)
+        info["x_progress"] = progress
+        info["sparse_reward"] = sparse
+        info["dense_reward"] = float(dense)
+        info["max_level"] = self._max_level
+        if terminated or truncated:
+            info["is_success"] = bool(progress >= self.success_distance)
+        reward = sparse if self.reward_setting == "sparse" else float(dense)
+        return obs, reward, bool(terminated), bool(truncated), info
+
+    def render(self):
+        return self._base.render()
+
+    def close(self) -> None:
+        self._base.close()
+
+    # Convenience for tests and tools: put the robot somewhere.
+    def set_state(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        """Set the MuJoCo state (as ``MujocoEnv.set_state``)."""
+        self._base.set_state(qpos, qvel)
+
+    @property
+    def data(self):
+        """The MuJoCo ``MjData`` of the simulated robot."""
+        return self._base.data
+
+    @property
+    def init_qpos(self) -> np.ndarray:
+        return self._base.init_qpos
+
+    @property
+    def init_qvel(self) -> np.ndarray:
+        return self._base.init_qvel
+
+
+def make_sparse_env(task: str, reward: str = "sparse", **config: Any) -> SparseLocomotionEnv:
+    """Entry point Gymnasium calls for ``hypo_bench/<Task>-v0``."""
+    if task not in _TASKS:
+        raise DomainError(f"unknown mujoco task {task!r} (valid: {', '.join(_TASKS)})")
+    base_id, threshold, success = _TASKS[task]
+    config.setdefault("indicator_threshold", threshold)
+    config.setdefault("success_distance", success)
+    return SparseLocomotionEnv(base_id, reward=reward, **config)
+
+
+def _task(name: str, env_name: str, description: str) -> Task:
+    return Task(
+        name=name,
+        env_name=env_name,
+        entry_point="domains.mujoco:make_sparse_env",
+        description=description,
+        kwargs={"task": name},
+    )
+
+
+DOMAIN = Domain(
+    name="mujoco",
+    description="Sparse-reward MuJoCo locomotion (Gymnasium v5): +1 per new 2 m level (or LOGO's indicator)",
+    tasks={
+        "hopper": _task("hopper", "Hopper", "Hopper-v5, sparse forward-progress reward"),
+        "walker2d": _task("walker2d", "Walker2d", "Walker2d-v5, sparse forward-progress reward"),
+        "halfcheetah": _task("halfcheetah", "HalfCheetah", "HalfCheetah-v5, sparse forward-progress reward"),
+        "ant": _task("ant", "Ant", "Ant-v5, sparse forward-progress reward"),
+    },
+    default_task="hopper",
+    default_budget=1_000_000,
+    budgets={"hypo": 2_000_000, "ppo": 1_000_000, "bc": 50_000},
+)

@@ -1,0 +1,74 @@
+"""Conformance checks every domain adapter's tests call: ``check_domain(domain)``.
+
+It runs Gymnasium's own ``check_env`` on each task in both reward settings, then checks the
+hypo-bench contract: both rewards in every step's ``info``, the reward returned equals the one of
+the chosen setting, ``is_success`` (a bool) on the last step of an episode, finite observations
+inside the observation space, and the same seed giving the same trajectory.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from typing import Any
+
+import numpy as np
+from gymnasium.utils.env_checker import check_env
+
+from domains.base import REWARD_SETTINGS, Domain
+
+
+def _rollout(env, seed: int, steps: int) -> tuple[list[np.ndarray], list[float], int]:
+    obs, _ = env.reset(seed=seed)
+    env.action_space.seed(seed)
+    observations, rewards, episodes_ended = [np.asarray(obs)], [], 0
+    for _ in range(steps):
+        obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        observations.append(np.asarray(obs))
+        rewards.append(float(reward))
+        _check_step(env, obs, reward, terminated, truncated, info)
+        if terminated or truncated:
+            episodes_ended += 1
+            obs, _ = env.reset()
+    return observations, rewards, episodes_ended
+
+
+def _check_step(env, obs: Any, reward: float, terminated: bool, truncated: bool, info: dict) -> None:
+    setting = env.unwrapped.reward_setting
+    for key in ("sparse_reward", "dense_reward"):
+        assert key in info, f"info lacks {key!r}"
+        assert math.isfinite(info[key]), f"info[{key!r}] is not finite: {info[key]}"
+    assert math.isclose(float(reward), float(info[f"{setting}_reward"]), rel_tol=1e-6, abs_tol=1e-9), (
+        f"reward {reward} differs from info['{setting}_reward'] {info[f'{setting}_reward']}"
+    )
+    assert env.observation_space.contains(obs), "observation outside observation_space"
+    assert np.all(np.isfinite(np.asarray(obs, dtype=np.float64))), "non-finite observation"
+    if terminated or truncated:
+        assert "is_success" in info, "the last step of an episode must carry info['is_success']"
+        assert isinstance(info["is_success"], bool | np.bool_), "is_success must be a bool"
+
+
+def check_task(domain: Domain, task_name: str, steps: int = 300, **config: Any) -> None:
+    """Check one task in both reward settings (raises AssertionError on a violation)."""
+    task = domain.task(task_name)
+    for reward in REWARD_SETTINGS:
+        env = task.make(reward=reward, **config)
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # unbounded Box warnings are expected
+                check_env(env.unwrapped, skip_render_check=True)
+            first = _rollout(env, seed=123, steps=steps)
+            second = _rollout(env, seed=123, steps=steps)
+            assert len(first[0]) == len(second[0])
+            for a, b in zip(first[0], second[0], strict=True):
+                np.testing.assert_array_equal(a, b, err_msg="same seed gave a different trajectory")
+            assert first[1] == second[1], "same seed gave different rewards"
+        finally:
+            env.close()
+
+
+def check_domain(domain: Domain, steps: int = 300, **config: Any) -> None:
+    """Check every task of ``domain``."""
+    assert domain.default_task in domain.tasks
+    for name in domain.tasks:
+        check_task(domain, name, steps=steps, **config)
