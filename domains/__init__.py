@@ -21,9 +21,9 @@ def register_builtin() -> list[str]:
     for module_name in BUILTIN:
         try:
             module = importlib.import_module(module_name)
-        except ImportError:
-            continue  # an optional extra that is not installed
-        module.DOMAIN.register()
+            module.DOMAIN.register()
+        except Exception:  # noqa: BLE001 - e.g. an optional extra that is not installed;
+            continue  # hypo_bench's registry reports why a domain is unavailable
         names.append(module.DOMAIN.name)
     return names
 

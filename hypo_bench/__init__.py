@@ -1,0 +1,53 @@
+"""hypo-bench: RL from few, imperfect demonstrations in sparse-reward control.
+
+    import hypo_bench
+    env = hypo_bench.make("mujoco", "hopper", reward="sparse")
+    hypo_bench.domains()      # {"mujoco": Domain(...), ...}
+    hypo_bench.algorithms()   # {"ppo": PPO, "hypo": HYPO, ...}
+
+Importing the package registers every domain's tasks with Gymnasium under ``hypo_bench/``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+
+__version__ = "0.1.0"
+__all__ = ["make", "domains", "algorithms", "__version__"]
+
+
+def domains() -> dict[str, Any]:
+    """Registered domains by name (built-in and third-party, through entry points)."""
+    from hypo_bench.registry import registry
+
+    return dict(registry().domains)
+
+
+def algorithms() -> dict[str, type]:
+    """Registered algorithm classes by name."""
+    from hypo_bench.registry import registry
+
+    return dict(registry().algorithms)
+
+
+def make(domain: str, task: str | None = None, reward: str = "sparse", **config: Any) -> gym.Env:
+    """Build a task's Gymnasium environment (``task=None``: the domain's default task)."""
+    from hypo_bench.registry import get_domain, get_task
+
+    d = get_domain(domain)
+    return get_task(d, task).make(reward=reward, **config)
+
+
+def _register_all() -> None:
+    import domains as _builtin  # noqa: F401  (registers the built-in tasks)
+    from hypo_bench.registry import HarnessError, registry
+
+    try:
+        registry()  # third-party domains register their tasks too
+    except HarnessError:
+        pass  # not installed as a distribution: the built-ins are registered anyway
+
+
+_register_all()

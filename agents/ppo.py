@@ -1,0 +1,304 @@
+"""PPO with a clipped surrogate: the shared on-policy core.
+
+Every online algorithm of hypo-bench is this class plus some of three extension points:
+
+* :meth:`PPO.update_rewards`: the reward the update sees (GAIL's discriminator reward, POfD's mix);
+* :meth:`PPO.extra_updates`: extra updates per iteration, run before the policy update
+  (a discriminator, HYPO's guider);
+* :meth:`PPO.extra_loss`: extra terms in the policy loss (HYPO's KL to the guider).
+
+``ppo`` itself trains on the environment's reward alone: the sparse reward as a baseline, the
+dense reward as the expert.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+import torch
+from torch import nn
+
+from agents.base import Algorithm
+from agents.nets import Actor, Critic, Distribution, ObsNormalizer, obs_dim_of
+from agents.rollout import Demonstrations, Rollout, compute_gae
+
+
+@dataclass
+class PPOConfig:
+    """PPO settings (defaults: SB3/CleanRL's MuJoCo PPO, with 8 envs x 256 steps = 2048)."""
+
+    rollout_steps: int = 256
+    """Steps per env between updates (batch = rollout_steps x num_envs)."""
+    learning_rate: float = 3e-4
+    """Adam step size for actor and critic."""
+    anneal_lr: bool = False
+    """Decay the learning rate linearly to 0 over the run's budget."""
+    adam_eps: float = 1e-5
+    """Adam epsilon."""
+    gamma: float = 0.99
+    """Discount factor."""
+    gae_lambda: float = 0.95
+    """GAE lambda."""
+    update_epochs: int = 10
+    """Passes over the batch per update."""
+    minibatch_size: int = 64
+    """Transitions per gradient step."""
+    clip_coef: float = 0.2
+    """Surrogate clipping range epsilon."""
+    clip_vloss: bool = False
+    """Clip the value loss around the old values (CleanRL's default; SB3's is off)."""
+    norm_adv: bool = True
+    """Standardize advantages per minibatch."""
+    ent_coef: float = 0.0
+    """Entropy bonus weight."""
+    vf_coef: float = 0.5
+    """Value loss weight."""
+    max_grad_norm: float = 0.5
+    """Global gradient-norm clip."""
+    target_kl: float | None = None
+    """Stop the epochs early when the approximate KL exceeds this (None: never)."""
+    per_dim_ratio: bool = False
+    """Clip the ratio per action dimension (HYPO's official code) instead of the joint ratio."""
+    hidden: tuple[int, ...] = (64, 64)
+    """Hidden layer widths of actor and critic."""
+    activation: str = "tanh"
+    """Hidden activation: tanh or relu."""
+    log_std_init: float = 0.0
+    """Initial log standard deviation of the Gaussian policy."""
+    tanh_mean: bool = False
+    """Squash the Gaussian mean with tanh (HYPO's official policy)."""
+    normalize_obs: bool = True
+    """Normalize observations with running statistics (saved with the model)."""
+
+
+def make_adam(params: list[nn.Parameter], lr: float, eps: float = 1e-8) -> torch.optim.Adam:
+    """Adam with the fused CPU kernel where available (a quarter faster on small MLPs)."""
+    try:
+        return torch.optim.Adam(params, lr=lr, eps=eps, fused=True)
+    except (RuntimeError, TypeError):
+        return torch.optim.Adam(params, lr=lr, eps=eps)
+
+
+def clip_grad_norm(params: list[nn.Parameter], max_norm: float) -> torch.Tensor:
+    """Scale gradients so their global L2 norm is at most ``max_norm`` (multi-tensor kernels)."""
+    grads = [p.grad for p in params if p.grad is not None]
+    if not grads:
+        return torch.zeros(())
+    total = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads)))
+    torch._foreach_mul_(grads, torch.clamp(max_norm / (total + 1e-6), max=1.0))
+    return total
+
+
+class PPO(Algorithm):
+    """Proximal policy optimization (clipped surrogate, GAE, truncation bootstrapping)."""
+
+    name: ClassVar[str] = "ppo"
+    config_class: ClassVar[type] = PPOConfig
+    metric_names: ClassVar[tuple[str, ...]] = (
+        "losses/policy_loss",
+        "losses/value_loss",
+        "losses/entropy",
+        "losses/approx_kl",
+        "losses/clipfrac",
+        "losses/explained_variance",
+        "charts/learning_rate",
+    )
+
+    def __init__(
+        self,
+        observation_space: gym.Space,
+        action_space: gym.Space,
+        config: PPOConfig | None = None,
+        demos: Demonstrations | None = None,
+        total_steps: int = 1,
+        seed: int = 0,
+    ) -> None:
+        config = config or self.config_class()
+        super().__init__(observation_space, action_space, config, demos, total_steps, seed)
+        self.obs_dim = obs_dim_of(observation_space)
+        self.obs_normalizer = ObsNormalizer((self.obs_dim,), enabled=config.normalize_obs)
+        self.actor = self.make_actor()
+        self.critic = Critic(self.obs_dim, config.hidden, config.activation)
+        self.optimizer = make_adam(
+            list(self.actor.parameters()) + list(self.critic.parameters()), config.learning_rate, config.adam_eps
+        )
+        self.discrete = self.actor.discrete
+        self.num_updates = 0
+
+    def make_actor(self) -> Actor:
+        c = self.config
+        return Actor(self.obs_dim, self.action_space, c.hidden, c.activation, c.log_std_init, c.tanh_mean)
+
+    # ---------------------------------------------------------------- acting
+    def _obs(self, obs: np.ndarray) -> torch.Tensor:
+        x = torch.as_tensor(obs, dtype=torch.float32).reshape(-1, self.obs_dim)
+        return self.obs_normalizer(x)
+
+    @torch.no_grad()
+    def act(self, obs: np.ndarray, deterministic: bool = False) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        x = self._obs(obs)
+        dist = self.actor(x)
+        action = dist.mode() if deterministic else dist.sample()
+        extras = {"log_prob": dist.log_prob(action).numpy()}
+        if not deterministic:
+            extras["value"] = self.critic(x).numpy()
+        return action.numpy(), extras
+
+    @torch.no_grad()
+    def value(self, obs: np.ndarray) -> np.ndarray:
+        return self.critic(self._obs(obs)).numpy()
+
+    def update_obs_normalizer(self, obs: np.ndarray) -> None:
+        self.obs_normalizer.update(obs)
+
+    # ---------------------------------------------------------------- extension points
+    def update_rewards(self, rollout: Rollout) -> torch.Tensor:
+        """The reward the update sees, ``[T, N]``. PPO: the environment's."""
+        return rollout.rewards
+
+    def extra_updates(self, rollout: Rollout) -> dict[str, float]:
+        """Updates run before the policy update (discriminators, guiders). PPO: none."""
+        return {}
+
+    def extra_loss(self, batch: dict[str, torch.Tensor], dist: Distribution) -> tuple[torch.Tensor, dict]:
+        """Extra policy-loss terms for one minibatch. PPO: none."""
+        return torch.zeros(()), {}
+
+    # ---------------------------------------------------------------- learning
+    def learning_rate_now(self, global_step: int) -> float:
+        c = self.config
+        if not c.anneal_lr:
+            return c.learning_rate
+        return c.learning_rate * max(0.0, 1.0 - global_step / max(1, self.total_steps))
+
+    def policy_loss(
+        self, dist: Distribution, actions: torch.Tensor, old_log_probs: torch.Tensor, advantages: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Clipped surrogate loss; returns ``(loss, log_ratio, clipped_fraction)``.
+
+        With ``per_dim_ratio`` the ratio is clipped per action dimension and the loss averaged over
+        dimensions (HYPO's official code); otherwise the joint ratio is used (standard PPO).
+        """
+        eps = self.config.clip_coef
+        if self.config.per_dim_ratio and not self.discrete:
+            log_ratio = dist.log_prob_per_dim(actions) - old_log_probs
+            adv = advantages.unsqueeze(-1)
+        else:
+            log_ratio = dist.log_prob(actions) - old_log_probs
+            adv = advantages
+        ratio = log_ratio.exp()
+        surrogate = torch.max(-adv * ratio, -adv * torch.clamp(ratio, 1 - eps, 1 + eps))
+        clipped = ((ratio - 1.0).abs() > eps).float().mean()
+        return surrogate.mean(), log_ratio, clipped
+
+    def value_loss(self, values: torch.Tensor, old_values: torch.Tensor, returns: torch.Tensor) -> torch.Tensor:
+        """Half mean squared error, optionally clipped around the old values (CleanRL)."""
+        if not self.config.clip_vloss:
+            return 0.5 * (values - returns).pow(2).mean()
+        eps = self.config.clip_coef
+        clipped = old_values + torch.clamp(values - old_values, -eps, eps)
+        return 0.5 * torch.max((values - returns).pow(2), (clipped - returns).pow(2)).mean()
+
+    def update(self, rollout: Rollout | None) -> dict[str, float]:
+        assert rollout is not None, "PPO learns from rollouts"
+        c = self.config
+        metrics: dict[str, float] = dict(self.extra_updates(rollout))
+        lr = self.learning_rate_now(rollout.global_step)
+        for group in self.optimizer.param_groups:
+            group["lr"] = lr
+
+        with torch.no_grad():
+            rewards = self.update_rewards(rollout)
+            advantages, returns = compute_gae(
+                rewards, rollout.values, rollout.next_values, rollout.terminated, rollout.ended,
+                c.gamma, c.gae_lambda,
+            )
+            # The normalizer is frozen during the update, so normalize the batch once.
+            obs = self.obs_normalizer(rollout.flat("obs"))
+            if c.per_dim_ratio and not self.discrete:
+                old_log_probs = self.actor(obs).log_prob_per_dim(rollout.flat("actions"))
+            else:
+                old_log_probs = rollout.flat("log_probs")
+        batch = {
+            "obs": obs,
+            "actions": rollout.flat("actions"),
+            "env_actions": rollout.flat("env_actions"),
+            "old_log_probs": old_log_probs,
+            "old_values": rollout.flat("values"),
+            "advantages": advantages.reshape(-1),
+            "returns": returns.reshape(-1),
+            **{key: rollout.flat(key) for key in rollout.extras},
+        }
+        if self.discrete:
+            batch["actions"] = batch["actions"].reshape(-1)
+        size = batch["obs"].shape[0]
+        mb = min(c.minibatch_size, size)
+        sums: dict[str, float] = {}
+        count = 0
+        approx_kl = torch.zeros(())
+        params = [p for group in self.optimizer.param_groups for p in group["params"]]
+        for _ in range(c.update_epochs):
+            order = torch.randperm(size)
+            for start in range(0, size - mb + 1, mb):
+                idx = order[start : start + mb]
+                minibatch = {key: value[idx] for key, value in batch.items()}
+                dist = self.actor(minibatch["obs"])
+                adv = minibatch["advantages"]
+                if c.norm_adv and adv.numel() > 1:
+                    adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+                pg_loss, log_ratio, clipfrac = self.policy_loss(
+                    dist, minibatch["actions"], minibatch["old_log_probs"], adv
+                )
+                entropy = dist.entropy().mean()
+                new_values = self.critic(minibatch["obs"])
+                v_loss = self.value_loss(new_values, minibatch["old_values"], minibatch["returns"])
+                extra, extra_metrics = self.extra_loss(minibatch, dist)
+                loss = pg_loss - c.ent_coef * entropy + c.vf_coef * v_loss + extra
+                self.optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                clip_grad_norm(params, c.max_grad_norm)
+                self.optimizer.step()
+                with torch.no_grad():
+                    approx_kl = ((log_ratio.exp() - 1) - log_ratio).mean()
+                step_metrics = {
+                    "losses/policy_loss": pg_loss.item(),
+                    "losses/value_loss": v_loss.item(),
+                    "losses/entropy": entropy.item(),
+                    "losses/approx_kl": approx_kl.item(),
+                    "losses/clipfrac": clipfrac.item(),
+                    **{k: float(v) for k, v in extra_metrics.items()},
+                }
+                for key, value in step_metrics.items():
+                    sums[key] = sums.get(key, 0.0) + value
+                count += 1
+            if c.target_kl is not None and approx_kl.item() > c.target_kl:
+                break
+        metrics.update({key: value / max(count, 1) for key, value in sums.items()})
+        with torch.no_grad():
+            var_returns = batch["returns"].var()
+            explained = 1.0 - (batch["returns"] - batch["old_values"]).var() / var_returns
+            metrics["losses/explained_variance"] = float(explained) if var_returns > 0 else float("nan")
+        metrics["charts/learning_rate"] = lr
+        self.num_updates += 1
+        return metrics
+
+    # ---------------------------------------------------------------- persistence
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "obs_normalizer": self.obs_normalizer.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "num_updates": self.num_updates,
+            "config": asdict(self.config),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+        self.obs_normalizer.load_state_dict(state["obs_normalizer"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.num_updates = int(state.get("num_updates", 0))

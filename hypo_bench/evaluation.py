@@ -1,0 +1,127 @@
+"""Evaluation episodes on the dense reward, and normalized scores.
+
+Evaluation runs ``episodes`` environments side by side, one episode each, so the policy is
+queried once per step for all of them. Each evaluation is seeded from the evaluation seed and its
+index, so a resumed run evaluates on the same start states an uninterrupted one would.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+
+import gymnasium as gym
+import numpy as np
+
+from domains.base import ReferenceScores
+
+Policy = Callable[[np.ndarray], np.ndarray]
+
+
+@dataclass
+class EvalResult:
+    """Outcome of a batch of evaluation episodes."""
+
+    dense_returns: list[float]
+    """Dense return of each episode (what scores are computed from)."""
+    sparse_returns: list[float]
+    """Sparse return of each episode."""
+    successes: list[bool]
+    """The task's success signal of each episode."""
+    lengths: list[int]
+    """Episode lengths in steps."""
+    frames: list[np.ndarray] = field(default_factory=list, repr=False)
+    """Rendered frames of the first episode, if requested."""
+
+    @property
+    def dense_return(self) -> float:
+        return float(np.mean(self.dense_returns))
+
+    @property
+    def sparse_return(self) -> float:
+        return float(np.mean(self.sparse_returns))
+
+    @property
+    def success_rate(self) -> float:
+        return float(np.mean(self.successes))
+
+    @property
+    def length(self) -> float:
+        return float(np.mean(self.lengths))
+
+    def stderr(self) -> float:
+        n = len(self.dense_returns)
+        return float(np.std(self.dense_returns, ddof=1) / math.sqrt(n)) if n > 1 else float("nan")
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d.pop("frames")
+        return d
+
+
+def normalized(ref: ReferenceScores | None, dense_return: float) -> float:
+    """Score on the 0 (random) .. 100 (expert) scale; NaN without references."""
+    return ref.normalize(dense_return) if ref is not None else float("nan")
+
+
+def clip_actions(actions: np.ndarray, space: gym.Space) -> np.ndarray:
+    """Clip Box actions to their bounds (what the env executes); Discrete actions as ints."""
+    if isinstance(space, gym.spaces.Box):
+        return np.clip(actions, space.low, space.high).astype(space.dtype, copy=False)
+    return np.asarray(actions).astype(np.int64).reshape(-1)
+
+
+def run_episodes(
+    envs: list[gym.Env],
+    policy: Policy,
+    seed: int,
+    render_first: bool = False,
+    max_steps: int = 100_000,
+) -> EvalResult:
+    """Run one episode in each env (seeds ``seed + i``) with a batched ``policy(obs) -> actions``."""
+    n = len(envs)
+    obs = [env.reset(seed=seed + i)[0] for i, env in enumerate(envs)]
+    for i, env in enumerate(envs):
+        env.action_space.seed(seed + i)
+    dense, sparse = np.zeros(n), np.zeros(n)
+    lengths = np.zeros(n, dtype=int)
+    successes = [False] * n
+    active = list(range(n))
+    frames: list[np.ndarray] = []
+    if render_first:
+        frames.append(envs[0].render())
+    space = envs[0].action_space
+    for _ in range(max_steps):
+        if not active:
+            break
+        batch = np.stack([obs[i] for i in active])
+        actions = clip_actions(policy(batch), space)
+        still = []
+        for j, i in enumerate(active):
+            o, _, terminated, truncated, info = envs[i].step(actions[j])
+            dense[i] += info["dense_reward"]
+            sparse[i] += info["sparse_reward"]
+            lengths[i] += 1
+            obs[i] = o
+            if render_first and i == 0:
+                frames.append(envs[0].render())
+            if terminated or truncated:
+                successes[i] = bool(info.get("is_success", False))
+            else:
+                still.append(i)
+        active = still
+    return EvalResult(dense.tolist(), sparse.tolist(), successes, lengths.tolist(), frames)
+
+
+def random_policy(space: gym.Space, seed: int) -> Policy:
+    """A uniform-random batched policy over ``space`` (for the ``random`` reference)."""
+    rng = np.random.default_rng(seed)
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        n = len(obs)
+        if isinstance(space, gym.spaces.Box):
+            return rng.uniform(space.low, space.high, size=(n, *space.shape)).astype(space.dtype)
+        return rng.integers(0, space.n, size=n)
+
+    return act

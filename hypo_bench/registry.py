@@ -1,0 +1,122 @@
+"""Finds domains and algorithms through entry points, the way a third party registers theirs.
+
+``[project.entry-points."hypo_bench.domains"]`` maps a name to a ``Domain`` (or a callable
+returning one); ``[project.entry-points."hypo_bench.algorithms"]`` maps a name to an
+``agents.base.Algorithm`` subclass. Built-ins are registered in this project's pyproject.toml.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+from agents.base import Algorithm
+from domains.base import Domain, ReferenceScores, Task
+
+DOMAIN_GROUP = "hypo_bench.domains"
+ALGORITHM_GROUP = "hypo_bench.algorithms"
+DATA_DIR = Path(__file__).parent / "data"
+
+
+class HarnessError(ValueError):
+    """Bad input to the harness; the CLI prints it as one line and exits with code 2."""
+
+
+@dataclass
+class Registry:
+    domains: dict[str, Domain]
+    algorithms: dict[str, type[Algorithm]]
+    unavailable: dict[str, str]
+    """Entry points that failed to load (e.g. a missing optional extra): name -> reason."""
+
+
+def _load_group(group: str) -> tuple[dict[str, Any], dict[str, str]]:
+    loaded, failed = {}, {}
+    for entry in metadata.entry_points(group=group):
+        try:
+            loaded[entry.name] = entry.load()
+        except Exception as exc:  # an adapter with a missing extra must not break the rest
+            failed[entry.name] = f"{type(exc).__name__}: {exc}"
+    return loaded, failed
+
+
+@functools.lru_cache(maxsize=1)
+def registry() -> Registry:
+    """Load every registered domain and algorithm (cached)."""
+    raw_domains, failed_domains = _load_group(DOMAIN_GROUP)
+    raw_algos, failed_algos = _load_group(ALGORITHM_GROUP)
+    if not raw_domains and not failed_domains:
+        raise HarnessError("no domains are registered: install the project (pip install -e .)")
+    domains: dict[str, Domain] = {}
+    for name, value in raw_domains.items():
+        domain = value() if callable(value) and not isinstance(value, Domain) else value
+        if not isinstance(domain, Domain):
+            failed_domains[name] = f"entry point gave {type(domain).__name__}, not a Domain"
+            continue
+        domain.register()
+        domains[domain.name] = domain
+    algorithms: dict[str, type[Algorithm]] = {}
+    for name, value in raw_algos.items():
+        if isinstance(value, type) and issubclass(value, Algorithm):
+            algorithms[name] = value
+        else:
+            failed_algos[name] = "entry point is not an agents.base.Algorithm subclass"
+    unavailable = {f"domain {k}": v for k, v in failed_domains.items()}
+    unavailable.update({f"algorithm {k}": v for k, v in failed_algos.items()})
+    return Registry(domains, algorithms, unavailable)
+
+
+def get_domain(name: str) -> Domain:
+    reg = registry()
+    if name not in reg.domains:
+        reason = reg.unavailable.get(f"domain {name}")
+        if reason:
+            raise HarnessError(f"domain {name!r} could not be loaded ({reason}); install its extra")
+        raise HarnessError(f"unknown domain {name!r} (valid: {', '.join(sorted(reg.domains))})")
+    return reg.domains[name]
+
+
+def get_task(domain: Domain, name: str | None) -> Task:
+    if name is not None and name not in domain.tasks:
+        raise HarnessError(
+            f"unknown task {name!r} for domain {domain.name!r} (valid: {', '.join(sorted(domain.tasks))})"
+        )
+    return domain.task(name)
+
+
+def get_algorithm(name: str) -> type[Algorithm]:
+    reg = registry()
+    if name not in reg.algorithms:
+        reason = reg.unavailable.get(f"algorithm {name}")
+        if reason:
+            raise HarnessError(f"algorithm {name!r} could not be loaded ({reason})")
+        raise HarnessError(f"unknown algorithm {name!r} (valid: {', '.join(sorted(reg.algorithms))})")
+    return reg.algorithms[name]
+
+
+def task_data_dir(domain: str, task: str) -> Path:
+    """Where the shipped expert, partial expert, references and demos of a task live."""
+    return DATA_DIR / domain / task
+
+
+def reference_info(domain: str, task: Task) -> dict[str, Any]:
+    """The task's shipped ``references.json`` (random, expert, demo scores), or {}."""
+    path = task_data_dir(domain, task.name) / "references.json"
+    if path.is_file():
+        try:
+            return json.loads(path.read_text())
+        except (OSError, json.JSONDecodeError) as exc:
+            raise HarnessError(f"corrupt reference file {path}: {exc}") from exc
+    return {}
+
+
+def references(domain: str, task: Task) -> ReferenceScores | None:
+    """Random and expert references: shipped data first, then the task's own fallback."""
+    info = reference_info(domain, task)
+    if "random" in info and "expert" in info:
+        return ReferenceScores(random=float(info["random"]), expert=float(info["expert"]))
+    return task.references
