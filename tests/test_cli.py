@@ -1,0 +1,149 @@
+"""The run CLI as a user runs it: smoke runs, the run folder, determinism, resume, bad input."""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import json
+import shutil
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from conftest import ROOT, TINY, only_run_dir, run_cli
+from domains.mujoco import DOMAIN as MUJOCO
+
+RUN_FILES = ("config.json", "metrics.csv", "summary.json", "curve.png", "checkpoints/last.pt")
+SUMMARY_KEYS = ("domain", "task", "algo", "seed", "total_steps", "wall_time_s", "steps_per_second",
+                "final_normalized_score", "best_normalized_score", "final_success_rate")
+
+
+def _rows(run_dir):
+    with open(run_dir / "metrics.csv", newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+@pytest.mark.parametrize("task", sorted(MUJOCO.tasks))
+def test_smoke_every_mujoco_task(tmp_path, task):
+    proc = run_cli("--domain", "mujoco", "--task", task, "--algo", "ppo", "--steps", "256", "--out", str(tmp_path),
+                   *TINY)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    run_dir = only_run_dir(tmp_path)
+    assert run_dir.name.startswith(f"mujoco-{task}-ppo-s0-")
+    for name in RUN_FILES:
+        assert (run_dir / name).is_file(), name
+    assert list(run_dir.glob("events.out.tfevents.*")), "no TensorBoard events"
+    summary = json.loads((run_dir / "summary.json").read_text())
+    for key in SUMMARY_KEYS:
+        assert key in summary
+    assert summary["total_steps"] == 256 and summary["task"] == task
+    config = json.loads((run_dir / "config.json").read_text())
+    assert config["train"]["total_steps"] == 256 and config["algo_config"]["rollout_steps"] == 64
+    rows = _rows(run_dir)
+    assert [int(r["step"]) for r in rows][0] == 0 and int(rows[-1]["step"]) == 256
+    assert "normalized score" in proc.stdout
+
+
+def test_same_seed_same_numbers(tmp_path):
+    outs = []
+    for k in range(2):
+        out = tmp_path / f"r{k}"
+        proc = run_cli("--domain", "mujoco", "--algo", "ppo", "--steps", "512", "--seed", "3", "--out", str(out),
+                       *TINY)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        outs.append(_rows(only_run_dir(out)))
+    timing = {"wall_time_s", "charts/SPS"}
+    strip = [[{k: v for k, v in row.items() if k not in timing} for row in rows] for rows in outs]
+    assert strip[0] == strip[1]
+    assert len(strip[0]) >= 3
+
+
+def test_kill_and_resume_gives_the_uninterrupted_row_count(tmp_path):
+    args = ["--domain", "mujoco", "--algo", "ppo", "--steps", "6144", "--num-envs", "2",
+            "--set", "rollout_steps=128", "--set", "train.eval_every=512", "--set", "train.eval_episodes=1",
+            "--no-progress"]
+    full = tmp_path / "full"
+    assert run_cli(*args, "--out", str(full)).returncode == 0
+    expected = len(_rows(only_run_dir(full)))
+
+    part = tmp_path / "part"
+    proc = subprocess.Popen([sys.executable, "-m", "hypo_bench.run", *args, "--out", str(part)], cwd=ROOT,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    run_dir = None
+    while time.time() < deadline:
+        dirs = [p for p in part.glob("*") if p.is_dir()] if part.exists() else []
+        if dirs and (dirs[0] / "metrics.csv").exists() and len(_rows(dirs[0])) >= 3:
+            run_dir = dirs[0]
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert run_dir is not None, "the run never wrote its first evaluations"
+    assert not (run_dir / "summary.json").exists(), "the run finished before it was killed"
+    resumed = run_cli("--resume", str(run_dir), "--no-progress")
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    rows = _rows(run_dir)
+    steps = [int(r["step"]) for r in rows]
+    assert len(rows) == expected
+    assert steps == sorted(set(steps)), "duplicated or out-of-order rows"
+    assert steps == [int(r["step"]) for r in _rows(only_run_dir(full))]
+
+
+def _one_error_line(proc, *needles):
+    assert proc.returncode == 2, (proc.returncode, proc.stderr[-2000:])
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, proc.stderr
+    assert "Traceback" not in proc.stderr
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+
+
+def test_bad_names_and_budgets(tmp_path):
+    out = str(tmp_path)
+    _one_error_line(run_cli("--domain", "chess", "--out", out), "unknown domain 'chess'", "mujoco")
+    _one_error_line(run_cli("--domain", "mujoco", "--task", "humanoid", "--out", out), "unknown task", "hopper")
+    _one_error_line(run_cli("--domain", "mujoco", "--algo", "dqn", "--out", out), "unknown algorithm", "ppo")
+    _one_error_line(run_cli("--domain", "mujoco", "--algo", "ppo", "--steps", "0", "--out", out), "budget")
+    _one_error_line(run_cli("--domain", "mujoco", "--algo", "ppo", "--steps", "-5", "--out", out), "budget")
+    _one_error_line(run_cli("--domain", "mujoco", "--algo", "ppo", "--set", "nonsense=1", "--out", out),
+                    "unknown ppo setting")
+    assert not any(tmp_path.iterdir()), "bad input must not create run folders"
+
+
+def test_unwritable_output_folder(tmp_path):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("keep me")
+    _one_error_line(run_cli("--domain", "mujoco", "--algo", "ppo", "--out", str(blocker / "runs")), "not writable")
+    assert blocker.read_text() == "keep me"
+
+
+def _digest(folder):
+    return {p.relative_to(folder).as_posix(): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_resume_of_a_non_run_and_of_a_corrupt_checkpoint(tmp_path):
+    _one_error_line(run_cli("--resume", str(tmp_path)), "not a run folder")
+    proc = run_cli("--domain", "mujoco", "--algo", "ppo", "--steps", "256", "--out", str(tmp_path / "r"), *TINY)
+    assert proc.returncode == 0
+    run_dir = only_run_dir(tmp_path / "r")
+    broken = tmp_path / "broken"
+    shutil.copytree(run_dir, broken)
+    (broken / "checkpoints" / "last.pt").write_bytes(b"\x00garbage" * 10)
+    before = _digest(broken)
+    _one_error_line(run_cli("--resume", str(broken)), "corrupt checkpoint")
+    assert _digest(broken) == before, "a failed resume must leave the folder untouched"
+
+
+def test_list_and_console_script():
+    proc = run_cli("--list")
+    assert proc.returncode == 0 and "mujoco" in proc.stdout and "hopper" in proc.stdout and "ppo" in proc.stdout
+    exe = shutil.which("hypo-bench")
+    if exe is None:
+        pytest.skip("console script not on PATH (project not installed in this interpreter's scripts dir)")
+    script = subprocess.run([exe, "run", "--list"], capture_output=True, text=True, timeout=120)
+    assert script.returncode == 0 and "mujoco" in script.stdout

@@ -1,0 +1,151 @@
+"""Unit tests of the shared core's math against hand-computed values."""
+
+from __future__ import annotations
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from agents.nets import CategoricalDist, DiagGaussian, ObsNormalizer
+from agents.ppo import PPO, PPOConfig, clip_grad_norm
+from agents.rollout import Rollout, compute_gae
+
+
+def test_gae_truncated_and_terminated_in_one_rollout():
+    # One env, 5 steps: episode A ends by truncation at t=1 (bootstrap from V(final)=10),
+    # episode B terminates at t=3 (no bootstrap), episode C runs on past the rollout (V(last)=4).
+    gamma, lam = 0.9, 0.5
+    r = torch.tensor([[1.0], [2.0], [0.0], [3.0], [1.0]])
+    v = torch.tensor([[0.5], [1.0], [2.0], [1.5], [1.0]])
+    next_v = torch.tensor([[1.0], [10.0], [1.5], [99.0], [4.0]])  # t=3's 99 must be ignored (terminated)
+    term = torch.tensor([[0.0], [0.0], [0.0], [1.0], [0.0]])
+    ended = torch.tensor([[0.0], [1.0], [0.0], [1.0], [0.0]])
+    adv, ret = compute_gae(r, v, next_v, term, ended, gamma, lam)
+    d = [1 + 0.9 * 1.0 - 0.5, 2 + 0.9 * 10 - 1.0, 0 + 0.9 * 1.5 - 2.0, 3 - 1.5, 1 + 0.9 * 4 - 1.0]
+    a4 = d[4]
+    a3 = d[3]  # trace cut: episode ended at t=3
+    a2 = d[2] + 0.45 * a3
+    a1 = d[1]  # trace cut at the truncation
+    a0 = d[0] + 0.45 * a1
+    expected = torch.tensor([[a0], [a1], [a2], [a3], [a4]])
+    torch.testing.assert_close(adv, expected)
+    torch.testing.assert_close(ret, expected + v)
+
+
+def test_rollout_finish_uses_final_value_only_where_the_episode_ended():
+    ro = Rollout(3, 2, (1,), (1,))
+    z = np.zeros(2, np.float32)
+    for t in range(3):
+        ro.add(np.zeros((2, 1)), np.zeros((2, 1)), np.zeros((2, 1)), z, np.array([t, 10 + t], np.float32), z,
+               np.array([0, t == 1]), np.array([t == 0, 0]), np.array([7.0 if t == 0 else 0.0, 0.0], np.float32))
+    ro.finish(np.array([5.0, 6.0], np.float32))
+    # env 0: truncated at t=0 -> 7 (V(final obs)); then values[t+1]; last -> 5
+    torch.testing.assert_close(ro.next_values[:, 0], torch.tensor([7.0, 2.0, 5.0]))
+    # env 1: terminated at t=1 -> stays 0 (unused), others the next value / last value
+    torch.testing.assert_close(ro.next_values[:, 1], torch.tensor([11.0, 0.0, 6.0]))
+
+
+def test_gaussian_log_prob_entropy_kl_closed_form():
+    p = DiagGaussian(torch.tensor([[0.0, 1.0]]), torch.tensor([0.0, math.log(2.0)]))
+    q = DiagGaussian(torch.tensor([[1.0, -1.0]]), torch.tensor([math.log(0.5), 0.0]))
+    a = torch.tensor([[0.5, 2.0]])
+    lp = (-0.5 * 0.25 - 0.5 * math.log(2 * math.pi)) + (-0.5 * 0.25 - math.log(2.0) - 0.5 * math.log(2 * math.pi))
+    assert p.log_prob(a).item() == pytest.approx(lp, abs=1e-6)
+    ent = (0.5 + 0.5 * math.log(2 * math.pi)) * 2 + math.log(2.0)
+    assert p.entropy().item() == pytest.approx(ent, abs=1e-6)
+    # KL(N(m1,s1)||N(m2,s2)) = log(s2/s1) + (s1^2 + (m1-m2)^2) / (2 s2^2) - 1/2, per dimension
+    kl0 = math.log(0.5 / 1.0) + (1.0 + 1.0) / (2 * 0.25) - 0.5
+    kl1 = math.log(1.0 / 2.0) + (4.0 + 4.0) / 2.0 - 0.5
+    torch.testing.assert_close(p.kl_per_dim(q), torch.tensor([[kl0, kl1]]))
+    assert p.kl(q).item() == pytest.approx(kl0 + kl1, abs=1e-5)
+    assert p.kl(p).item() == pytest.approx(0.0, abs=1e-7)
+
+
+def test_categorical_kl_entropy_closed_form():
+    p = CategoricalDist(torch.log(torch.tensor([[0.5, 0.25, 0.25]])))
+    q = CategoricalDist(torch.log(torch.tensor([[0.25, 0.25, 0.5]])))
+    kl = 0.5 * math.log(2) + 0.25 * 0 + 0.25 * math.log(0.5)
+    assert p.kl(q).item() == pytest.approx(kl, abs=1e-6)
+    assert p.entropy().item() == pytest.approx(-(0.5 * math.log(0.5) + 0.5 * math.log(0.25)), abs=1e-6)
+    assert p.log_prob(torch.tensor([1])).item() == pytest.approx(math.log(0.25), abs=1e-6)
+    assert p.log_prob_per_dim(torch.tensor([0])).shape == (1, 1)
+
+
+def _ppo(**kw) -> PPO:
+    obs = gym.spaces.Box(-np.inf, np.inf, (3,), np.float32)
+    act = gym.spaces.Box(-1, 1, (2,), np.float32)
+    return PPO(obs, act, PPOConfig(**kw))
+
+
+def test_clipped_surrogate_by_hand():
+    algo = _ppo()
+    # A "distribution" whose log-prob is chosen so the ratios are 1.5 and 0.5.
+    old = torch.zeros(2)
+
+    class Fixed:
+        def log_prob(self, a):
+            return torch.log(torch.tensor([1.5, 0.5]))
+
+    adv = torch.tensor([1.0, -2.0])
+    loss, log_ratio, clipped = algo.policy_loss(Fixed(), torch.zeros(2, 2), old, adv)
+    # sample 0: A>0, ratio 1.5 clipped to 1.2 -> -1.2 ; sample 1: A<0, ratio 0.5 clipped to 0.8 -> max(1.0, 1.6) = 1.6
+    assert loss.item() == pytest.approx((-1.2 + 1.6) / 2, abs=1e-6)
+    assert clipped.item() == 1.0
+
+
+def test_per_dim_ratio_clips_each_dimension():
+    algo = _ppo(per_dim_ratio=True)
+
+    class Fixed:
+        def log_prob_per_dim(self, a):
+            return torch.log(torch.tensor([[1.5, 1.0]]))
+
+    loss, _, clipped = algo.policy_loss(Fixed(), torch.zeros(1, 2), torch.zeros(1, 2), torch.tensor([1.0]))
+    assert loss.item() == pytest.approx(-(1.2 + 1.0) / 2, abs=1e-6)
+    assert clipped.item() == 0.5
+
+
+def test_value_loss_plain_and_clipped():
+    v, old, ret = torch.tensor([1.0, 0.0]), torch.tensor([0.0, 0.0]), torch.tensor([2.0, 1.0])
+    assert _ppo().value_loss(v, old, ret).item() == pytest.approx(0.5 * (1 + 1) / 2)
+    # clipped: value 1.0 clipped to 0.2 -> (0.2-2)^2 = 3.24 > 1 ; second unchanged
+    assert _ppo(clip_vloss=True).value_loss(v, old, ret).item() == pytest.approx(0.5 * (3.24 + 1) / 2)
+
+
+def test_clip_grad_norm_scales_to_the_limit():
+    p1, p2 = torch.nn.Parameter(torch.zeros(2)), torch.nn.Parameter(torch.zeros(1))
+    p1.grad, p2.grad = torch.tensor([3.0, 0.0]), torch.tensor([4.0])
+    total = clip_grad_norm([p1, p2], 1.0)
+    assert total.item() == pytest.approx(5.0)
+    assert torch.linalg.vector_norm(torch.cat([p1.grad, p2.grad])).item() == pytest.approx(1.0, abs=1e-5)
+
+
+def test_obs_normalizer_running_stats_match_numpy():
+    norm = ObsNormalizer((2,), eps=1e-12)
+    a, b = np.random.default_rng(0).normal(size=(2, 50, 2)) * [1.0, 3.0] + [2.0, -1.0]
+    norm.update(a)
+    norm.update(b)
+    both = np.concatenate([a, b])
+    np.testing.assert_allclose(norm.mean.numpy(), both.mean(0), rtol=1e-6)
+    np.testing.assert_allclose(norm.var.numpy(), both.var(0), rtol=1e-6)
+    out = norm(torch.tensor([[100.0, 0.0]]))
+    assert out[0, 0].item() == 10.0  # clipped at 10
+
+
+def test_ppo_update_is_deterministic_under_a_seed():
+    def once():
+        torch.manual_seed(0)
+        algo = _ppo(rollout_steps=16, minibatch_size=8, update_epochs=2)
+        ro = Rollout(16, 2, (3,), (2,))
+        rng = np.random.default_rng(0)
+        for _ in range(16):
+            o = rng.normal(size=(2, 3)).astype(np.float32)
+            a, ex = algo.act(o)
+            ro.add(o, a, a, ex["log_prob"], ex["value"], rng.normal(size=2), np.zeros(2), np.zeros(2), np.zeros(2))
+        ro.finish(np.zeros(2, np.float32))
+        return algo.update(ro)
+
+    assert once() == once()

@@ -1,0 +1,105 @@
+"""The sparse MuJoCo domain: both sparse modes, the info contract, Gymnasium conformance."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import hypo_bench  # noqa: F401  (registers the hypo_bench/ namespace)
+from domains.base import DomainError
+from domains.mujoco import DOMAIN
+from hypo_bench.testing import check_task
+
+
+def _place(env, dx: float) -> None:
+    """Put the robot dx metres forward of its reset position, standing still."""
+    base = env.unwrapped
+    qpos = base.data.qpos.copy()
+    qvel = np.zeros_like(base.data.qvel)
+    qpos[0] = base._x0 + dx
+    base.set_state(qpos, qvel)
+
+
+def _step_at(env, dx: float):
+    _place(env, dx)
+    return env.step(np.zeros(env.action_space.shape, np.float32))
+
+
+def test_levels_pay_once_per_level_and_reset_on_reset():
+    env = gym.make("hypo_bench/Hopper-v0", reward="sparse")
+    env.reset(seed=0)
+    assert _step_at(env, 1.0)[1] == 0.0           # level 0
+    assert _step_at(env, 2.5)[1] == 1.0           # level 1, first time
+    assert _step_at(env, 2.7)[1] == 0.0           # still level 1
+    assert _step_at(env, 1.0)[1] == 0.0           # back to level 0: nothing
+    assert _step_at(env, 3.0)[1] == 0.0           # level 1 again: paid already
+    _, r, _, _, info = _step_at(env, 6.3)         # jumps to level 3: levels 2 and 3 pay
+    assert r == 2.0 and info["max_level"] == 3 and info["sparse_reward"] == 2.0
+    assert info["x_progress"] == pytest.approx(6.3, abs=0.05)
+    env.reset(seed=1)
+    assert _step_at(env, 2.5)[1] == 1.0           # re-armed by reset
+
+
+def test_indicator_pays_every_step_past_the_threshold():
+    env = gym.make("hypo_bench/Hopper-v0", reward="sparse", sparse_mode="indicator")
+    env.reset(seed=0)
+    assert _step_at(env, 1.5)[1] == 0.0
+    assert [_step_at(env, 2.5)[1] for _ in range(3)] == [1.0, 1.0, 1.0]
+    cheetah = gym.make("hypo_bench/HalfCheetah-v0", reward="sparse", sparse_mode="indicator")
+    cheetah.reset(seed=0)
+    assert _step_at(cheetah, 10.0)[1] == 0.0     # HalfCheetah's threshold is 20 m
+    assert _step_at(cheetah, 20.5)[1] == 1.0
+
+
+def test_dense_reward_is_the_v5_reward_and_info_has_both():
+    ours = gym.make("hypo_bench/Hopper-v0", reward="dense")
+    ref = gym.make("Hopper-v5")
+    o1, _ = ours.reset(seed=3)
+    o2, _ = ref.reset(seed=3)
+    np.testing.assert_array_equal(o1, o2)
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        a = rng.uniform(-1, 1, 3).astype(np.float32)
+        s1 = ours.step(a)
+        s2 = ref.step(a)
+        np.testing.assert_array_equal(s1[0], s2[0])
+        assert s1[1] == pytest.approx(s2[1]) and s1[4]["dense_reward"] == pytest.approx(s2[1])
+        assert "sparse_reward" in s1[4] and "x_progress" in s1[4]
+        assert s1[2] == s2[2]
+        if s1[2]:
+            assert isinstance(s1[4]["is_success"], bool)
+            break
+
+
+def test_time_limit_truncates_at_1000_with_success_flag():
+    env = gym.make("hypo_bench/HalfCheetah-v0", reward="sparse")
+    env.reset(seed=0)
+    for t in range(1000):
+        _, _, term, trunc, info = env.step(np.zeros(6, np.float32))
+        assert not term
+        if trunc:
+            break
+    assert t == 999 and trunc and info["is_success"] is False
+
+
+def test_bad_config_is_rejected():
+    with pytest.raises(DomainError, match="sparse_mode"):
+        gym.make("hypo_bench/Hopper-v0", sparse_mode="nope")
+    with pytest.raises(DomainError, match="reward"):
+        gym.make("hypo_bench/Hopper-v0", reward="shaped")
+    with pytest.raises(DomainError, match="unknown task"):
+        DOMAIN.task("humanoid")
+
+
+@pytest.mark.parametrize("task", sorted(DOMAIN.tasks))
+def test_conformance_both_reward_settings(task):
+    # Gymnasium's check_env on env.unwrapped (render check skipped: headless), plus the contract.
+    check_task(DOMAIN, task, steps=200)
+
+
+def test_public_api():
+    env = hypo_bench.make("mujoco", reward="dense")
+    assert env.unwrapped.reward_setting == "dense" and env.spec.id == "hypo_bench/Hopper-v0"
+    assert "mujoco" in hypo_bench.domains()
+    assert {"ppo", "hypo"} <= set(hypo_bench.algorithms())
