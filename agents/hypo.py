@@ -370,7 +370,7 @@ class HYPO(PPO):
             with torch.no_grad():
                 target = self.guider(batch["obs"])
         kl = dist.kl(target.detach()).mean()
-        return self.kl_coef_now * kl, {"hypo/kl": float(kl)}
+        return self.kl_coef_now * kl, {"hypo/kl": float(kl.detach())}
 
     # ---------------------------------------------------------------- persistence
     def state_dict(self) -> dict[str, Any]:

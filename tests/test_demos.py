@@ -1,0 +1,115 @@
+"""The demonstration pipeline and loader, and HYPO through the real CLI."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from agents.rollout import Demonstrations
+from conftest import TINY, only_run_dir, run_cli
+from domains.base import ReferenceScores
+from hypo_bench.demos import dataset_metadata, load_demos, select_nearest, write_dataset
+from hypo_bench.registry import HarnessError
+
+
+def test_select_nearest_picks_the_nearest_checkpoint():
+    scores = {"2048": 3.0, "4096": 19.0, "6144": 33.0, "8192": 80.0}
+    assert select_nearest(scores, 25.0) == "4096"
+    assert select_nearest(scores, 30.0) == "6144"
+    assert select_nearest({"a": 20.0, "b": 30.0}, 25.0) == "a"  # a tie goes to the earlier one
+    with pytest.raises(HarnessError):
+        select_nearest({}, 25.0)
+
+
+def _episodes(n: int, obs_dim: int = 11, act_dim: int = 3, nan: bool = False):
+    rng = np.random.default_rng(0)
+    eps = []
+    for k in range(n):
+        t = 5 + k
+        obs = rng.normal(size=(t + 1, obs_dim)).astype(np.float32)
+        if nan and k == 1:
+            obs[2, 0] = np.nan
+        eps.append({"observations": obs, "actions": rng.uniform(-1, 1, (t, act_dim)).astype(np.float32),
+                    "rewards": np.full(t, 2.0), "terminations": np.r_[np.zeros(t - 1), 1].astype(bool),
+                    "truncations": np.zeros(t, bool)})
+    return eps
+
+
+def test_minari_round_trip_with_metadata_and_no_rewards(tmp_path):
+    env = gym.make("hypo_bench/Hopper-v0", reward="dense")
+    path = write_dataset(tmp_path / "demos", "unit-demos-v0", _episodes(3), env, ReferenceScores(10.0, 110.0),
+                         {"source_checkpoint": "step_000002048.pt", "collection_noise": 0.01})
+    meta = dataset_metadata(path)
+    assert meta["ref_min_score"] == 10.0 and meta["ref_max_score"] == 110.0
+    assert meta["hypo_bench"]["source_checkpoint"] == "step_000002048.pt"
+    assert meta["hypo_bench"]["collection_noise"] == 0.01
+    demos, info = load_demos(path, env.observation_space, env.action_space)
+    assert isinstance(demos, Demonstrations)
+    assert {f.name for f in dataclasses.fields(demos)} == {"observations", "actions", "episode_starts"}
+    assert len(demos) == 5 + 6 + 7 and demos.num_episodes == 3
+    np.testing.assert_array_equal(demos.observations[:5], _episodes(3)[0]["observations"][:5])
+    assert info["dense_return"] == pytest.approx(np.mean([10.0, 12.0, 14.0]))
+    first, _ = load_demos(path, env.observation_space, env.action_space, episodes=1)
+    assert len(first) == 5
+
+
+def test_bad_demo_datasets(tmp_path):
+    env = gym.make("hypo_bench/Hopper-v0", reward="dense")
+    good = write_dataset(tmp_path / "good", "g-v0", _episodes(2), env, ReferenceScores(0, 1), {})
+    walker = gym.make("hypo_bench/Walker2d-v0")
+    with pytest.raises(HarnessError, match="observation space"):
+        load_demos(good, walker.observation_space, walker.action_space)
+    with pytest.raises(HarnessError, match="demo-episodes"):
+        load_demos(good, env.observation_space, env.action_space, episodes=3)
+    nan = write_dataset(tmp_path / "nan", "n-v0", _episodes(2, nan=True), env, ReferenceScores(0, 1), {})
+    with pytest.raises(HarnessError, match="NaN"):
+        load_demos(nan, env.observation_space, env.action_space)
+    corrupt = tmp_path / "corrupt" / "data"
+    corrupt.mkdir(parents=True)
+    (corrupt / "main_data.hdf5").write_bytes(b"not hdf5")
+    (corrupt / "metadata.json").write_text("{}")
+    with pytest.raises(HarnessError, match="corrupt"):
+        load_demos(corrupt.parent, env.observation_space, env.action_space)
+    with pytest.raises(HarnessError, match="not a Minari dataset"):
+        load_demos(tmp_path, env.observation_space, env.action_space)
+
+
+def test_pipeline_writes_everything(tiny_demos):
+    refs = json.loads((tiny_demos / "references.json").read_text())
+    for key in ("random", "expert", "demo", "demo_normalized", "partial_expert_step", "command"):
+        assert key in refs
+    assert (tiny_demos / "expert.pt").is_file() and (tiny_demos / "partial_expert.pt").is_file()
+    meta = dataset_metadata(tiny_demos / "demos")
+    assert meta["total_episodes"] == 3
+    assert meta["ref_min_score"] == pytest.approx(refs["random"])
+    assert meta["hypo_bench"]["collection_noise"] == 0.01
+
+
+def test_hypo_smoke_through_the_cli(tmp_path, tiny_demos):
+    proc = run_cli("--domain", "mujoco", "--algo", "hypo", "--steps", "256", "--demos", str(tiny_demos / "demos"),
+                   "--demo-episodes", "2", "--out", str(tmp_path), "--set", "guider_pretrain_steps=10",
+                   "--set", "disc_steps=1", "--set", "guider_steps=1", "--set", "batch_size=32", *TINY)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    run_dir = only_run_dir(tmp_path)
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["algo"] == "hypo" and summary["demos"]["episodes_used"] == 2
+    header = (run_dir / "metrics.csv").read_text().splitlines()[0]
+    for key in ("hypo/eta", "hypo/kl_coef", "disc/acc_demo", "guider/weight_demo"):
+        assert key in header
+
+
+def test_cli_bad_demo_input(tmp_path, tiny_demos):
+    demos = str(tiny_demos / "demos")
+    for args, needle in [
+        (["--task", "walker2d", "--demos", demos], "observation space"),
+        (["--demos", demos, "--demo-episodes", "50"], "demo-episodes"),
+        (["--demos", str(tmp_path / "missing")], "does not exist"),
+    ]:
+        proc = run_cli("--domain", "mujoco", "--algo", "hypo", "--out", str(tmp_path / "o"), *args)
+        assert proc.returncode == 2, proc.stderr[-2000:]
+        lines = [x for x in proc.stderr.splitlines() if x.strip()]
+        assert len(lines) == 1 and needle in lines[0], proc.stderr
