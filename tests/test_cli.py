@@ -12,8 +12,8 @@ import sys
 import time
 
 import pytest
-
 from conftest import ROOT, TINY, only_run_dir, run_cli
+
 from domains.mujoco import DOMAIN as MUJOCO
 
 RUN_FILES = ("config.json", "metrics.csv", "summary.json", "curve.png", "checkpoints/last.pt")

@@ -8,9 +8,9 @@ import json
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import TINY, only_run_dir, run_cli
 
 from agents.rollout import Demonstrations
-from conftest import TINY, only_run_dir, run_cli
 from domains.base import ReferenceScores
 from hypo_bench.demos import dataset_metadata, load_demos, select_nearest, write_dataset
 from hypo_bench.registry import HarnessError

@@ -75,12 +75,14 @@ def test_dense_reward_is_the_v5_reward_and_info_has_both():
 def test_time_limit_truncates_at_1000_with_success_flag():
     env = gym.make("hypo_bench/HalfCheetah-v0", reward="sparse")
     env.reset(seed=0)
-    for t in range(1000):
+    steps = 0
+    while True:
         _, _, term, trunc, info = env.step(np.zeros(6, np.float32))
+        steps += 1
         assert not term
         if trunc:
             break
-    assert t == 999 and trunc and info["is_success"] is False
+    assert steps == 1000 and info["is_success"] is False
 
 
 def test_bad_config_is_rejected():

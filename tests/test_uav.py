@@ -157,7 +157,7 @@ def test_dense_still_penalty_and_forward_shaping():
     _, r, *_ = env.step(HOVER)
     assert r == pytest.approx(-0.05, abs=1e-6)  # nearly still
     env.reset(seed=0)
-    _, r, _, _, info = env.step(np.array([0.0, 0.0, 0.0], dtype=np.float32))  # 0.5 m/s commanded
+    _, r, _, _, info = env.step(FORWARD)
     assert info["sparse_reward"] == 0.0
     assert r == pytest.approx(0.1 * env._position[1] / 0.5, abs=1e-6)
 
@@ -200,7 +200,7 @@ def test_end_final_gate_is_success():
 
 
 def test_end_time_limit_truncates():
-    env = kin_env(max_episode_steps=3)
+    env = kin_env(max_steps=3)
     env.reset(seed=0)
     for _ in range(2):
         assert not any(env.step(HOVER)[2:4])
@@ -225,8 +225,8 @@ def test_nan_and_out_of_range_actions_are_clipped_and_counted():
 # ---------------------------------------------------------------- bad config
 
 
-@pytest.mark.parametrize("config", [{"backend": "airsim"}, {"task": "maze"}, {"agent_dt": 0.0},
-                                    {"max_episode_steps": 0}, {"no_such_field": 1}, {"jsbsim_dt": 0.05},
+@pytest.mark.parametrize("config", [{"backend": "airsim"}, {"agent_dt": 0.0},
+                                    {"max_steps": 0}, {"no_such_field": 1}, {"jsbsim_dt": 0.05},
                                     {"agent_dt": float("nan")}])
 def test_bad_config_is_one_line_domain_error(config):
     config = {"backend": "kinematic", **config}
@@ -235,6 +235,10 @@ def test_bad_config_is_one_line_domain_error(config):
     assert "\n" not in str(err.value)
     with pytest.raises(DomainError):
         DOMAIN.make("no-such-task")
+    from domains.uav.env import make_env
+
+    with pytest.raises(DomainError, match="unknown uav task"):
+        make_env(task="maze", backend="kinematic")
 
 
 # ---------------------------------------------------------------- MAVLink
@@ -266,9 +270,14 @@ def test_codec_round_trip_and_velocity_type_mask():
     pos_only = mavlink2.MAVLink_set_position_target_local_ned_message(
         0, 1, 1, mavlink2.MAV_FRAME_LOCAL_NED, 0b110111111000, 1, 2, 3, 0, 0, 0, 0, 0, 0, 0, 0).pack(fast.mav)
     assert not ap.take_setpoint_frame(pos_only) and ap.rejected == 2
-    # the parser skips garbage and resyncs
-    replies = ap.receive_bytes(b"\x00\xfd\x07garbage" + fast.encode_command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0))
+    # the parser skips garbage and resyncs; a datagram is parsed on its own
+    disarm = fast.encode_command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+    replies = ap.receive_bytes(b"\x00\x01garbage" + disarm)
     assert [r.get_type() for r in replies] == ["COMMAND_ACK"] and not ap.armed
+    assert ap.receive_bytes(b"\xfd\x07truncated", datagram=True) == []
+    arm = fast.encode_command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+    replies = ap.receive_bytes(arm, datagram=True)
+    assert [r.result for r in replies] == [mavlink2.MAV_RESULT_ACCEPTED] and ap.armed
 
 
 def test_observation_from_telemetry_matches_env():
@@ -384,10 +393,10 @@ def test_loopback_pymavlink_client_flies_served_vehicle():
     from pymavlink import mavutil
 
     port = free_port()
-    proc = serve(port, "--backend", "kinematic", "--speedup", "4", "--duration", "25")
+    proc = serve(port, "--backend", "kinematic", "--speedup", "4", "--duration", "9")
     try:
         conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255)
-        conn.sock.sendto(b"\xfe\x00garbage not mavlink", ("127.0.0.1", port))  # ignored, never fatal
+        conn.port.sendto(b"\xfd\x09garbage not mavlink", ("127.0.0.1", port))  # ignored, never fatal
         deadline = time.monotonic() + 10
         hb = None
         while hb is None and time.monotonic() < deadline:
@@ -410,6 +419,11 @@ def test_loopback_pymavlink_client_flies_served_vehicle():
 
         def position():
             msg = conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=2)
+            while True:  # the newest one: drain what queued up
+                newer = conn.recv_match(type="LOCAL_POSITION_NED", blocking=False)
+                if newer is None:
+                    break
+                msg = newer
             assert msg is not None
             return msg
 
@@ -438,7 +452,7 @@ def test_link_client_against_served_vehicle_and_no_heartbeat():
     from domains.uav.link import LinkError, MavlinkVehicleClient
 
     port = free_port()
-    proc = serve(port, "--backend", "kinematic", "--speedup", "4", "--duration", "20")
+    proc = serve(port, "--backend", "kinematic", "--speedup", "4", "--duration", "8")
     try:
         with MavlinkVehicleClient(f"udpout:127.0.0.1:{port}", speedup=4.0, timeout=5.0) as v:
             v.wait_heartbeat(10)
