@@ -1,0 +1,53 @@
+"""Football: a small, fast 2D stand-in for Google Research Football's academy (DESIGN 2.2).
+
+GRF's terms throughout: pitch x in [-1, 1], y in [-0.42, 0.42], goals at x = +-1 with |y| < 0.044;
+0.1 s per step; GRF's speeds; GRF's 19 sticky actions; the ``simple115v2`` observation; academy
+episode rules (goal, out of play, change of possession, 400 steps); rewards ``scoring`` (sparse)
+and ``scoring,checkpoints`` (dense).
+
+* :mod:`domains.football.core`: the PettingZoo ``ParallelEnv`` (one agent per left player);
+* :mod:`domains.football.env`: the Gymnasium single-player view (what ``DOMAIN`` builds);
+* :mod:`domains.football.sim`: the simulator; :mod:`domains.football.config`: the knobs;
+* :mod:`domains.football.render`: frames and ``save_episode_animation``;
+* :mod:`domains.football.heuristic`: a scripted "run at goal and shoot" policy.
+"""
+
+from __future__ import annotations
+
+from domains.base import Domain, Task
+from domains.football.config import FootballConfig, make_config
+from domains.football.core import FootballParallelEnv, parallel_env
+from domains.football.env import FootballEnv, make_env
+from domains.football.render import render_frame, save_episode_animation
+
+__all__ = [
+    "DOMAIN", "FootballConfig", "FootballEnv", "FootballParallelEnv", "make_config", "make_env",
+    "parallel_env", "render_frame", "save_episode_animation",
+]
+
+
+def _task(name: str, env_name: str, description: str) -> Task:
+    return Task(
+        name=name,
+        env_name=env_name,
+        entry_point="domains.football.env:make_env",
+        description=description,
+        max_episode_steps=None,  # the env applies GRF's 400-step limit itself
+        kwargs={"task": name},
+        references=None,  # measured references ship with the harness's data
+    )
+
+
+DOMAIN = Domain(
+    name="football",
+    description="2D football in GRF's terms: break a defensive line and score (scoring / scoring,checkpoints)",
+    tasks={
+        "breakthrough": _task(
+            "breakthrough", "FootballBreakthrough",
+            "3 attackers vs a line of 4 defenders and a keeper; GRF scoring reward",
+        ),
+        "3v1": _task("3v1", "Football3v1", "academy_3_vs_1_with_keeper layout; GRF scoring reward"),
+    },
+    default_task="breakthrough",
+    default_budget=1_000_000,
+)

@@ -1,0 +1,200 @@
+"""Football configuration: scenario layouts and difficulty knobs, validated at construction.
+
+Positions are in GRF's normalized units (x in [-1, 1] toward the opponent goal, y in [-0.42, 0.42],
+"top" is -y); speeds and distances are in metres and m/s (54.4 m per x unit, 83.6 m per y unit).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, fields
+from typing import Any
+
+from domains.base import DomainError
+
+TASKS = ("breakthrough", "3v1")
+MAX_PLAYERS = 11
+
+Positions = tuple[tuple[float, float], ...]
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Start positions of one scenario (global GRF coordinates; the first player of a team is its keeper)."""
+
+    left: Positions
+    """Left team (the controlled team, attacking toward x = +1)."""
+    right: Positions
+    """Right team (scripted keeper and defenders)."""
+    carrier: int
+    """Index of the left player who starts with the ball."""
+
+
+def _line(n: int, x: float, half_width: float) -> Positions:
+    if n == 1:
+        return ((x, 0.0),)
+    return tuple((x, -half_width + 2.0 * half_width * i / (n - 1)) for i in range(n))
+
+
+@dataclass(frozen=True)
+class FootballConfig:
+    """Everything that defines a football task: the scenario and its difficulty knobs."""
+
+    task: str = "breakthrough"
+    """Scenario: ``breakthrough`` (3 attackers vs a defensive line + keeper) or ``3v1`` (GRF academy)."""
+    max_steps: int = 400
+    """Episode length in 0.1 s steps (GRF academy: 400); the env truncates itself there."""
+    sticky_actions_obs: bool = False
+    """Append the 10 sticky-action bits (8 directions, sprint, dribble) to the 115 simple115v2 values."""
+    line_defenders: int = 4
+    """``breakthrough`` only: defenders in the line in front of the keeper (1 to 10)."""
+    line_x: float = 0.5
+    """``breakthrough`` only: x (GRF units) of the defensive line at kick-off."""
+    left_positions: Positions | None = None
+    """Override the left team's start positions (GRF units, keeper first); None keeps the task's."""
+    right_positions: Positions | None = None
+    """Override the right team's start positions (GRF units, keeper first); None keeps the task's."""
+    dribble_speed: float = 3.5
+    """Top speed (m/s) of a ball carrier with sticky dribble on (GRF: 3.5)."""
+    run_speed: float = 5.0
+    """Top running speed (m/s) of left players (GRF: 5.0)."""
+    sprint_speed: float = 8.0
+    """Top sprinting speed (m/s) of left players (GRF: 8.0)."""
+    carrier_speed_factor: float = 0.9
+    """Top speed of a ball carrier (not dribbling) as a fraction of its run or sprint speed."""
+    accel_time: float = 0.25
+    """Time constant (s) of every player's first-order velocity response (turning, accelerating)."""
+    defender_speed: float = 5.5
+    """Top speed (m/s) of the scripted defenders (pressing, holding the line, marking)."""
+    keeper_speed: float = 5.5
+    """Top speed (m/s) of the scripted keeper."""
+    tackle_radius: float = 1.2
+    """Distance (m) from the carrier within which a defender or the keeper can tackle."""
+    tackle_prob: float = 0.15
+    """Probability per step that a defender within ``tackle_radius`` takes the ball."""
+    dribble_tackle_factor: float = 0.5
+    """Multiplier on ``tackle_prob`` while the carrier has sticky dribble on."""
+    control_radius: float = 1.0
+    """Distance (m) from a loose ball's path within which a player gains possession."""
+    mark_radius: float = 12.0
+    """Distance (m) from its line slot within which a defender marks an attacker without the ball."""
+    line_gap: float = 4.0
+    """The line retreats to stay this far (m) goal-side of the ball once the ball reaches it."""
+    line_shift: float = 0.3
+    """Fraction of the way toward the ball's y that the line's slots shift (0: fixed, 1: all on the ball)."""
+    keeper_line: float = 3.0
+    """Distance (m) off its goal line at which the keeper holds the ball-goal line."""
+    keeper_rush_radius: float = 14.0
+    """The keeper rushes the carrier once the ball is within this distance (m) of the goal centre."""
+    keeper_reach: float = 1.8
+    """Distance (m) from a shot's path within which the keeper can save it."""
+    keeper_save_prob: float = 0.9
+    """Save probability for balls at or below ``keeper_save_full_speed`` (within reach)."""
+    keeper_save_full_speed: float = 8.0
+    """Ball speed (m/s) up to which the keeper saves with ``keeper_save_prob``."""
+    keeper_save_zero_speed: float = 26.0
+    """Ball speed (m/s) at and above which the keeper cannot save (linear in between)."""
+    ball_friction: float = 0.5
+    """Exponential decay rate (1/s) of a rolling ball's speed."""
+    shot_speed: float = 27.0
+    """Speed (m/s) of a shot off the foot."""
+    shot_noise: float = 0.02
+    """Standard deviation (rad) of a shot's direction error at zero distance."""
+    shot_noise_per_m: float = 0.003
+    """Added shot direction error (rad) per metre of distance to the goal."""
+    sprint_shot_noise_factor: float = 2.0
+    """Multiplier on the shot error when shooting while sprinting (worse ball handling)."""
+    pass_noise: float = 0.04
+    """Standard deviation (rad) of a short pass's direction error (long x1.5, high x2)."""
+
+    def __post_init__(self) -> None:
+        if self.task not in TASKS:
+            raise DomainError(f"unknown football task {self.task!r} (valid: {', '.join(TASKS)})")
+        if not isinstance(self.max_steps, int) or self.max_steps <= 0:
+            raise DomainError(f"max_steps must be a positive integer, got {self.max_steps!r}")
+        if not isinstance(self.line_defenders, int) or not 1 <= self.line_defenders <= MAX_PLAYERS - 1:
+            raise DomainError(
+                f"line_defenders must be an integer in [1, {MAX_PLAYERS - 1}] (keeper excluded), "
+                f"got {self.line_defenders!r}"
+            )
+        for name in ("dribble_speed", "run_speed", "sprint_speed", "shot_speed", "accel_time"):
+            _check_number(name, getattr(self, name), positive=True)
+        for name in (
+            "defender_speed", "keeper_speed", "tackle_radius", "control_radius", "mark_radius", "line_gap",
+            "keeper_line", "keeper_rush_radius", "keeper_reach", "keeper_save_full_speed",
+            "keeper_save_zero_speed", "ball_friction", "shot_noise", "shot_noise_per_m", "pass_noise",
+            "sprint_shot_noise_factor", "dribble_tackle_factor", "carrier_speed_factor",
+        ):
+            _check_number(name, getattr(self, name), positive=False)
+        for name in ("tackle_prob", "keeper_save_prob", "line_shift"):
+            value = getattr(self, name)
+            _check_number(name, value, positive=False)
+            if value > 1:
+                raise DomainError(f"{name} must be a probability in [0, 1], got {value!r}")
+        if self.carrier_speed_factor == 0:
+            raise DomainError("carrier_speed_factor must be positive, got 0")
+        if self.keeper_save_zero_speed <= self.keeper_save_full_speed:
+            raise DomainError(
+                f"keeper_save_zero_speed ({self.keeper_save_zero_speed}) must exceed "
+                f"keeper_save_full_speed ({self.keeper_save_full_speed})"
+            )
+        _check_number("line_x", self.line_x, positive=False, allow_negative=True)
+        if abs(self.line_x) > 1:
+            raise DomainError(f"line_x must be inside the pitch [-1, 1], got {self.line_x!r}")
+        for side in ("left_positions", "right_positions"):
+            _check_positions(side, getattr(self, side))
+
+    def layout(self) -> Layout:
+        """The scenario's start positions, with the overrides applied."""
+        if self.task == "3v1":  # academy_3_vs_1_with_keeper (global coordinates)
+            left: Positions = ((-1.0, 0.0), (0.6, 0.0), (0.7, 0.2), (0.7, -0.2))
+            right: Positions = ((1.0, 0.0), (0.75, 0.0))
+        else:  # breakthrough: a carrier and two wingers against a line of defenders and a keeper
+            left = ((-1.0, 0.0), (0.2, 0.0), (0.25, -0.22), (0.25, 0.22))
+            right = ((1.0, 0.0),) + _line(self.line_defenders, self.line_x, 0.24)
+        if self.left_positions is not None:
+            left = tuple((float(x), float(y)) for x, y in self.left_positions)
+        if self.right_positions is not None:
+            right = tuple((float(x), float(y)) for x, y in self.right_positions)
+        return Layout(left=left, right=right, carrier=1 if len(left) > 1 else 0)
+
+    def replace(self, **changes: Any) -> FootballConfig:
+        """A copy with some fields changed (validated again)."""
+        return make_config(**{**dataclasses.asdict(self), **changes})
+
+
+def _check_number(name: str, value: Any, positive: bool, allow_negative: bool = False) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise DomainError(f"{name} must be a finite number, got {value!r}")
+    if positive and value <= 0:
+        raise DomainError(f"{name} must be positive, got {value!r}")
+    if not allow_negative and value < 0:
+        raise DomainError(f"{name} must not be negative, got {value!r}")
+
+
+def _check_positions(name: str, positions: Any) -> None:
+    if positions is None:
+        return
+    try:
+        pts = [(float(x), float(y)) for x, y in positions]
+    except (TypeError, ValueError) as exc:
+        raise DomainError(f"{name} must be a sequence of (x, y) pairs, got {positions!r}") from exc
+    if not 1 <= len(pts) <= MAX_PLAYERS:
+        raise DomainError(f"{name} must hold 1 to {MAX_PLAYERS} players (keeper first), got {len(pts)}")
+    for x, y in pts:
+        if not (math.isfinite(x) and math.isfinite(y) and abs(x) <= 1.0 and abs(y) <= 0.42):
+            raise DomainError(f"{name}: position ({x}, {y}) is outside the pitch |x| <= 1, |y| <= 0.42")
+
+
+def make_config(**config: Any) -> FootballConfig:
+    """Build a :class:`FootballConfig`, turning unknown fields into one clear :class:`DomainError`."""
+    known = {f.name for f in fields(FootballConfig)}
+    unknown = sorted(set(config) - known)
+    if unknown:
+        raise DomainError(f"unknown football config field(s): {', '.join(unknown)}")
+    for side in ("left_positions", "right_positions"):
+        if config.get(side) is not None:
+            _check_positions(side, config[side])
+            config[side] = tuple((float(x), float(y)) for x, y in config[side])
+    return FootballConfig(**config)
