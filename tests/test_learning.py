@@ -1,0 +1,58 @@
+"""Slow learning tests (run on demand: ``python -m pytest -m slow``).
+
+They assert a statistically clear improvement, by an exact one-sided permutation test over
+seeds, rather than a fixed score: HYPO, given the shipped partial-expert demos of sparse Hopper,
+beats sparse-reward PPO on a short budget.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+
+import numpy as np
+import pytest
+
+from conftest import only_run_dir, run_cli
+
+SEEDS = (0, 1, 2, 3)
+BUDGET = "60000"
+
+
+def permutation_p_value(a: list[float], b: list[float]) -> float:
+    """Exact one-sided p-value of mean(a) - mean(b) under random relabelling."""
+    pooled = np.array(a + b)
+    observed = np.mean(a) - np.mean(b)
+    count = total = 0
+    for idx in itertools.combinations(range(len(pooled)), len(a)):
+        mask = np.zeros(len(pooled), bool)
+        mask[list(idx)] = True
+        count += np.mean(pooled[mask]) - np.mean(pooled[~mask]) >= observed - 1e-12
+        total += 1
+    return count / total
+
+
+def test_permutation_p_value_by_hand():
+    assert permutation_p_value([3.0, 4.0], [1.0, 2.0]) == pytest.approx(1 / 6)
+    assert permutation_p_value([1.0, 2.0], [3.0, 4.0]) == 1.0
+
+
+def _final_scores(tmp_path, algo: str) -> list[float]:
+    scores = []
+    for seed in SEEDS:
+        out = tmp_path / f"{algo}-{seed}"
+        proc = run_cli("--domain", "mujoco", "--task", "hopper", "--algo", algo, "--steps", BUDGET, "--seed",
+                       str(seed), "--out", str(out), "--no-progress", "--set", "train.eval_episodes=5",
+                       timeout=1800)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        summary = json.loads((only_run_dir(out) / "summary.json").read_text())
+        scores.append(summary["final_normalized_score"])
+    return scores
+
+
+@pytest.mark.slow
+def test_hypo_beats_sparse_ppo_on_hopper(tmp_path):
+    hypo = _final_scores(tmp_path, "hypo")
+    ppo = _final_scores(tmp_path, "ppo")
+    p = permutation_p_value(hypo, ppo)
+    assert p <= 1 / 70 + 1e-9, (hypo, ppo, p)  # 4 vs 4 seeds: every HYPO run above every PPO run
