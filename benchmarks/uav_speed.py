@@ -1,0 +1,86 @@
+"""UAV domain throughput: agent steps/s with random actions per backend, and MAVLink overhead.
+
+    python benchmarks/uav_speed.py [--seconds 5] [--backends kinematic,jsbsim]
+
+Reports, per backend, env steps/s (uniform-random actions, resets included, through
+``gymnasium.make``) with the MAVLink codec on (the default: each setpoint pymavlink-framed and
+decoded by the in-process autopilot) and off (``mavlink=False``), and the codec's own cost per
+step: encoding a SET_POSITION_TARGET_LOCAL_NED frame (fast framing and pymavlink's ``pack``),
+decoding it (the autopilot's checked fast path and pymavlink's ``decode``), and building the
+LOCAL_POSITION_NED telemetry object. Targets (issue 5): kinematic >= 20,000 steps/s, jsbsim >=
+1,000 at a 0.5 s agent step. Timings depend on machine load: run on a quiet machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+import timeit
+
+import numpy as np
+
+
+def env_rate(backend: str, seconds: float, **config) -> tuple[float, float]:
+    from domains.uav import DOMAIN
+
+    env = DOMAIN.make("corridor", reward="dense", backend=backend, **config)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    actions = [env.action_space.sample() for _ in range(1024)]
+    for i in range(50):
+        if any(env.step(actions[i])[2:4]):
+            env.reset()
+    n = episodes = 0
+    start = time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        for i in range(100):
+            _, _, terminated, truncated, _ = env.step(actions[(n + i) % 1024])
+            if terminated or truncated:
+                env.reset()
+                episodes += 1
+        n += 100
+    elapsed = time.perf_counter() - start
+    env.close()
+    return n / elapsed, n / max(episodes, 1)
+
+
+def codec_costs(number: int = 20000) -> dict[str, float]:
+    from domains.uav.backends import KinematicBackend
+    from domains.uav.mavlink import MiniAutopilot, SetpointCodec
+
+    fast, ref = SetpointCodec(), SetpointCodec(fast=False)
+    ap = MiniAutopilot(KinematicBackend())
+    frame = fast.encode_velocity(1.0, 1.5, -0.5, 100)
+
+    def per_call(fn) -> float:
+        return timeit.timeit(fn, number=number) / number * 1e6
+
+    return {
+        "encode (fast framing)": per_call(lambda: fast.encode_velocity(1.0, 1.5, -0.5, 100)),
+        "encode (pymavlink pack)": per_call(lambda: ref.encode_velocity(1.0, 1.5, -0.5, 100)),
+        "decode+apply (autopilot fast path)": per_call(lambda: ap.take_setpoint_frame(frame)),
+        "decode (pymavlink decode)": per_call(lambda: ap.decode_frame(frame)),
+        "LOCAL_POSITION_NED object": per_call(ap.local_position),
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--seconds", type=float, default=5.0, help="measuring time per configuration")
+    parser.add_argument("--backends", default="kinematic,jsbsim")
+    args = parser.parse_args()
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"load average (1 min) at start: {load:.2f} on {os.cpu_count()} CPUs; numpy {np.__version__}")
+    print(f"{'backend':<10} {'mavlink':<8} {'steps/s':>10} {'mean ep len':>12}")
+    for backend in args.backends.split(","):
+        for mavlink in (True, False):
+            rate, ep_len = env_rate(backend, args.seconds, mavlink=mavlink)
+            print(f"{backend:<10} {str(mavlink):<8} {rate:>10,.0f} {ep_len:>12.1f}", flush=True)
+    print("MAVLink cost per step (us):")
+    for name, us in codec_costs().items():
+        print(f"  {name:<36} {us:6.2f}")
+
+
+if __name__ == "__main__":
+    main()

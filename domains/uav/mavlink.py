@@ -1,0 +1,413 @@
+"""MAVLink for the UAV domain: the setpoint codec and a small in-process autopilot.
+
+* :class:`SetpointCodec` (the policy's side) encodes a velocity setpoint as a MAVLink 2
+  ``SET_POSITION_TARGET_LOCAL_NED`` frame with the velocity-only type mask
+  (:data:`VELOCITY_TYPE_MASK` = 3527) in ``MAV_FRAME_LOCAL_NED``, with pymavlink.
+* :class:`MiniAutopilot` (the vehicle's side) decodes frames with pymavlink and flies a dynamics
+  backend: it takes velocity setpoints in GUIDED mode, answers ``COMMAND_LONG`` (arm/disarm,
+  takeoff, land, set mode) with ``COMMAND_ACK``, takes ``SET_MODE``, and produces ``HEARTBEAT``,
+  ``LOCAL_POSITION_NED`` and ``ATTITUDE`` telemetry. It follows ArduCopter's conventions
+  (``MAV_AUTOPILOT_ARDUPILOTMEGA`` heartbeat, custom mode numbers) so that pymavlink's own
+  helpers (``set_mode('GUIDED')``, ``arducopter_arm()``, ``motors_armed()``) work against it.
+
+The env runs both ends in-process (bytes in memory, no sockets, deterministic); ``serve.py`` puts
+the same autopilot on a UDP link.
+
+Frames: MAVLink LOCAL_NED has x north, y east, z down; the course frame (``course.py``) is
+(x north, y east, h up), so ``z = -h`` and ``vz = -vh``.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import struct
+from dataclasses import dataclass
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
+from pymavlink.generator import mavcrc  # noqa: E402
+
+MAVLink = mavlink2.MAVLink
+
+try:  # what pymavlink itself uses when available
+    from fastcrc import crc16 as _fastcrc16
+
+    def _crc16(data: bytes, extra: int) -> int:
+        return _fastcrc16.mcrf4xx(bytes((extra,)), _fastcrc16.mcrf4xx(data, 0xFFFF))
+except ImportError:  # pragma: no cover - pymavlink's pure-Python fallback
+    def _crc16(data: bytes, extra: int) -> int:
+        crc = mavcrc.x25crc(data)
+        crc.accumulate(bytes((extra,)))
+        return crc.crc
+
+_SP = mavlink2.MAVLink_set_position_target_local_ned_message
+_SP_ID = _SP.id
+_SP_CRC_EXTRA = _SP.crc_extra
+_SP_SIZE = _SP.unpacker.size
+_SP_UNPACK = struct.Struct(_SP.unpacker.format).unpack
+
+# type_mask bits that mark fields as ignored (pymavlink constants)
+_IGNORE_POS = (mavlink2.POSITION_TARGET_TYPEMASK_X_IGNORE | mavlink2.POSITION_TARGET_TYPEMASK_Y_IGNORE
+               | mavlink2.POSITION_TARGET_TYPEMASK_Z_IGNORE)
+_IGNORE_VEL = (mavlink2.POSITION_TARGET_TYPEMASK_VX_IGNORE | mavlink2.POSITION_TARGET_TYPEMASK_VY_IGNORE
+               | mavlink2.POSITION_TARGET_TYPEMASK_VZ_IGNORE)
+_IGNORE_ACC = (mavlink2.POSITION_TARGET_TYPEMASK_AX_IGNORE | mavlink2.POSITION_TARGET_TYPEMASK_AY_IGNORE
+               | mavlink2.POSITION_TARGET_TYPEMASK_AZ_IGNORE)
+_IGNORE_YAW = mavlink2.POSITION_TARGET_TYPEMASK_YAW_IGNORE | mavlink2.POSITION_TARGET_TYPEMASK_YAW_RATE_IGNORE
+VELOCITY_TYPE_MASK = _IGNORE_POS | _IGNORE_ACC | _IGNORE_YAW
+"""Velocity-only ``type_mask``: position, acceleration, yaw and yaw rate ignored (= 3527)."""
+
+# ArduCopter custom modes (a subset) and the heartbeat identity
+COPTER_MODES = {"STABILIZE": 0, "ALT_HOLD": 2, "GUIDED": 4, "LOITER": 5, "RTL": 6, "LAND": 9, "BRAKE": 17}
+MODE_NAMES = {v: k for k, v in COPTER_MODES.items()}
+GUIDED = COPTER_MODES["GUIDED"]
+LAND = COPTER_MODES["LAND"]
+
+_LOCAL_FRAMES = (mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_LOCAL_OFFSET_NED)
+_BODY_FRAMES = (mavlink2.MAV_FRAME_BODY_NED, mavlink2.MAV_FRAME_BODY_OFFSET_NED)
+
+
+class _Sink:
+    """A file-like that keeps the last frame written (pymavlink ``send`` target)."""
+
+    __slots__ = ("data",)
+
+    def __init__(self) -> None:
+        self.data = b""
+
+    def write(self, data: bytes) -> None:
+        self.data = bytes(data)
+
+
+class SetpointCodec:
+    """The policy side of the command link: velocity setpoints in, MAVLink 2 frames out.
+
+    ``fast=True`` (the default) frames the payload itself with pymavlink's generated layout
+    (struct format, message id, CRC_EXTRA) and pymavlink's CRC: the bytes are identical to
+    ``MAVLink_set_position_target_local_ned_message(...).pack(mav)`` (the tests check it), at a
+    third of the cost. ``fast=False`` calls pymavlink's ``pack``. Sequence numbers count up as
+    pymavlink's ``send`` does.
+    """
+
+    def __init__(self, target_system: int = 1, target_component: int = 1, source_system: int = 255,
+                 source_component: int = 190, fast: bool = True) -> None:
+        self.mav = MAVLink(None, srcSystem=source_system, srcComponent=source_component)
+        self.target_system = target_system
+        self.target_component = target_component
+        self.fast = fast
+        self._pack_payload = _SP.unpacker.pack
+        self._head = struct.Struct("<BBBBBBBHB")
+
+    def encode_velocity(self, vn: float, ve: float, vd: float, time_boot_ms: int = 0) -> bytes:
+        """A ``SET_POSITION_TARGET_LOCAL_NED`` frame: velocity (m/s, NED), velocity-only mask."""
+        mav = self.mav
+        if not self.fast:
+            msg = _SP(int(time_boot_ms) & 0xFFFFFFFF, self.target_system, self.target_component,
+                      mavlink2.MAV_FRAME_LOCAL_NED, VELOCITY_TYPE_MASK, 0.0, 0.0, 0.0, vn, ve, vd,
+                      0.0, 0.0, 0.0, 0.0, 0.0)
+            frame = msg.pack(mav)
+        else:
+            payload = self._pack_payload(int(time_boot_ms) & 0xFFFFFFFF, 0.0, 0.0, 0.0, vn, ve, vd,
+                                         0.0, 0.0, 0.0, 0.0, 0.0, VELOCITY_TYPE_MASK, self.target_system,
+                                         self.target_component, mavlink2.MAV_FRAME_LOCAL_NED)
+            plen = len(payload)
+            while plen > 1 and payload[plen - 1] == 0:
+                plen -= 1
+            body = self._head.pack(253, plen, 0, 0, mav.seq, mav.srcSystem, mav.srcComponent,
+                                   _SP_ID & 0xFFFF, _SP_ID >> 16)[1:] + payload[:plen]
+            crc = _crc16(body, _SP_CRC_EXTRA)
+            frame = b"\xfd" + body + bytes((crc & 0xFF, crc >> 8))
+        mav.seq = (mav.seq + 1) % 256
+        return frame
+
+    def encode_command(self, command: int, *params: float, confirmation: int = 0) -> bytes:
+        """A ``COMMAND_LONG`` frame (up to 7 params)."""
+        p = [float(v) for v in params] + [0.0] * (7 - len(params))
+        msg = mavlink2.MAVLink_command_long_message(self.target_system, self.target_component, command,
+                                                    confirmation, *p)
+        frame = msg.pack(self.mav)
+        self.mav.seq = (self.mav.seq + 1) % 256
+        return frame
+
+
+@dataclass
+class Telemetry:
+    """The vehicle state as telemetry reports it, in the course frame (x north, y east, h up)."""
+
+    x: float
+    """North (m)."""
+    y: float
+    """East (m), forward along the corridor."""
+    h: float
+    """Altitude above the floor (m)."""
+    vx: float
+    """North velocity (m/s)."""
+    vy: float
+    """East velocity (m/s)."""
+    vh: float
+    """Upward velocity (m/s)."""
+    roll: float
+    """Roll (rad)."""
+    pitch: float
+    """Pitch (rad)."""
+    yaw: float
+    """Yaw (rad, 0 north, pi/2 east)."""
+
+    @classmethod
+    def from_messages(cls, local_position, attitude) -> Telemetry:
+        """Build from pymavlink LOCAL_POSITION_NED and ATTITUDE message objects."""
+        return cls(local_position.x, local_position.y, -local_position.z, local_position.vx,
+                   local_position.vy, -local_position.vz, attitude.roll, attitude.pitch, attitude.yaw)
+
+
+class MiniAutopilot:
+    """A small GUIDED-mode autopilot over a dynamics backend (see the module docstring).
+
+    ``limits`` are ``(vn_max, ve_min, ve_max, vd_max)``: setpoints outside are clamped and NaN
+    setpoints ignored, each counted in ``clamped`` / ``rejected``. ``setpoint_timeout`` (s) makes
+    the vehicle hold still when setpoints stop arriving (None: keep the last one).
+    """
+
+    def __init__(self, backend, limits: tuple[float, float, float, float] = (1.5, -1.0, 2.0, 1.5),
+                 system_id: int = 1, component_id: int = 1, setpoint_timeout: float | None = None,
+                 takeoff_speed: float = 1.0) -> None:
+        self.backend = backend
+        self.limits = limits
+        self.system_id = system_id
+        self.component_id = component_id
+        self.setpoint_timeout = setpoint_timeout
+        self.takeoff_speed = takeoff_speed
+        self.mav = MAVLink(None, srcSystem=system_id, srcComponent=component_id)
+        self.mav.robust_parsing = True
+        self._lp = mavlink2.MAVLink_local_position_ned_message
+        self._att = mavlink2.MAVLink_attitude_message
+        self.armed = False
+        self.custom_mode = COPTER_MODES["STABILIZE"]
+        self.setpoint = (0.0, 0.0, 0.0)
+        self.setpoint_time = 0.0
+        self.takeoff_altitude: float | None = None
+        self.clamped = 0
+        self.rejected = 0
+        self.received = 0
+        self.time = 0.0
+
+    # ------------------------------------------------------------------ state
+    def reset(self, armed: bool = True, mode: str = "GUIDED") -> None:
+        """Clear setpoints and counters; ``armed`` in ``mode`` (the env starts flying)."""
+        self.armed = armed
+        self.custom_mode = COPTER_MODES[mode]
+        self.setpoint = (0.0, 0.0, 0.0)
+        self.setpoint_time = 0.0
+        self.takeoff_altitude = None
+        self.clamped = self.rejected = self.received = 0
+        self.time = 0.0
+
+    @property
+    def mode_name(self) -> str:
+        return MODE_NAMES.get(self.custom_mode, str(self.custom_mode))
+
+    # ------------------------------------------------------------------ input
+    def decode_frame(self, frame: bytes):
+        """Decode one complete frame with pymavlink (raises on a bad CRC or length)."""
+        return self.mav.decode(bytearray(frame))
+
+    def take_setpoint_frame(self, frame: bytes) -> bool:
+        """Fast path of the in-process link: one complete MAVLink 2 SET_POSITION_TARGET_LOCAL_NED
+        frame, checked (length, message id, CRC with its CRC_EXTRA) and unpacked with the layout
+        pymavlink generated; anything else goes through :meth:`decode_frame`. True if taken."""
+        n = len(frame)
+        if n < 12 or frame[0] != 0xFD or frame[2] != 0 or n != 12 + frame[1] or \
+                (frame[7] | frame[8] << 8 | frame[9] << 16) != _SP_ID:
+            msg = self.decode_frame(frame)
+            return self.handle(msg) is None and msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED"
+        end = 10 + frame[1]
+        if _crc16(frame[1:end], _SP_CRC_EXTRA) != (frame[end] | frame[end + 1] << 8):
+            self.rejected += 1
+            return False
+        payload = frame[10:end]
+        if len(payload) < _SP_SIZE:  # MAVLink 2 trims trailing zero bytes
+            payload = payload + bytes(_SP_SIZE - len(payload))
+        f = _SP_UNPACK(payload)
+        # wire order: time, x, y, z, vx, vy, vz, afx, afy, afz, yaw, yaw_rate, mask, sys, comp, frame
+        if f[13] not in (0, self.system_id):
+            return False
+        if f[12] & _IGNORE_VEL or f[15] not in _LOCAL_FRAMES:
+            if f[15] in _BODY_FRAMES and not f[12] & _IGNORE_VEL:
+                return self.apply_setpoint_message(self.decode_frame(frame))
+            self.rejected += 1
+            return False
+        return self.set_velocity(f[4], f[5], f[6])
+
+    def receive_bytes(self, data: bytes, datagram: bool = False) -> list:
+        """Feed raw bytes; handle every message; return the replies to send.
+
+        Garbage and foreign messages are skipped: the parser resyncs on the next start byte.
+        ``datagram=True`` treats ``data`` as one UDP datagram: the parser's buffer is cleared
+        first, so a truncated or garbage datagram cannot swallow the next real message.
+        """
+        replies = []
+        if datagram:
+            self._reset_parser()
+        try:
+            messages = self.mav.parse_buffer(data) or []
+        except Exception:  # pymavlink raises on some corrupt frames even when robust
+            self._reset_parser()
+            messages = []
+        for msg in messages:
+            if msg.get_type() == "BAD_DATA":
+                continue
+            reply = self.handle(msg)
+            if reply is not None:
+                replies.append(reply)
+        return replies
+
+    def _reset_parser(self) -> None:
+        mav = self.mav
+        mav.buf = bytearray()
+        mav.buf_index = 0
+        mav.expected_length = mavlink2.HEADER_LEN_V1 + 2
+        mav.have_prefix_error = False
+
+    def _for_me(self, msg) -> bool:
+        target = getattr(msg, "target_system", 0)
+        return target in (0, self.system_id)
+
+    def handle(self, msg):
+        """Act on one decoded message; return a reply message (COMMAND_ACK) or None."""
+        kind = msg.get_type()
+        if kind == "SET_POSITION_TARGET_LOCAL_NED":
+            if self._for_me(msg):
+                self.apply_setpoint_message(msg)
+            return None
+        if kind == "COMMAND_LONG":
+            if not self._for_me(msg):
+                return None
+            result = self._command(msg)
+            return mavlink2.MAVLink_command_ack_message(msg.command, result, 0, 0, msg.get_srcSystem(),
+                                                        msg.get_srcComponent())
+        if kind == "SET_MODE":
+            if self._for_me(msg) and msg.custom_mode in MODE_NAMES:
+                self.custom_mode = int(msg.custom_mode)
+            return None
+        return None
+
+    def apply_setpoint_message(self, msg) -> bool:
+        """Take a SET_POSITION_TARGET_LOCAL_NED if its mask commands velocity; True if taken."""
+        mask = msg.type_mask
+        if mask & _IGNORE_VEL or msg.coordinate_frame not in _LOCAL_FRAMES + _BODY_FRAMES:
+            self.rejected += 1
+            return False
+        vn, ve, vd = msg.vx, msg.vy, msg.vz
+        if msg.coordinate_frame in _BODY_FRAMES:  # body axes: rotate by yaw
+            yaw = self.backend.yaw
+            c, s = math.cos(yaw), math.sin(yaw)
+            vn, ve = c * vn - s * ve, s * vn + c * ve
+        return self.set_velocity(vn, ve, vd)
+
+    def set_velocity(self, vn: float, ve: float, vd: float) -> bool:
+        """Take a velocity setpoint (m/s, NED), clamped to the limits; NaN is rejected."""
+        if not (math.isfinite(vn) and math.isfinite(ve) and math.isfinite(vd)):
+            self.rejected += 1
+            return False
+        vn_max, ve_min, ve_max, vd_max = self.limits
+        c_vn = min(max(vn, -vn_max), vn_max)
+        c_ve = min(max(ve, ve_min), ve_max)
+        c_vd = min(max(vd, -vd_max), vd_max)
+        if c_vn != vn or c_ve != ve or c_vd != vd:
+            self.clamped += 1
+        self.setpoint = (c_vn, c_ve, c_vd)
+        self.setpoint_time = self.time
+        self.received += 1
+        self.takeoff_altitude = None
+        return True
+
+    def _command(self, msg) -> int:
+        cmd = msg.command
+        if cmd == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM:
+            if msg.param1 >= 0.5:
+                self.armed = True
+            else:
+                self.armed = False
+                self.setpoint = (0.0, 0.0, 0.0)
+            return mavlink2.MAV_RESULT_ACCEPTED
+        if cmd == mavlink2.MAV_CMD_NAV_TAKEOFF:
+            if not self.armed or self.custom_mode != GUIDED:
+                return mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
+            altitude = float(msg.param7)
+            if not (math.isfinite(altitude) and altitude > 0):
+                return mavlink2.MAV_RESULT_DENIED
+            self.takeoff_altitude = altitude
+            return mavlink2.MAV_RESULT_ACCEPTED
+        if cmd == mavlink2.MAV_CMD_NAV_LAND:
+            self.custom_mode = LAND
+            return mavlink2.MAV_RESULT_ACCEPTED
+        if cmd == mavlink2.MAV_CMD_DO_SET_MODE:
+            mode = int(msg.param2)
+            if mode not in MODE_NAMES:
+                return mavlink2.MAV_RESULT_DENIED
+            self.custom_mode = mode
+            return mavlink2.MAV_RESULT_ACCEPTED
+        if cmd == mavlink2.MAV_CMD_REQUEST_MESSAGE or cmd == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL:
+            return mavlink2.MAV_RESULT_ACCEPTED
+        return mavlink2.MAV_RESULT_UNSUPPORTED
+
+    # ------------------------------------------------------------------ flight
+    def command_velocity(self) -> tuple[float, float, float]:
+        """The NED velocity the backend is told to fly now (mode logic applied)."""
+        if not self.armed:
+            return (0.0, 0.0, 0.0)
+        if self.custom_mode == LAND:
+            return (0.0, 0.0, 0.5)
+        if self.custom_mode != GUIDED:
+            return (0.0, 0.0, 0.0)
+        if self.takeoff_altitude is not None:
+            err = self.takeoff_altitude - self.backend.altitude
+            vd = -max(-self.takeoff_speed, min(self.takeoff_speed, 1.5 * err))
+            return (0.0, 0.0, vd)
+        if self.setpoint_timeout is not None and self.time - self.setpoint_time > self.setpoint_timeout:
+            return (0.0, 0.0, 0.0)
+        return self.setpoint
+
+    def advance(self, duration: float, samples: int = 1):
+        """Fly ``duration`` seconds; return ``samples`` positions (x, y, h) evenly spaced in time."""
+        vn, ve, vd = self.command_velocity()
+        self.backend.set_velocity(vn, ve, vd)
+        out = self.backend.advance(duration, samples)
+        self.time += duration
+        if self.custom_mode == LAND and self.backend.altitude <= 0.05:
+            self.armed = False
+        return out
+
+    # ------------------------------------------------------------------ telemetry
+    def heartbeat(self):
+        base = mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | mavlink2.MAV_MODE_FLAG_GUIDED_ENABLED
+        if self.armed:
+            base |= mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
+        state = mavlink2.MAV_STATE_ACTIVE if self.armed else mavlink2.MAV_STATE_STANDBY
+        return mavlink2.MAVLink_heartbeat_message(mavlink2.MAV_TYPE_QUADROTOR, mavlink2.MAV_AUTOPILOT_ARDUPILOTMEGA,
+                                                  base, self.custom_mode, state, 3)
+
+    def telemetry_messages(self):
+        """(LOCAL_POSITION_NED, ATTITUDE) message objects for the current state."""
+        b = self.backend
+        ms = int(self.time * 1000) & 0xFFFFFFFF
+        x, y, h = b.position
+        vx, vy, vh = b.velocity
+        roll, pitch, yaw = b.attitude
+        p, q, r = b.rates
+        return (self._lp(ms, x, y, -h, vx, vy, -vh), self._att(ms, roll, pitch, yaw, p, q, r))
+
+    def local_position(self):
+        """The LOCAL_POSITION_NED message object for the current state."""
+        x, y, h = self.backend.position
+        vx, vy, vh = self.backend.velocity
+        return self._lp(int(self.time * 1000) & 0xFFFFFFFF, x, y, -h, vx, vy, -vh)
+
+    def telemetry(self) -> Telemetry:
+        """The state as telemetry reports it (course frame)."""
+        return Telemetry.from_messages(*self.telemetry_messages())
+
+    def pack(self, msg) -> bytes:
+        """Encode a message from this vehicle (for a real link)."""
+        return msg.pack(self.mav)

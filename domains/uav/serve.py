@@ -1,0 +1,234 @@
+"""Serve the simulated vehicle on a MAVLink UDP link.
+
+    python -m domains.uav.serve --listen udpin:127.0.0.1:14560 [--speedup K] [--backend jsbsim|kinematic]
+                                [--duration S] [--task corridor|none]
+
+The vehicle (a :class:`~domains.uav.mavlink.MiniAutopilot` over a backend) starts landed and
+disarmed at the course start. It sends HEARTBEAT at 1 Hz and LOCAL_POSITION_NED and ATTITUDE at
+``--telemetry-hz`` (20 Hz by default; wall-clock rates), answers COMMAND_LONG (arm/disarm,
+takeoff, land, set mode) with COMMAND_ACK, takes SET_MODE, and in GUIDED mode follows
+SET_POSITION_TARGET_LOCAL_NED velocity setpoints (it holds still ``--setpoint-timeout`` seconds
+of sim time after the last one). Simulated time runs ``--speedup`` times faster than the wall
+clock. With a course (``--task``), touching an obstacle, a wall or the ceiling crashes the
+vehicle: it disarms, stops, and says so in a STATUSTEXT.
+
+The ``udpin`` endpoint learns its peer from the first datagram holding a valid MAVLink message
+and then replies to the latest such sender, as pymavlink's ``udpin`` does. Malformed and foreign
+datagrams are ignored (each datagram is parsed on its own, so garbage cannot swallow the next
+message). Only loopback addresses are served. A port already taken, or bad arguments, give one
+line on stderr and exit code 2. ``--duration`` stops the server after that many wall seconds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import errno
+import ipaddress
+import select
+import socket
+import sys
+import time
+
+TICK = 0.02  # simulated seconds per autopilot tick
+
+
+class ServeError(Exception):
+    """Bad arguments or an unusable port: one line for the user, exit code 2."""
+
+
+def parse_endpoint(text: str) -> tuple[str, int]:
+    """``udpin:HOST:PORT`` (or ``udp:``) -> (host, port); only loopback hosts are accepted."""
+    parts = text.split(":")
+    if len(parts) != 3 or parts[0] not in ("udpin", "udp"):
+        raise ServeError(f"--listen must look like udpin:127.0.0.1:PORT, got {text!r}")
+    host, port_text = parts[1], parts[2]
+    try:
+        port = int(port_text)
+    except ValueError:
+        raise ServeError(f"bad port {port_text!r} in {text!r}") from None
+    if not 0 < port < 65536:
+        raise ServeError(f"port must be in 1..65535, got {port}")
+    if host == "localhost":
+        host = "127.0.0.1"
+    try:
+        if not ipaddress.ip_address(host).is_loopback:
+            raise ServeError(f"only loopback addresses are served, got {host!r}")
+    except ValueError:
+        raise ServeError(f"bad address {host!r} (use 127.0.0.1)") from None
+    return host, port
+
+
+class VehicleServer:
+    """The served vehicle: a socket, an autopilot, a clock. ``run(duration)`` serves until done."""
+
+    def __init__(self, host: str, port: int, backend: str = "kinematic", speedup: float = 1.0,
+                 task: str | None = "corridor", telemetry_hz: float = 20.0, setpoint_timeout: float = 1.0,
+                 system_id: int = 1) -> None:
+        from domains.uav.backends import make_backend
+        from domains.uav.config import UAVConfig
+        from domains.uav.course import fixed_course
+        from domains.uav.mavlink import MiniAutopilot, mavlink2
+
+        if not (speedup > 0):
+            raise ServeError(f"--speedup must be positive, got {speedup}")
+        if not (telemetry_hz >= 10):
+            raise ServeError(f"--telemetry-hz must be >= 10, got {telemetry_hz}")
+        self.mavlink2 = mavlink2
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            self.sock.bind((host, port))
+        except OSError as exc:
+            self.sock.close()
+            if exc.errno == errno.EADDRINUSE:
+                raise ServeError(f"port {host}:{port} is already in use") from None
+            raise ServeError(f"cannot listen on {host}:{port}: {exc.strerror}") from None
+        self.sock.setblocking(False)
+        cfg = UAVConfig()
+        self.course = fixed_course() if task == "corridor" else None
+        self.radius = cfg.drone_radius
+        options = {"dt": cfg.jsbsim_dt} if backend == "jsbsim" else {}
+        self.backend = make_backend(backend, **options)
+        start = self.course.start if self.course is not None else (0.0, 0.0, 0.0)
+        self.backend.reset((start[0], start[1], 0.0))
+        self.autopilot = MiniAutopilot(self.backend, limits=cfg.velocity_limits, system_id=system_id,
+                                       setpoint_timeout=setpoint_timeout)
+        self.autopilot.reset(armed=False, mode="STABILIZE")
+        self.speedup = float(speedup)
+        self.telemetry_period = 1.0 / telemetry_hz
+        self.peer: tuple[str, int] | None = None
+        self.crashed: str | None = None
+        self.datagrams = 0
+        self.ignored = 0
+
+    def _send(self, msg) -> None:
+        if self.peer is None:
+            return
+        try:
+            self.sock.sendto(self.autopilot.pack(msg), self.peer)
+        except OSError:
+            pass  # the peer went away; keep serving
+
+    def _receive(self) -> None:
+        while True:
+            try:
+                data, addr = self.sock.recvfrom(65535)
+            except (BlockingIOError, InterruptedError):
+                return
+            except OSError:  # e.g. ICMP port unreachable from a vanished peer
+                return
+            self.datagrams += 1
+            before = self.autopilot.received
+            armed_before = self.autopilot.armed
+            replies = self.autopilot.receive_bytes(data, datagram=True)
+            if replies or self.autopilot.received != before or self._looks_like_mavlink(data):
+                self.peer = addr
+            else:
+                self.ignored += 1
+            if self.crashed and self.autopilot.armed and not armed_before:
+                self.crashed = None  # re-armed after a crash: fly again from where it is
+            for reply in replies:
+                self._send(reply)
+
+    def _looks_like_mavlink(self, data: bytes) -> bool:
+        mav = self.mavlink2.MAVLink(None)
+        mav.robust_parsing = True
+        try:
+            msgs = mav.parse_buffer(data) or []
+        except Exception:
+            return False
+        return any(m.get_type() != "BAD_DATA" for m in msgs)
+
+    def _tick(self) -> None:
+        ap = self.autopilot
+        if not ap.armed or self.crashed:
+            ap.time += TICK
+            return
+        points = ap.advance(TICK, 1)
+        if self.course is not None:
+            hit = self.course.collision(points, self.radius)
+            if hit is not None and hit[1] != "floor":
+                self.crashed = hit[1]
+                ap.armed = False
+                self.backend.set_velocity(0.0, 0.0, 0.0)
+                text = f"crashed: {hit[1]}".encode()
+                self._send(self.mavlink2.MAVLink_statustext_message(self.mavlink2.MAV_SEVERITY_CRITICAL, text))
+
+    def run(self, duration: float | None = None) -> None:
+        start = time.monotonic()
+        sim_anchor = start
+        next_hb = start
+        next_tel = start
+        sim_ticks = 0
+        while True:
+            now = time.monotonic()
+            if duration is not None and now - start >= duration:
+                return
+            # simulated time due by now
+            due = int((now - sim_anchor) * self.speedup / TICK)
+            for _ in range(min(due - sim_ticks, 500)):
+                self._tick()
+                sim_ticks += 1
+            if due - sim_ticks > 500:  # fell behind: drop the backlog rather than spiral
+                sim_ticks = due
+            if now >= next_hb:
+                self._send(self.autopilot.heartbeat())
+                next_hb += 1.0
+            if now >= next_tel:
+                lp, att = self.autopilot.telemetry_messages()
+                self._send(lp)
+                self._send(att)
+                next_tel += self.telemetry_period
+                if next_tel < now:
+                    next_tel = now + self.telemetry_period
+            wait = min(next_hb, next_tel, sim_anchor + (sim_ticks + 1) * TICK / self.speedup) - time.monotonic()
+            if duration is not None:
+                wait = min(wait, start + duration - time.monotonic())
+            if wait > 0:
+                select.select([self.sock], [], [], wait)
+            self._receive()
+
+    def close(self) -> None:
+        self.sock.close()
+        self.backend.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m domains.uav.serve", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--listen", default="udpin:127.0.0.1:14560", help="udpin:127.0.0.1:PORT (loopback only)")
+    parser.add_argument("--speedup", type=float, default=1.0, help="simulated seconds per wall second")
+    parser.add_argument("--backend", default="jsbsim", help="jsbsim (default) or kinematic")
+    parser.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds")
+    parser.add_argument("--task", default="corridor", help="course for crash detection: corridor or none")
+    parser.add_argument("--telemetry-hz", type=float, default=20.0, help="LOCAL_POSITION_NED/ATTITUDE rate (>= 10)")
+    parser.add_argument("--setpoint-timeout", type=float, default=1.0, help="sim seconds a setpoint is held")
+    parser.add_argument("--system-id", type=int, default=1, help="MAVLink system id of the vehicle")
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0) and 2
+    try:
+        if args.backend not in ("jsbsim", "kinematic"):
+            raise ServeError(f"unknown backend {args.backend!r} (valid: jsbsim, kinematic)")
+        if args.task not in ("corridor", "none"):
+            raise ServeError(f"unknown task {args.task!r} (valid: corridor, none)")
+        if args.duration is not None and not args.duration > 0:
+            raise ServeError(f"--duration must be positive, got {args.duration}")
+        host, port = parse_endpoint(args.listen)
+        server = VehicleServer(host, port, backend=args.backend, speedup=args.speedup,
+                               task=None if args.task == "none" else args.task, telemetry_hz=args.telemetry_hz,
+                               setpoint_timeout=args.setpoint_timeout, system_id=args.system_id)
+    except ServeError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"serving the {args.backend} vehicle on udpin:{host}:{port} (speedup {args.speedup:g})", flush=True)
+    try:
+        server.run(args.duration)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        server.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
