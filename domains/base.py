@@ -106,6 +106,10 @@ class Domain:
     """Per-algorithm overrides of ``default_budget`` (keyed by algorithm name)."""
     eval_every: int | None = None
     """Env steps between evaluations; None lets the harness choose from the budget."""
+    algo_settings: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    """Per-algorithm config defaults on this domain, by algorithm name (e.g. shorter schedules)."""
+    train_settings: Mapping[str, Any] = field(default_factory=dict)
+    """Training-loop defaults on this domain (e.g. ``eval_episodes``, ``num_envs``)."""
 
     def __post_init__(self) -> None:
         if self.default_task not in self.tasks:

@@ -307,28 +307,30 @@ def load_demos(
     return Demonstrations(observations, actions, np.concatenate(starts)), info
 
 
-def default_dataset_path(domain: str, task: str) -> Path:
-    return reg.task_data_dir(domain, task) / "demos"
+def default_dataset_path(domain: str, task: str, env_config: dict[str, Any] | None = None) -> Path:
+    return reg.task_data_dir(domain, task, env_config) / "demos"
 
 
 def load_demos_for_run(
-    domain: Domain, task: Task, path: str | None, episodes: int | None
+    domain: Domain, task: Task, path: str | None, episodes: int | None, env_config: dict[str, Any] | None = None
 ) -> tuple[Demonstrations, dict[str, Any], str]:
     """The demos a run learns from: ``path`` or the task's shipped set, validated."""
-    dataset_path = Path(path) if path else default_dataset_path(domain.name, task.name)
+    dataset_path = Path(path) if path else default_dataset_path(domain.name, task.name, env_config)
     if not path and not dataset_path.exists():
+        variant = reg.variant_name(env_config)
+        extra = "".join(f" --set env.{k}={v}" for k, v in sorted((env_config or {}).items()))
         raise HarnessError(
-            f"no demos are shipped for {domain.name}/{task.name}; make them with "
-            f"python -m hypo_bench.demos --domain {domain.name} --task {task.name}, or pass --demos PATH"
+            f"no demos are shipped for {domain.name}/{task.name}{f' ({variant})' if variant else ''}; make them with "
+            f"python -m hypo_bench.demos --domain {domain.name} --task {task.name}{extra}, or pass --demos PATH"
         )
     if not dataset_path.exists():
         raise HarnessError(f"demo dataset {dataset_path} does not exist")
-    env = task.make(reward="sparse")
+    env = task.make(reward="sparse", **(env_config or {}))
     try:
         demos, info = load_demos(dataset_path, env.observation_space, env.action_space, episodes)
     finally:
         env.close()
-    refs = reg.references(domain.name, task)
+    refs = reg.references(domain.name, task, env_config)
     info["normalized_score"] = refs.normalize(info["dense_return"]) if refs else None
     return demos, info, str(dataset_path)
 
@@ -420,6 +422,8 @@ def pipeline(args: argparse.Namespace) -> dict[str, Any]:
         env_config[key.removeprefix("env.")] = literal(value)
     data_root = Path(args.out) if args.out else reg.DATA_DIR
     task_dir = data_root / domain.name / task.name
+    if reg.variant_name(env_config):
+        task_dir = task_dir / reg.variant_name(env_config)
     # 1. the expert run
     if args.expert_run:
         run_dir = Path(args.expert_run)

@@ -98,14 +98,27 @@ def get_algorithm(name: str) -> type[Algorithm]:
     return reg.algorithms[name]
 
 
-def task_data_dir(domain: str, task: str) -> Path:
-    """Where the shipped expert, partial expert, references and demos of a task live."""
-    return DATA_DIR / domain / task
+def variant_name(env_config: dict[str, Any] | None) -> str | None:
+    """A folder name for a non-default environment config (``backend=kinematic``), or None."""
+    if not env_config:
+        return None
+    return ",".join(f"{k}={env_config[k]}" for k in sorted(env_config))
 
 
-def reference_info(domain: str, task: Task) -> dict[str, Any]:
+def task_data_dir(domain: str, task: str, env_config: dict[str, Any] | None = None) -> Path:
+    """Where the shipped expert, partial expert, references and demos of a task live.
+
+    Data for a non-default environment config (e.g. the UAV's kinematic backend) lives in a
+    sub-folder named after it: ``data/uav/corridor/backend=kinematic/``.
+    """
+    base = DATA_DIR / domain / task
+    variant = variant_name(env_config)
+    return base / variant if variant else base
+
+
+def reference_info(domain: str, task: Task, env_config: dict[str, Any] | None = None) -> dict[str, Any]:
     """The task's shipped ``references.json`` (random, expert, demo scores), or {}."""
-    path = task_data_dir(domain, task.name) / "references.json"
+    path = task_data_dir(domain, task.name, env_config) / "references.json"
     if path.is_file():
         try:
             return json.loads(path.read_text())
@@ -114,9 +127,9 @@ def reference_info(domain: str, task: Task) -> dict[str, Any]:
     return {}
 
 
-def references(domain: str, task: Task) -> ReferenceScores | None:
+def references(domain: str, task: Task, env_config: dict[str, Any] | None = None) -> ReferenceScores | None:
     """Random and expert references: shipped data first, then the task's own fallback."""
-    info = reference_info(domain, task)
+    info = reference_info(domain, task, env_config)
     if "random" in info and "expert" in info:
         return ReferenceScores(random=float(info["random"]), expert=float(info["expert"]))
     return task.references

@@ -152,7 +152,10 @@ def resolve(args: argparse.Namespace) -> Plan:
     algo_name = args.algo or DEFAULT_ALGO
     algo_class = reg.get_algorithm(algo_name)
     algo_over, train_over, env_over = split_overrides(args.overrides)
-    algo_config = apply_overrides(algo_class.config_class(), algo_over, f"{algo_name}")
+    preset = {k: str(v) if not isinstance(v, tuple) else ",".join(map(str, v))
+              for k, v in domain.algo_settings.get(algo_name, {}).items()}
+    algo_config = apply_overrides(algo_class.config_class(), preset, f"{domain.name} preset for {algo_name}")
+    algo_config = apply_overrides(algo_config, algo_over, f"{algo_name}")
     train = TrainConfig(
         total_steps=_budget(args.steps, domain.budget(algo_name)),
         seed=args.seed,
@@ -161,6 +164,7 @@ def resolve(args: argparse.Namespace) -> Plan:
         render_final=args.render,
         eval_every=domain.eval_every or 0,
     )
+    train = dataclasses.replace(train, **dict(domain.train_settings))
     if args.num_envs is not None:
         train.num_envs = args.num_envs
     train = apply_overrides(train, train_over, "train")
@@ -174,12 +178,14 @@ def resolve(args: argparse.Namespace) -> Plan:
         task.make(reward=train.reward, **train.env_config).close()
     except TypeError as exc:
         raise HarnessError(f"bad environment setting for {domain.name}/{task.name}: {exc}") from exc
-    refs = reg.references(domain.name, task)
+    refs = reg.references(domain.name, task, train.env_config)
     demos, demo_info, demos_path = None, {}, None
     if algo_class.uses_demos or args.demos:
         from hypo_bench.demos import load_demos_for_run
 
-        demos, demo_info, demos_path = load_demos_for_run(domain, task, args.demos, args.demo_episodes)
+        demos, demo_info, demos_path = load_demos_for_run(
+            domain, task, args.demos, args.demo_episodes, train.env_config
+        )
     elif args.demo_episodes is not None:
         raise HarnessError(f"--demo-episodes given but {algo_name} uses no demonstrations")
     if refs is None and demo_info.get("ref_min_score") is not None and demo_info.get("ref_max_score") is not None:
@@ -189,7 +195,7 @@ def resolve(args: argparse.Namespace) -> Plan:
         refs = ReferenceScores(float(demo_info["ref_min_score"]), float(demo_info["ref_max_score"]))
         demo_info["normalized_score"] = refs.normalize(demo_info["dense_return"])
     if not demo_info:
-        shipped = reg.reference_info(domain.name, task)
+        shipped = reg.reference_info(domain.name, task, train.env_config)
         if "demo" in shipped and refs is not None:
             demo_info = {"normalized_score": refs.normalize(float(shipped["demo"])), "source": "shipped references"}
     ctx = RunContext(domain, task, algo_name, algo_class, algo_config, refs, demos, demo_info)
