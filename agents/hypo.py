@@ -53,8 +53,10 @@ class HYPOConfig(PPOConfig):
     """GAE lambda (authors: 0.97)."""
     minibatch_size: int = 256
     """PPO minibatch (authors: 256)."""
-    ent_coef: float = 0.0
-    """Entropy bonus on the joint entropy (authors: 0.01 on the per-dimension mean)."""
+    ent_coef: float = 0.01
+    """Entropy bonus weight (authors: 0.01, on the entropy averaged over action dimensions)."""
+    average_action_dims: bool = True
+    """Average entropy and KL over action dimensions (authors' code) instead of summing them."""
     max_grad_norm: float = 10.0
     """Gradient-norm clip of the agent (authors: 10)."""
     # --- discriminator
@@ -369,7 +371,7 @@ class HYPO(PPO):
         else:
             with torch.no_grad():
                 target = self.guider(batch["obs"])
-        kl = dist.kl(target.detach()).mean()
+        kl = dist.kl(target.detach()).mean() / self.action_dims
         return self.kl_coef_now * kl, {"hypo/kl": float(kl.detach())}
 
     # ---------------------------------------------------------------- persistence

@@ -62,6 +62,8 @@ class PPOConfig:
     """Stop the epochs early when the approximate KL exceeds this (None: never)."""
     per_dim_ratio: bool = False
     """Clip the ratio per action dimension (HYPO's official code) instead of the joint ratio."""
+    average_action_dims: bool = False
+    """Average the entropy (and HYPO's KL) over action dimensions instead of summing (HYPO's code)."""
     hidden: tuple[int, ...] = (64, 64)
     """Hidden layer widths of actor and critic."""
     activation: str = "tanh"
@@ -126,6 +128,8 @@ class PPO(Algorithm):
             list(self.actor.parameters()) + list(self.critic.parameters()), config.learning_rate, config.adam_eps
         )
         self.discrete = self.actor.discrete
+        # Divisor of the joint entropy/KL when they are averaged over action dimensions.
+        self.action_dims = 1 if self.discrete or not config.average_action_dims else int(action_space.shape[0])
         self.num_updates = 0
 
     def make_actor(self) -> Actor:
@@ -252,7 +256,7 @@ class PPO(Algorithm):
                 pg_loss, log_ratio, clipfrac = self.policy_loss(
                     dist, minibatch["actions"], minibatch["old_log_probs"], adv
                 )
-                entropy = dist.entropy().mean()
+                entropy = dist.entropy().mean() / self.action_dims
                 new_values = self.critic(minibatch["obs"])
                 v_loss = self.value_loss(new_values, minibatch["old_values"], minibatch["returns"])
                 extra, extra_metrics = self.extra_loss(minibatch, dist)
