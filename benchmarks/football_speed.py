@@ -19,7 +19,7 @@ import gymnasium as gym
 import numpy as np
 
 import domains  # noqa: F401  (registers hypo_bench/* with Gymnasium)
-from domains.football import make_env, parallel_env
+from domains.football import DOMAIN, make_env, parallel_env
 
 
 def _rate(fn: Callable[[int], None], steps: int, repeats: int) -> float:
@@ -47,7 +47,7 @@ def gym_rate(env: gym.Env, n_actions: int, steps: int, repeats: int, seed: int =
 
 def sim_rate(task: str, steps: int, repeats: int) -> float:
     """Steps/s of the bare simulator with the active player acting randomly, teammates scripted."""
-    env = make_env(task)
+    env = make_env(**DOMAIN.task(task).kwargs)  # the task as benchmarked (its difficulty kwargs)
     sim = env.sim
     acts: list[int | None] = [None] * sim.n_left
     actions = np.random.default_rng(0).integers(0, 19, size=steps).tolist()
@@ -68,7 +68,7 @@ def sim_rate(task: str, steps: int, repeats: int) -> float:
 
 def parallel_rate(task: str, steps: int, repeats: int) -> float:
     """Steps/s of the PettingZoo core, every left player acting randomly."""
-    env = parallel_env(task)
+    env = parallel_env(**DOMAIN.task(task).kwargs)
     rng = np.random.default_rng(0)
     env.reset(seed=0)
     agents = list(env.possible_agents)
@@ -92,7 +92,7 @@ def main(argv: list[str] | None = None) -> None:
     rows = [
         (f"football {args.task}: simulator step only", sim_rate(args.task, args.steps, args.repeats)),
         (f"football {args.task}: FootballEnv (unwrapped)",
-         gym_rate(make_env(args.task), 19, args.steps, args.repeats)),
+         gym_rate(make_env(**DOMAIN.task(args.task).kwargs), 19, args.steps, args.repeats)),
         (f"football {args.task}: gymnasium.make (checker wrappers)",
          gym_rate(gym.make(f"hypo_bench/Football{'Breakthrough' if args.task == 'breakthrough' else '3v1'}-v0"),
                   19, args.steps, args.repeats)),

@@ -26,6 +26,8 @@ GRF_THRESHOLDS = (0.990, 0.901, 0.812, 0.723, 0.634, 0.546, 0.457, 0.368, 0.279,
 
 # Opponents that never move or tackle: the scene only changes through the controlled player.
 FROZEN = dict(defender_speed=0.0, keeper_speed=0.0, tackle_prob=0.0)
+# A carrier starting at x = 0.2 (d = 0.8 from the goal): GRF's quirk pays 3 checkpoints at once.
+AT_02 = dict(FROZEN, attack_x=0.2)
 
 
 def expected_checkpoints(d: float) -> int:
@@ -87,7 +89,7 @@ def test_gym_make_and_spaces():
 
 
 def test_parallel_rewards_per_agent_and_scripted_missing_agents():
-    env = parallel_env("breakthrough", reward="dense", **FROZEN)
+    env = parallel_env("breakthrough", reward="dense", **AT_02)
     obs, infos = env.reset(seed=0)
     assert env.agents == ["player_0", "player_1", "player_2", "player_3"]
     for i, agent in enumerate(env.agents):
@@ -114,7 +116,7 @@ def test_checkpoint_values_match_grf_thresholds():
 
 
 def test_checkpoints_paid_once_and_only_new_ones():
-    env = make_env("breakthrough", reward="dense", **FROZEN)
+    env = make_env("breakthrough", reward="dense", **AT_02)
     env.reset(seed=0)
     _, first, *_ = env.step(S.IDLE)
     assert first == pytest.approx(0.3)  # GRF's quirk: the start position pays at once
@@ -139,7 +141,7 @@ def test_no_checkpoints_without_possession():
 
 
 def test_goal_pays_one_plus_remaining_checkpoints():
-    env = make_env("breakthrough", reward="dense", **FROZEN)
+    env = make_env("breakthrough", reward="dense", **AT_02)
     env.reset(seed=0)
     _, first, *_ = env.step(S.IDLE)
     sim = env.sim
@@ -155,7 +157,7 @@ def test_goal_pays_one_plus_remaining_checkpoints():
 
 
 def test_sparse_reward_setting_returns_scoring_only():
-    env = make_env("breakthrough", reward="sparse", **FROZEN)
+    env = make_env("breakthrough", reward="sparse", **AT_02)
     env.reset(seed=0)
     _, reward, *_, info = env.step(S.IDLE)
     assert reward == 0.0 and info["dense_reward"] == pytest.approx(0.3)
@@ -386,6 +388,8 @@ def test_determinism_under_seed():
         (dict(right_positions=[(1.0, 0.0)] * 12), "1 to 11 players"),
         (dict(right_positions=[(1.5, 0.0)]), "outside the pitch"),
         (dict(line_defenders=11), "line_defenders"),
+        (dict(attack_x=0.97), "attack_x"),
+        (dict(attack_x=float("nan")), "attack_x must be a finite number"),
         (dict(max_steps=0), "max_steps"),
         (dict(kick_power=3.0), "unknown football config field"),
         (dict(keeper_save_full_speed=30.0, keeper_save_zero_speed=20.0), "must exceed"),
@@ -413,6 +417,39 @@ def test_custom_layout():
     obs, _ = env.reset(seed=0)
     assert env.sim.n_left == 2 and env.sim.n_right == 11 and env.active == 1
     assert np.all(obs[4:22] == -1.0) and obs[44 + 20] == pytest.approx(1.0)
+
+
+def test_task_defaults_and_presets():
+    """The benchmark difficulty lives in the tasks' kwargs; the PPO and HYPO presets in the domain."""
+    bt = DOMAIN.make("breakthrough").unwrapped
+    assert bt.config.keeper_save_prob == 0.75
+    assert bt.sim.layout.left[1] == (bt.config.attack_x, 0.0) == (-0.1, 0.0)
+    assert bt.sim.layout.left[2] == pytest.approx((-0.05, -0.22))
+    v31 = DOMAIN.make("3v1").unwrapped
+    assert v31.sim.layout.left == ((-1.0, 0.0), (0.6, 0.0), (0.7, 0.2), (0.7, -0.2))  # GRF's layout, untouched
+    assert v31.config.keeper_save_prob == 1.0 and v31.config.shot_noise_per_m > make_config().shot_noise_per_m
+    # the task defaults stay overridable
+    assert DOMAIN.make("breakthrough", keeper_save_prob=0.5).unwrapped.config.keeper_save_prob == 0.5
+    assert DOMAIN.algo_settings["ppo"]["ent_coef"] > 0
+    assert DOMAIN.train_settings["eval_episodes"] >= 10
+    hypo = DOMAIN.algo_settings["hypo"]
+    assert hypo["eta_steps"] <= DOMAIN.budget("hypo") and hypo["kl_steps"] <= DOMAIN.budget("hypo")
+
+
+@pytest.mark.parametrize("task, ceiling", [("breakthrough", 0.03), ("3v1", 0.08)])
+def test_random_policy_rarely_scores(task, ceiling):
+    """A benchmark task: the uniform-random policy scores almost never (measured: 0.6% and 2.4%)."""
+    env = DOMAIN.make(task, reward="sparse").unwrapped
+    rng = np.random.default_rng(0)
+    goals = 0
+    for k in range(200):
+        env.reset(seed=k)
+        while True:
+            _, _, terminated, truncated, info = env.step(int(rng.integers(19)))
+            if terminated or truncated:
+                break
+        goals += info["is_success"]
+    assert goals / 200 <= ceiling
 
 
 # ----------------------------------------------------------------------------- rendering, heuristic

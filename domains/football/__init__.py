@@ -10,6 +10,22 @@ and ``scoring,checkpoints`` (dense).
 * :mod:`domains.football.sim`: the simulator; :mod:`domains.football.config`: the knobs;
 * :mod:`domains.football.render`: frames and ``save_episode_animation``;
 * :mod:`domains.football.heuristic`: a scripted "run at goal and shoot" policy.
+
+Benchmark difficulty (GRF's rules and rewards untouched; only the knobs of
+:class:`~domains.football.config.FootballConfig` differ, as each task's ``kwargs``):
+
+* ``breakthrough``: the carrier kicks off at x = -0.1 (``attack_x``; it was 0.2) and the keeper
+  saves a reachable slow ball with probability 0.75 (``keeper_save_prob``; default 0.9). From
+  -0.1 the goal is 60 m away (a 27 m/s shot rolls about 54 m) and no checkpoint is paid at kick-off, so a uniform-random
+  policy scores in 0.6% of episodes (3,000 episodes); the lower save probability rewards an
+  attacker who gets close (dense PPO expert: 75% goals over 220 episodes at 1M steps). Not yet
+  sparse enough: sparse PPO also learns here (1M steps, seed 0: 44% goals, 71 normalized, mean
+  of the last 10 evaluations), so the start is to move further back.
+* ``3v1``: GRF's academy_3_vs_1_with_keeper layout, with a keeper that saves every reachable
+  ball up to 18 m/s and none from 30 m/s (``keeper_save_prob`` 1.0, ``keeper_save_full_speed``
+  18, ``keeper_save_zero_speed`` 30) and shots less accurate with distance
+  (``shot_noise_per_m`` 0.01): long random shots no longer beat the keeper, so the random goal
+  rate falls from about 10% to 2.4% (2,000 episodes) while shots from inside 8 m still score.
 """
 
 from __future__ import annotations
@@ -26,14 +42,14 @@ __all__ = [
 ]
 
 
-def _task(name: str, env_name: str, description: str) -> Task:
+def _task(name: str, env_name: str, description: str, **config) -> Task:
     return Task(
         name=name,
         env_name=env_name,
         entry_point="domains.football.env:make_env",
         description=description,
         max_episode_steps=None,  # the env applies GRF's 400-step limit itself
-        kwargs={"task": name},
+        kwargs={"task": name, **config},
         references=None,  # measured references ship with the harness's data
     )
 
@@ -45,9 +61,19 @@ DOMAIN = Domain(
         "breakthrough": _task(
             "breakthrough", "FootballBreakthrough",
             "3 attackers vs a line of 4 defenders and a keeper; GRF scoring reward",
+            keeper_save_prob=0.75,
         ),
-        "3v1": _task("3v1", "Football3v1", "academy_3_vs_1_with_keeper layout; GRF scoring reward"),
+        "3v1": _task(
+            "3v1", "Football3v1", "academy_3_vs_1_with_keeper layout; GRF scoring reward",
+            keeper_save_prob=1.0, keeper_save_full_speed=18.0, keeper_save_zero_speed=30.0, shot_noise_per_m=0.01,
+        ),
     },
     default_task="breakthrough",
     default_budget=1_000_000,
+    # PPO: an entropy bonus keeps the 19-way categorical from collapsing early (dense PPO on the
+    # earlier breakthrough layout: 5% goals after 400k steps without it, 50-80% from 240k with it).
+    # HYPO: eta and C(t) schedules over the first quarter of the budget (the MuJoCo defaults, 500k
+    # of a 2M budget, scaled to football's 1M).
+    algo_settings={"ppo": {"ent_coef": 0.01}, "hypo": {"eta_steps": 250_000, "kl_steps": 250_000}},
+    train_settings={"eval_episodes": 20},
 )

@@ -51,6 +51,11 @@ class FootballConfig:
     """``breakthrough`` only: defenders in the line in front of the keeper (1 to 10)."""
     line_x: float = 0.5
     """``breakthrough`` only: x (GRF units) of the defensive line at kick-off."""
+    attack_x: float = -0.1
+    """``breakthrough`` only: x (GRF units) of the ball carrier at kick-off; the two wingers start 0.05
+    ahead of it at y = +-0.22. From -0.1 the goal is 60 m away (a 27 m/s shot rolls about 54 m with the
+    default friction) and the first checkpoint is 6 m ahead; a random policy scores in about 0.5% of
+    episodes (0.2 before: 1.7%)."""
     left_positions: Positions | None = None
     """Override the left team's start positions (GRF units, keeper first); None keeps the task's."""
     right_positions: Positions | None = None
@@ -142,6 +147,9 @@ class FootballConfig:
         _check_number("line_x", self.line_x, positive=False, allow_negative=True)
         if abs(self.line_x) > 1:
             raise DomainError(f"line_x must be inside the pitch [-1, 1], got {self.line_x!r}")
+        _check_number("attack_x", self.attack_x, positive=False, allow_negative=True)
+        if not -1 <= self.attack_x <= 0.95:
+            raise DomainError(f"attack_x must be in [-1, 0.95] (the wingers start 0.05 ahead), got {self.attack_x!r}")
         for side in ("left_positions", "right_positions"):
             _check_positions(side, getattr(self, side))
 
@@ -151,7 +159,8 @@ class FootballConfig:
             left: Positions = ((-1.0, 0.0), (0.6, 0.0), (0.7, 0.2), (0.7, -0.2))
             right: Positions = ((1.0, 0.0), (0.75, 0.0))
         else:  # breakthrough: a carrier and two wingers against a line of defenders and a keeper
-            left = ((-1.0, 0.0), (0.2, 0.0), (0.25, -0.22), (0.25, 0.22))
+            ax = self.attack_x
+            left = ((-1.0, 0.0), (ax, 0.0), (ax + 0.05, -0.22), (ax + 0.05, 0.22))
             right = ((1.0, 0.0),) + _line(self.line_defenders, self.line_x, 0.24)
         if self.left_positions is not None:
             left = tuple((float(x), float(y)) for x, y in self.left_positions)
