@@ -8,6 +8,8 @@ import sys
 COMMANDS = {
     "run": "hypo_bench.run",
     "demos": "hypo_bench.demos",
+    "report": "hypo_bench.report",
+    "fly": "hypo_bench.fly",
 }
 
 

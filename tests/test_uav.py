@@ -16,6 +16,7 @@ pytest.importorskip("pymavlink")
 
 from domains.base import DomainError  # noqa: E402
 from domains.uav import DOMAIN  # noqa: E402
+from domains.uav.config import UAVConfig  # noqa: E402
 from domains.uav.course import (  # noqa: E402
     bar,
     column,
@@ -28,8 +29,9 @@ from domains.uav.course import (  # noqa: E402
 from domains.uav.env import UAVCorridorEnv  # noqa: E402
 from domains.uav.mavlink import VELOCITY_TYPE_MASK, MiniAutopilot, SetpointCodec, mavlink2  # noqa: E402
 
-HOVER = np.array([0.0, -1.0 / 3.0, 0.0], dtype=np.float32)  # v_east = 0.5 - 1.5/3 = 0
+HOVER = np.array([0.0, -UAVConfig().v_forward_bias / UAVConfig().v_forward_scale, 0.0], dtype=np.float32)  # v_east = 0
 FORWARD = np.array([0.0, 1.0, 0.0], dtype=np.float32)
+FORWARD_HALF = (0.5 - UAVConfig().v_forward_bias) / UAVConfig().v_forward_scale  # action for 0.5 m/s forward
 
 
 def kin_env(reward: str = "sparse", **config) -> UAVCorridorEnv:
@@ -64,11 +66,11 @@ def test_bar_inside_outside():
 
 def test_window_hole_is_free_and_wall_is_solid():
     course = fixed_course()
-    w = window(y=22.5, hole_x=-1.8, hole_h=3.0, hole_w=2.0, hole_ht=1.6, width=8.0, height=5.0)
+    w = window(y=22.5, hole_x=-1.8, hole_h=2.5, hole_w=2.6, hole_ht=2.0, width=8.0, height=5.0)
     assert w.kind == "window" and len(w.parts) == 4
-    assert course.point_collides((-1.8, 22.5, 3.0), 0.3) is None  # centre of the hole
-    assert course.point_collides((-1.8, 22.5, 3.0), 0.85) == "window"  # too big to pass
-    for p in [(0.0, 22.5, 3.0), (-1.8, 22.5, 1.5), (-1.8, 22.5, 4.2), (-3.2, 22.5, 3.0), (2.0, 22.45, 1.0)]:
+    assert course.point_collides((-1.8, 22.5, 2.5), 0.3) is None  # centre of the hole
+    assert course.point_collides((-1.8, 22.5, 2.5), 1.05) == "window"  # too big to pass
+    for p in [(0.0, 22.5, 2.5), (-1.8, 22.5, 1.2), (-1.8, 22.5, 3.8), (-3.4, 22.5, 2.5), (2.0, 22.45, 1.0)]:
         assert course.point_collides(p) == "window", p
     assert course.point_collides((0.0, 22.5 + 0.2, 1.0)) is None  # just behind the 0.3 m wall
 
@@ -181,7 +183,7 @@ def test_end_crash_into_column():
 def test_end_floor_and_backward():
     env = kin_env()
     env.reset(seed=0)
-    r, terminated, _, info = run_until_end(env, np.array([0.0, -1 / 3, 1.0], dtype=np.float32))
+    r, terminated, _, info = run_until_end(env, np.array([0.0, HOVER[1], 1.0], dtype=np.float32))
     assert terminated and info["end_reason"] == "floor" and r == -2.0
     env.reset(seed=0)
     r, terminated, _, info = run_until_end(env, np.array([0.0, -1.0, 0.0], dtype=np.float32))
@@ -461,7 +463,7 @@ def test_link_client_against_served_vehicle_and_no_heartbeat():
             v.takeoff(1.5)
             obs0 = v.observation()
             for _ in range(4):
-                v.send_action([1.0, 0.0, 0.0])  # north at 1.5 m/s, 0.5 m/s forward
+                v.send_action([1.0, FORWARD_HALF, 0.0])  # north at 1.5 m/s, 0.5 m/s forward
                 obs = v.step_wait(0.5)
             assert obs.shape == obs0.shape and v.position[0] > 1.0 and v.position[1] > 0.5
             assert not v.done

@@ -10,6 +10,21 @@
 * :mod:`domains.uav.pilot`: a scripted pilot (flies toward the next obstacle's opening).
 
 Importing this package is cheap: jsbsim and pymavlink load only when an env is built.
+
+Benchmark tuning (issue 5). The sparse reward is AirsimDRL's (gate k pays 2(1 + k/5), a crash -2)
+and the dense one adds its forward-speed shaping. Two task settings differ from AirsimDRL, both in
+:class:`~domains.uav.config.UAVConfig`:
+
+* ``v_forward_bias = 0`` (AirsimDRL: +0.5 m/s at action 0). The crash penalty teaches a sparse
+  learner to avoid crashing long before it finds a gate; with the +0.5 bias, "avoid crashing"
+  drifts forward through the first gates for free, and sparse PPO learned to pass two gates and
+  hover (about 35 normalized). With 0, such a policy hovers at the start and sparse PPO stays low;
+  the forward speed spans -1.5 .. 1.5 m/s.
+* ``max_steps = 200`` (100 s; AirsimDRL: 600). The dense expert needs about 80 steps; 600 steps
+  of dense still penalty after a gate or two made a hovering policy's score a large negative.
+
+The fixed course's window hole is larger and lower than first built (see
+:func:`~domains.uav.course.fixed_course`): dense PPO on the JSBSim F450 stopped in front of it.
 """
 
 from __future__ import annotations
@@ -25,7 +40,7 @@ def _task(name: str, env_name: str, description: str) -> Task:
         env_name=env_name,
         entry_point="domains.uav.env:make_env",
         description=description,
-        max_episode_steps=None,  # the env truncates itself (600 agent steps by default)
+        max_episode_steps=None,  # the env truncates itself (200 agent steps by default)
         kwargs={"task": name},
         references=None,  # measured references ship with the harness's data
     )
@@ -41,5 +56,11 @@ DOMAIN = Domain(
                                  "obstacle order, positions and shapes drawn per episode"),
     },
     default_task="corridor",
-    default_budget=300_000,
+    # Presets (measured on a 2-core machine, see the issue's report): the dense PPO expert completes
+    # the course well within 200k steps; HYPO's main job (jsbsim, shipped demos) fits in 20 minutes.
+    default_budget=200_000,
+    budgets={"ppo": 200_000, "hypo": 150_000},
+    eval_every=10_000,
+    algo_settings={"hypo": {"eta_steps": 40_000, "kl_steps": 40_000}},
+    train_settings={"eval_episodes": 10},
 )

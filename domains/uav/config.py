@@ -22,12 +22,17 @@ class UAVConfig:
     """Dynamics: ``jsbsim`` (the F450 with a velocity cascade) or ``kinematic`` (point mass)."""
     agent_dt: float = 0.5
     """Seconds each velocity setpoint is held (AirsimDRL: 0.5 s)."""
-    max_steps: int = 600
-    """Time limit in agent steps; the env truncates itself there (AirsimDRL: 600)."""
+    max_steps: int = 200
+    """Time limit in agent steps; the env truncates itself there (AirsimDRL: 600; here 100 s, about
+    twice what the course takes at full speed, so that hovering after a gate or two is not a
+    600-step still penalty in the dense score)."""
     v_lateral_max: float = 1.5
     """North (lateral) speed at action +-1 (m/s)."""
-    v_forward_bias: float = 0.5
-    """East (forward) speed at action 0 (m/s; AirsimDRL adds +0.5)."""
+    v_forward_bias: float = 0.0
+    """East (forward) speed at action 0 (m/s). AirsimDRL adds +0.5; here 0, so that a policy that
+    merely avoids crashing (which the -2 crash penalty teaches on the sparse reward) hovers in
+    place instead of drifting through the first gates for free (with +0.5, sparse PPO learned to
+    pass two gates and hover: about 35 normalized)."""
     v_forward_scale: float = 1.5
     """East speed change per unit action (m/s): forward speed spans bias +- scale."""
     v_vertical_max: float = 1.5

@@ -374,11 +374,16 @@ CORRIDOR_HEIGHT = 5.0
 
 
 def fixed_course(width: float = CORRIDOR_WIDTH, height: float = CORRIDOR_HEIGHT) -> Course:
-    """The ``corridor`` task: AirsimDRL's original order (column, bar, window, curved wall)."""
+    """The ``corridor`` task: AirsimDRL's original order (column, bar, window, curved wall).
+
+    The window's hole (2.6 m x 2.0 m, 1.5 .. 3.5 m up) is larger and lower than the first version's
+    (2.0 x 1.6 m at 2.2 .. 3.8 m): dense PPO on the JSBSim F450 stopped in front of that one (two
+    gates after 110k steps) while it passed it on the kinematic backend by 47k steps.
+    """
     obstacles = [
         column(y=4.5, x=0.0, radius=0.8, height=height),
         bar(y=12.5, h=1.5, radius=0.45, width=width, height=height),
-        window(y=22.5, hole_x=-1.8, hole_h=3.0, hole_w=2.0, hole_ht=1.6, width=width, height=height),
+        window(y=22.5, hole_x=-1.8, hole_h=2.5, hole_w=2.6, hole_ht=2.0, width=width, height=height),
         curved_wall(y=34.5, width=width, height=height, gap_side=-1.0),
     ]
     return Course(width, height, obstacles)

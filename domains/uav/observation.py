@@ -54,6 +54,9 @@ class ObservationBuilder:
         n = self.n_rays
         out = np.empty(self.size, dtype=np.float32)
         np.multiply(self.caster.cast(np.array(position, dtype=np.float64)), self._inv_range, out=out[:n])
+        # From inside a solid (the last position of a crash can overshoot a wall or the ceiling) the
+        # slab method gives negative hits: a range sensor reads 0 there.
+        np.clip(out[:n], 0.0, 1.0, out=out[:n])
         k = bisect.bisect_right(self._gates, y)
         gate = min((self._gates[k] - y) * 0.1, 2.0) if k < len(self._gates) else 0.0
         out[n:] = (_clip(velocity[0] * 0.5, 3.0), _clip(velocity[1] * 0.5, 3.0), _clip(velocity[2] * 0.5, 3.0),

@@ -1,0 +1,88 @@
+"""``python -m hypo_bench.fly``: a trained UAV policy flies the served vehicle over a real UDP link."""
+
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("pymavlink")
+
+from conftest import ROOT, TINY, only_run_dir, run_cli  # noqa: E402
+
+
+def free_port() -> int:
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
+
+
+@pytest.fixture(scope="module")
+def tiny_uav_run(tmp_path_factory) -> Path:
+    """A few hundred steps of dense PPO on the kinematic backend, trained through the CLI."""
+    out = tmp_path_factory.mktemp("uav_fly_runs")
+    proc = run_cli("--domain", "uav", "--algo", "ppo", "--reward", "dense", "--steps", "256",
+                   "--set", "env.backend=kinematic", "--set", "env.max_steps=100", *TINY, "--out", str(out),
+                   timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    run = only_run_dir(out)
+    assert (run / "checkpoints" / "last.pt").is_file()
+    return run
+
+
+def test_fly_served_vehicle(tiny_uav_run):
+    # Real time on both ends: the generous timeouts only matter on a loaded machine (~10 s otherwise).
+    port = free_port()
+    server = subprocess.Popen(
+        [sys.executable, "-m", "domains.uav.serve", "--listen", f"udpin:127.0.0.1:{port}", "--backend", "kinematic",
+         "--speedup", "5", "--duration", "90"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    try:
+        assert "serving" in server.stdout.readline()
+        start = time.monotonic()
+        proc = run_cli("--run", str(tiny_uav_run), "--connect", f"udpout:127.0.0.1:{port}", "--speedup", "5",
+                       "--timeout", "10", "--max-seconds", "3", module="hypo_bench.fly", timeout=90)
+        assert proc.returncode == 0, proc.stderr
+        lines = proc.stdout.strip().splitlines()
+        assert lines[0].startswith("vehicle: system 1")
+        assert any(line.startswith("airborne at") for line in lines)
+        report = lines[-1]
+        assert report.startswith("flight: ") and "gates passed" in report and "/5" in report, report
+        reason = report.split()[1]
+        assert reason in ("goal", "max_seconds", "time_limit", "floor", "backward") or reason.startswith("crash:")
+        assert time.monotonic() - start < 80
+        assert server.poll() is None  # the vehicle is still being served: fly ended on its own
+    finally:
+        server.kill()
+        server.wait(timeout=10)
+
+
+def test_fly_no_heartbeat_exits_2(tiny_uav_run):
+    proc = run_cli("--run", str(tiny_uav_run), "--connect", f"udpout:127.0.0.1:{free_port()}", "--timeout", "1",
+                   module="hypo_bench.fly", timeout=60)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == ["hypo_bench.fly: error: no heartbeat from the vehicle within 1 s"]
+    assert proc.stdout == ""
+
+
+def test_fly_bad_run_folders_exit_2(tmp_path, capsys):
+    from hypo_bench import fly
+
+    assert fly.main(["--run", str(tmp_path / "missing")]) == 2
+    assert "is not a run folder" in capsys.readouterr().err
+    (tmp_path / "config.json").write_text(json.dumps({"domain": "mujoco", "task": "hopper"}))
+    assert fly.main(["--run", str(tmp_path)]) == 2
+    assert "not a uav run" in capsys.readouterr().err
+    (tmp_path / "config.json").write_text(json.dumps({"domain": "uav", "task": "corridor-random", "train": {}}))
+    assert fly.main(["--run", str(tmp_path)]) == 2
+    assert "fixed course" in capsys.readouterr().err
+    (tmp_path / "config.json").write_text(json.dumps({"domain": "uav", "task": "corridor", "train": {}}))
+    assert fly.main(["--run", str(tmp_path), "--connect", "udpout:127.0.0.1:9"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no policy" in err[0]
