@@ -12,7 +12,6 @@ import json
 
 import numpy as np
 import pytest
-
 from conftest import only_run_dir, run_cli
 
 SEEDS = (0, 1, 2, 3)
