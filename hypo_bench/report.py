@@ -124,7 +124,9 @@ def plot(groups: dict[tuple[str, str, str], list[dict[str, Any]]], path: Path) -
             mean = np.nanmean(stack, 0)
             ax.plot(grid, mean, label=f"{algo.upper()} ({len(runs)} seeds)")
             ax.fill_between(grid, np.nanmin(stack, 0), np.nanmax(stack, 0), alpha=0.2)
-            demo_levels += [(r["summary"].get("references") or {}).get("demo_normalized") for r in runs]
+            # The demo line is that of the runs that learned from demos.
+            demo_levels += [(r["summary"].get("references") or {}).get("demo_normalized") for r in runs
+                            if r["summary"].get("demos")]
         ax.axhline(100, color="black", linestyle="--", linewidth=1, label="Expert")
         demo_levels = [x for x in demo_levels if x is not None and math.isfinite(x)]
         if demo_levels:
