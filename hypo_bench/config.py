@@ -134,12 +134,15 @@ def split_overrides(pairs: list[str]) -> tuple[dict[str, str], dict[str, str], d
     return algo, train, env
 
 
-def describe(cls: type) -> str:
-    """A table of a config dataclass: name, default, doc line."""
+def describe(config: Any) -> str:
+    """A table of a config dataclass (or instance: its resolved values): name, value, doc line."""
+    cls = config if isinstance(config, type) else type(config)
     docs = field_docs(cls)
     lines = []
     for f in dataclasses.fields(cls):
-        if f.default is not dataclasses.MISSING:
+        if not isinstance(config, type):
+            default = getattr(config, f.name)
+        elif f.default is not dataclasses.MISSING:
             default = f.default
         elif f.default_factory is not dataclasses.MISSING:
             default = f.default_factory()

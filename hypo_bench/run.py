@@ -284,10 +284,10 @@ def main(argv: list[str] | None = None) -> int:
         else:
             plan, state = resolve(args), None
             if args.show_config:
-                print(f"{plan.ctx.algo_name} settings (--set KEY=VALUE):")
-                print(describe(plan.ctx.algo_class.config_class))
+                print(f"{plan.ctx.algo_name} settings on {plan.ctx.domain.name} (--set KEY=VALUE):")
+                print(describe(plan.ctx.algo_config))
                 print("loop settings (--set train.KEY=VALUE):")
-                print(describe(TrainConfig))
+                print(describe(plan.train))
                 return 0
             out = _writable_out(args.out)
             run_dir = _new_run_dir(out, plan.ctx.domain.name, plan.ctx.task.name, plan.ctx.algo_name, args.seed)

@@ -57,10 +57,12 @@ DOMAIN = Domain(
     },
     default_task="corridor",
     # Presets (measured on a 2-core machine, see the report): the dense PPO expert completes
-    # the course well within 200k steps; HYPO's main job (jsbsim, shipped demos) fits in 20 minutes.
+    # the course well within 200k steps. HYPO's main job (jsbsim, shipped demos): at 150k steps with
+    # 40k-step schedules it ended at the demo level (15.5 vs 14.5); at 300k with 75k-step schedules
+    # it completed every course (99.9 normalized) in 495 s.
     default_budget=200_000,
-    budgets={"ppo": 200_000, "hypo": 150_000},
+    budgets={"ppo": 200_000, "hypo": 300_000},
     eval_every=10_000,
-    algo_settings={"hypo": {"eta_steps": 40_000, "kl_steps": 40_000}},
+    algo_settings={"hypo": {"eta_steps": 75_000, "kl_steps": 75_000}},
     train_settings={"eval_episodes": 10},
 )
