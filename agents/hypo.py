@@ -268,16 +268,10 @@ class HYPO(PPO):
         if self.buffer_obs is None:
             self.buffer_obs = torch.zeros((capacity, obs.shape[1]))
             self.buffer_actions = torch.zeros((capacity, *actions.shape[1:]))
+        # Every rollout has n transitions and capacity is a multiple of n, so a slot never wraps.
         end = self.buffer_pos + n
-        if end <= capacity:
-            self.buffer_obs[self.buffer_pos : end] = obs
-            self.buffer_actions[self.buffer_pos : end] = actions
-        else:  # rollout sizes are constant, so this only happens if capacity % n != 0
-            first = capacity - self.buffer_pos
-            self.buffer_obs[self.buffer_pos :] = obs[:first]
-            self.buffer_actions[self.buffer_pos :] = actions[:first]
-            self.buffer_obs[: n - first] = obs[first:]
-            self.buffer_actions[: n - first] = actions[first:]
+        self.buffer_obs[self.buffer_pos : end] = obs
+        self.buffer_actions[self.buffer_pos : end] = actions
         self.buffer_pos = end % capacity
         self.buffer_size = min(capacity, self.buffer_size + n)
 
@@ -299,10 +293,11 @@ class HYPO(PPO):
     # ---------------------------------------------------------------- acting
     @torch.no_grad()
     def act(self, obs: np.ndarray, deterministic: bool = False) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        action, extras = super().act(obs, deterministic)
+        x = self._obs(obs)  # normalized once for the agent and the guider
+        action, extras = self._act_normalized(x, deterministic)
         if not deterministic and self.config.kl_target == "collection":
             # The KL target is the guider as it was when the state was visited.
-            for key, value in self.guider(self._obs(obs)).params().items():
+            for key, value in self.guider(x).params().items():
                 extras[f"guider_{key}"] = value.expand(len(action), -1).numpy()
         return action, extras
 

@@ -143,7 +143,10 @@ class PPO(Algorithm):
 
     @torch.no_grad()
     def act(self, obs: np.ndarray, deterministic: bool = False) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        x = self._obs(obs)
+        return self._act_normalized(self._obs(obs), deterministic)
+
+    def _act_normalized(self, x: torch.Tensor, deterministic: bool) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """``act`` on already-normalized observations (subclasses reuse ``x`` for their own nets)."""
         dist = self.actor(x)
         action = dist.mode() if deterministic else dist.sample()
         extras = {"log_prob": dist.log_prob(action).numpy()}

@@ -452,8 +452,9 @@ def pipeline(args: argparse.Namespace) -> dict[str, Any]:
         if best is None or res.dense_return > best.dense_return:
             best_step, best = step, res
     gap = best.dense_return - rand.dense_return
-    rand = evaluate_until_precise(task, random_policy(space, seed0), seed0, gap=gap,
-                                  max_episodes=args.max_reference_episodes, env_config=env_config)
+    if not rand.stderr() < 0.02 * abs(gap):  # the 50 episodes above are kept unless too few
+        rand = evaluate_until_precise(task, random_policy(space, seed0), seed0, gap=gap,
+                                      max_episodes=args.max_reference_episodes, env_config=env_config)
     expert = evaluate_until_precise(task, greedy(load_policy(ckpts[best_step])), seed0 + 5000, gap=gap,
                                     max_episodes=args.max_reference_episodes, env_config=env_config)
     refs = ReferenceScores(random=rand.dense_return, expert=expert.dense_return)
