@@ -29,12 +29,14 @@ from torch.nn import functional as F
 from agents.base import AlgorithmError
 from agents.nets import (
     Distribution,
+    NumpyActor,
     action_feature_dim,
     action_features,
     distribution_from_params,
     mlp,
 )
-from agents.ppo import PPO, PPOConfig, make_adam
+from agents.optim import FlatAdam
+from agents.ppo import PPO, PPOConfig
 from agents.rollout import Demonstrations, Rollout
 
 WEIGHT_MODES = ("batch_mean", "per_sample")
@@ -97,6 +99,9 @@ class HYPOConfig(PPOConfig):
     """Upper clip of d where it weights the guider."""
     guider_pretrain_steps: int = 2000
     """BC steps on the demos before training (authors: 0); the agent then starts from the guider."""
+    pretrain_fits_std: bool = False
+    """Pre-training also fits the guider's log-std (it shrinks to the demo noise, and the KL term then
+    collapses the agent's exploration); False fits the mean only and keeps the initial log-std."""
     agent_from_guider: bool = True
     """Start the agent's actor from the guider's weights (authors: yes)."""
     agent_log_std: float | None = -0.5
@@ -228,9 +233,9 @@ class HYPO(PPO):
             raise AlgorithmError(f"demo observations have {self.demo_obs.shape[1]} dims, the env {self.obs_dim}")
         c = config
         self.guider = self.make_actor()
-        self.guider_optimizer = make_adam(list(self.guider.parameters()), c.guider_lr)
+        self.guider_optimizer = FlatAdam(list(self.guider.parameters()), c.guider_lr)
         self.disc = Discriminator(self.obs_dim, action_space, c.disc_hidden)
-        self.disc_optimizer = make_adam(list(self.disc.parameters()), c.disc_lr)
+        self.disc_optimizer = FlatAdam(list(self.disc.parameters()), c.disc_lr)
         self.eta = eta_schedule(0, c)
         self.kl_coef_now = kl_coef_schedule(0, c)
         self.global_step = 0
@@ -249,8 +254,9 @@ class HYPO(PPO):
                 with torch.no_grad():
                     self.actor.log_std.fill_(c.agent_log_std)
         # The actor was replaced: the agent's optimizer must track the new parameter values.
-        self.optimizer = make_adam(list(self.actor.parameters()) + list(self.critic.parameters()),
+        self.optimizer = FlatAdam(list(self.actor.parameters()) + list(self.critic.parameters()),
                                    c.learning_rate, c.adam_eps)
+        self.invalidate_frozen()
 
     # ---------------------------------------------------------------- data
     def _demo_batch(self, n: int) -> tuple[torch.Tensor, torch.Tensor]:
@@ -282,23 +288,31 @@ class HYPO(PPO):
     def pretrain_guider(self, steps: int) -> float:
         """Plain BC (maximum likelihood) of the guider on the demos; returns the last loss."""
         loss = torch.zeros(())
+        log_std = getattr(self.guider, "log_std", None)
+        frozen = log_std is not None and not self.config.pretrain_fits_std
+        if frozen:
+            log_std.requires_grad_(False)  # Adam skips it: no gradient
         for _ in range(steps):
             obs, actions = self._demo_batch(self.config.batch_size)
             loss = -self.guider(obs).log_prob(self._actions_for_dist(actions)).mean()
-            self.guider_optimizer.zero_grad(set_to_none=True)
+            self.guider_optimizer.zero_grad()
             loss.backward()
             self.guider_optimizer.step()
+        if frozen:
+            log_std.requires_grad_(True)
         return float(loss.detach())
 
     # ---------------------------------------------------------------- acting
-    @torch.no_grad()
+    def freeze(self) -> dict[str, Any]:
+        return {**super().freeze(), "guider": NumpyActor(self.guider)}
+
     def act(self, obs: np.ndarray, deterministic: bool = False) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        x = self._obs(obs)  # normalized once for the agent and the guider
+        x = self._np_obs(obs)  # normalized once for the agent and the guider
         action, extras = self._act_normalized(x, deterministic)
         if not deterministic and self.config.kl_target == "collection":
             # The KL target is the guider as it was when the state was visited.
-            for key, value in self.guider(x).params().items():
-                extras[f"guider_{key}"] = value.expand(len(action), -1).numpy()
+            for key, value in self.frozen()["guider"].params(x).items():
+                extras[f"guider_{key}"] = np.ascontiguousarray(value, dtype=np.float32)
         return action, extras
 
     # ---------------------------------------------------------------- extension points
@@ -327,7 +341,7 @@ class HYPO(PPO):
             logits_d = self._disc_logits(demo_obs, demo_act)
             logits_a = self._disc_logits(agent_obs, agent_act)
             loss = pu_loss(logits_d, logits_a, self.eta, c.nnpu)
-            self.disc_optimizer.zero_grad(set_to_none=True)
+            self.disc_optimizer.zero_grad()
             loss.backward()
             self.disc_optimizer.step()
             with torch.no_grad():
@@ -348,7 +362,7 @@ class HYPO(PPO):
             nll_demo = -self.guider(demo_obs).log_prob(self._actions_for_dist(demo_act))
             nll_agent = -self.guider(agent_obs).log_prob(self._actions_for_dist(agent_act))
             loss = (w_demo * nll_demo).mean() + (w_agent * nll_agent).mean()
-            self.guider_optimizer.zero_grad(set_to_none=True)
+            self.guider_optimizer.zero_grad()
             loss.backward()
             self.guider_optimizer.step()
             sums["guider/weight_demo"] += float(w_demo.mean())

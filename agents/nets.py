@@ -274,3 +274,96 @@ def obs_dim_of(space: gym.Space) -> int:
     if not isinstance(space, gym.spaces.Box):
         raise TypeError(f"unsupported observation space {space} (Box)")
     return int(np.prod(space.shape))
+
+
+# --------------------------------------------------------------------------------------------
+# Frozen numpy copies for acting. A rollout step evaluates the nets on 1-16 observations, where
+# torch's per-operator overhead dominates a 64-64 MLP; the same float32 arithmetic in numpy is
+# several times faster. The copies are rebuilt whenever the torch modules change (after an update).
+def _relu(x: np.ndarray) -> np.ndarray:
+    return np.maximum(x, 0.0)
+
+
+_NUMPY_ACTIVATIONS = {nn.Tanh: np.tanh, nn.ReLU: _relu}
+
+
+class NumpyMLP:
+    """A frozen float32 numpy copy of an :func:`mlp` (``Linear`` and activation layers)."""
+
+    def __init__(self, net: nn.Sequential):
+        self.layers: list = []
+        for module in net:
+            if isinstance(module, nn.Linear):
+                weight = module.weight.detach().numpy().T.astype(np.float32)
+                self.layers.append((np.ascontiguousarray(weight), module.bias.detach().numpy().astype(np.float32)))
+            elif type(module) in _NUMPY_ACTIVATIONS:
+                self.layers.append(_NUMPY_ACTIVATIONS[type(module)])
+            else:
+                raise TypeError(f"NumpyMLP cannot copy a {type(module).__name__} layer")
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        for layer in self.layers:
+            if isinstance(layer, tuple):
+                x = x @ layer[0] + layer[1]
+            else:
+                x = layer(x)
+        return x
+
+
+class NumpyActor:
+    """A frozen numpy copy of an :class:`Actor`: the same distribution, sampled with a numpy RNG."""
+
+    def __init__(self, actor: Actor):
+        self.net = NumpyMLP(actor.net)
+        self.discrete = actor.discrete
+        self.tanh_mean = actor.tanh_mean
+        if not self.discrete:
+            self.log_std = actor.log_std.detach().numpy().astype(np.float32)
+            self.std = np.exp(self.log_std)
+
+    def params(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        """As :meth:`DiagGaussian.params` / :meth:`CategoricalDist.params`, as arrays."""
+        out = self.net(x)
+        if self.discrete:
+            shifted = out - out.max(-1, keepdims=True)
+            return {"logits": shifted - np.log(np.exp(shifted).sum(-1, keepdims=True))}
+        mean = np.tanh(out) if self.tanh_mean else out
+        return {"mean": mean, "log_std": np.broadcast_to(self.log_std, mean.shape)}
+
+    def act(self, x: np.ndarray, rng: np.random.Generator, deterministic: bool) -> tuple[np.ndarray, np.ndarray]:
+        """``(action, joint log-prob)`` for a batch of normalized observations."""
+        out = self.net(x)
+        if self.discrete:
+            shifted = out - out.max(-1, keepdims=True)
+            logits = shifted - np.log(np.exp(shifted).sum(-1, keepdims=True))
+            if deterministic:
+                action = logits.argmax(-1)
+            else:  # inverse-CDF sampling
+                cdf = np.exp(logits).cumsum(-1)
+                u = rng.random((len(x), 1)) * cdf[:, -1:]
+                action = np.minimum((cdf < u).sum(-1), logits.shape[-1] - 1)
+            log_prob = np.take_along_axis(logits, action[:, None], -1)[:, 0]
+            return action.astype(np.int64), log_prob.astype(np.float32)
+        mean = np.tanh(out) if self.tanh_mean else out
+        if deterministic:
+            noise = np.zeros_like(mean)
+        else:
+            noise = rng.standard_normal(mean.shape, dtype=np.float32)
+        action = mean + self.std * noise
+        log_prob = (-0.5 * noise * noise - self.log_std - np.float32(0.5 * LOG_2PI)).sum(-1)
+        return action.astype(np.float32), log_prob.astype(np.float32)
+
+
+class NumpyNormalizer:
+    """A frozen numpy copy of an :class:`ObsNormalizer`."""
+
+    def __init__(self, normalizer: ObsNormalizer):
+        self.enabled = normalizer.enabled
+        self.clip = np.float32(normalizer.clip)
+        mean, std = normalizer._float_stats()
+        self.mean, self.std = mean.numpy().copy(), std.numpy().copy()
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        if not self.enabled:
+            return obs
+        return np.clip((obs - self.mean) / self.std, -self.clip, self.clip)

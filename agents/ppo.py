@@ -19,10 +19,20 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 import torch
-from torch import nn
 
 from agents.base import Algorithm
-from agents.nets import Actor, Critic, Distribution, ObsNormalizer, obs_dim_of
+from agents.nets import (
+    Actor,
+    Critic,
+    Distribution,
+    NumpyActor,
+    NumpyMLP,
+    NumpyNormalizer,
+    ObsNormalizer,
+    obs_dim_of,
+)
+from agents.optim import FlatAdam
+from agents.ppo_loss import GaussianPPOLoss
 from agents.rollout import Demonstrations, Rollout, compute_gae
 
 
@@ -74,24 +84,8 @@ class PPOConfig:
     """Squash the Gaussian mean with tanh (HYPO's official policy)."""
     normalize_obs: bool = True
     """Normalize observations with running statistics (saved with the model)."""
-
-
-def make_adam(params: list[nn.Parameter], lr: float, eps: float = 1e-8) -> torch.optim.Adam:
-    """Adam with the fused CPU kernel where available (a quarter faster on small MLPs)."""
-    try:
-        return torch.optim.Adam(params, lr=lr, eps=eps, fused=True)
-    except (RuntimeError, TypeError):
-        return torch.optim.Adam(params, lr=lr, eps=eps)
-
-
-def clip_grad_norm(params: list[nn.Parameter], max_norm: float) -> torch.Tensor:
-    """Scale gradients so their global L2 norm is at most ``max_norm`` (multi-tensor kernels)."""
-    grads = [p.grad for p in params if p.grad is not None]
-    if not grads:
-        return torch.zeros(())
-    total = torch.linalg.vector_norm(torch.stack(torch._foreach_norm(grads)))
-    torch._foreach_mul_(grads, torch.clamp(max_norm / (total + 1e-6), max=1.0))
-    return total
+    fused_loss: bool = True
+    """Gaussian policies: compute the loss's gradient in closed form (agents.ppo_loss; same values, faster)."""
 
 
 class PPO(Algorithm):
@@ -124,13 +118,23 @@ class PPO(Algorithm):
         self.obs_normalizer = ObsNormalizer((self.obs_dim,), enabled=config.normalize_obs)
         self.actor = self.make_actor()
         self.critic = Critic(self.obs_dim, config.hidden, config.activation)
-        self.optimizer = make_adam(
+        self.optimizer = FlatAdam(
             list(self.actor.parameters()) + list(self.critic.parameters()), config.learning_rate, config.adam_eps
         )
         self.discrete = self.actor.discrete
         # Divisor of the joint entropy/KL when they are averaged over action dimensions.
         self.action_dims = 1 if self.discrete or not config.average_action_dims else int(action_space.shape[0])
         self.num_updates = 0
+        # The closed-form loss stands in for policy_loss/value_loss only where a subclass kept them.
+        self.fused_loss = (
+            config.fused_loss
+            and not self.discrete
+            and type(self).policy_loss is PPO.policy_loss
+            and type(self).value_loss is PPO.value_loss
+        )
+        # Acting runs on frozen numpy copies of the nets (see agents.nets.NumpyMLP), sampled with this RNG.
+        self.act_rng = np.random.default_rng(int(seed) % 2**63)
+        self._frozen: dict[str, Any] | None = None
 
     def make_actor(self) -> Actor:
         c = self.config
@@ -141,25 +145,45 @@ class PPO(Algorithm):
         x = torch.as_tensor(obs, dtype=torch.float32).reshape(-1, self.obs_dim)
         return self.obs_normalizer(x)
 
-    @torch.no_grad()
+    def freeze(self) -> dict[str, Any]:
+        """Numpy copies of what acting needs. Subclasses add their own nets (HYPO: the guider)."""
+        return {
+            "normalizer": NumpyNormalizer(self.obs_normalizer),
+            "actor": NumpyActor(self.actor),
+            "critic": NumpyMLP(self.critic.net),
+        }
+
+    def frozen(self) -> dict[str, Any]:
+        """The numpy copies, rebuilt on first use after :meth:`invalidate_frozen`."""
+        if self._frozen is None:
+            self._frozen = self.freeze()
+        return self._frozen
+
+    def invalidate_frozen(self) -> None:
+        """Call after changing any net or the normalizer outside ``update``/``load_state_dict``."""
+        self._frozen = None
+
+    def _np_obs(self, obs: np.ndarray) -> np.ndarray:
+        return self.frozen()["normalizer"](np.asarray(obs, dtype=np.float32).reshape(-1, self.obs_dim))
+
     def act(self, obs: np.ndarray, deterministic: bool = False) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        return self._act_normalized(self._obs(obs), deterministic)
+        return self._act_normalized(self._np_obs(obs), deterministic)
 
-    def _act_normalized(self, x: torch.Tensor, deterministic: bool) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    def _act_normalized(self, x: np.ndarray, deterministic: bool) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """``act`` on already-normalized observations (subclasses reuse ``x`` for their own nets)."""
-        dist = self.actor(x)
-        action = dist.mode() if deterministic else dist.sample()
-        extras = {"log_prob": dist.log_prob(action).numpy()}
+        frozen = self.frozen()
+        action, log_prob = frozen["actor"].act(x, self.act_rng, deterministic)
+        extras = {"log_prob": log_prob}
         if not deterministic:
-            extras["value"] = self.critic(x).numpy()
-        return action.numpy(), extras
+            extras["value"] = frozen["critic"](x)[:, 0]
+        return action, extras
 
-    @torch.no_grad()
     def value(self, obs: np.ndarray) -> np.ndarray:
-        return self.critic(self._obs(obs)).numpy()
+        return self.frozen()["critic"](self._np_obs(obs))[:, 0]
 
     def update_obs_normalizer(self, obs: np.ndarray) -> None:
         self.obs_normalizer.update(obs)
+        self.invalidate_frozen()
 
     # ---------------------------------------------------------------- extension points
     def update_rewards(self, rollout: Rollout) -> torch.Tensor:
@@ -214,8 +238,7 @@ class PPO(Algorithm):
         c = self.config
         metrics: dict[str, float] = dict(self.extra_updates(rollout))
         lr = self.learning_rate_now(rollout.global_step)
-        for group in self.optimizer.param_groups:
-            group["lr"] = lr
+        self.optimizer.lr = lr
 
         with torch.no_grad():
             rewards = self.update_rewards(rollout)
@@ -246,27 +269,34 @@ class PPO(Algorithm):
         sums: dict[str, float] = {}
         count = 0
         approx_kl = torch.zeros(())
-        params = [p for group in self.optimizer.param_groups for p in group["params"]]
         for _ in range(c.update_epochs):
             order = torch.randperm(size)
+            shuffled = {key: value[order] for key, value in batch.items()}  # one gather per epoch, then views
             for start in range(0, size - mb + 1, mb):
-                idx = order[start : start + mb]
-                minibatch = {key: value[idx] for key, value in batch.items()}
+                minibatch = {key: value[start : start + mb] for key, value in shuffled.items()}
                 dist = self.actor(minibatch["obs"])
                 adv = minibatch["advantages"]
                 if c.norm_adv and adv.numel() > 1:
                     adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-                pg_loss, log_ratio, clipfrac = self.policy_loss(
-                    dist, minibatch["actions"], minibatch["old_log_probs"], adv
-                )
-                entropy = dist.entropy().mean() / self.action_dims
                 new_values = self.critic(minibatch["obs"])
-                v_loss = self.value_loss(new_values, minibatch["old_values"], minibatch["returns"])
+                if self.fused_loss:
+                    loss, pg_loss, v_loss, entropy, log_ratio, clipfrac = GaussianPPOLoss.apply(
+                        dist.mean, dist.log_std, new_values, minibatch["actions"], minibatch["old_log_probs"], adv,
+                        minibatch["returns"], minibatch["old_values"], c.clip_coef, c.ent_coef, c.vf_coef,
+                        c.clip_vloss, c.per_dim_ratio, self.action_dims,
+                    )
+                else:
+                    pg_loss, log_ratio, clipfrac = self.policy_loss(
+                        dist, minibatch["actions"], minibatch["old_log_probs"], adv
+                    )
+                    entropy = dist.entropy().mean() / self.action_dims
+                    v_loss = self.value_loss(new_values, minibatch["old_values"], minibatch["returns"])
+                    loss = pg_loss - c.ent_coef * entropy + c.vf_coef * v_loss
                 extra, extra_metrics = self.extra_loss(minibatch, dist)
-                loss = pg_loss - c.ent_coef * entropy + c.vf_coef * v_loss + extra
-                self.optimizer.zero_grad(set_to_none=True)
+                loss = loss + extra
+                self.optimizer.zero_grad()
                 loss.backward()
-                clip_grad_norm(params, c.max_grad_norm)
+                self.optimizer.clip_grad_norm(c.max_grad_norm)
                 self.optimizer.step()
                 with torch.no_grad():
                     approx_kl = ((log_ratio.exp() - 1) - log_ratio).mean()
@@ -290,6 +320,7 @@ class PPO(Algorithm):
             metrics["losses/explained_variance"] = float(explained) if var_returns > 0 else float("nan")
         metrics["charts/learning_rate"] = lr
         self.num_updates += 1
+        self.invalidate_frozen()
         return metrics
 
     # ---------------------------------------------------------------- persistence
@@ -301,6 +332,7 @@ class PPO(Algorithm):
             "optimizer": self.optimizer.state_dict(),
             "num_updates": self.num_updates,
             "config": asdict(self.config),
+            "act_rng": self.act_rng.bit_generator.state,
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -309,3 +341,6 @@ class PPO(Algorithm):
         self.obs_normalizer.load_state_dict(state["obs_normalizer"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.num_updates = int(state.get("num_updates", 0))
+        if "act_rng" in state:
+            self.act_rng.bit_generator.state = state["act_rng"]
+        self.invalidate_frozen()

@@ -36,16 +36,20 @@ def compute_gae(
     Returns:
         ``(advantages, returns)`` with ``returns = advantages + values``.
     """
-    steps = rewards.shape[0]
-    not_terminated = 1.0 - terminated.float()
-    not_ended = 1.0 - ended.float()
-    deltas = rewards + gamma * next_values * not_terminated - values
-    advantages = torch.zeros_like(rewards)
-    running = torch.zeros_like(rewards[0])
-    for t in reversed(range(steps)):
-        running = deltas[t] + gamma * gae_lambda * not_ended[t] * running
+    # The backward recursion runs in numpy: per time step it is two tiny vector operations, where
+    # torch's per-operator overhead would cost more than the arithmetic.
+    r, v, nv = (x.detach().cpu().numpy() for x in (rewards, values, next_values))
+    not_terminated = 1.0 - terminated.detach().cpu().numpy()
+    decay = gamma * gae_lambda * (1.0 - ended.detach().cpu().numpy())
+    deltas = (r + gamma * nv * not_terminated - v).astype(np.float32)
+    decay = decay.astype(np.float32)
+    advantages = np.zeros_like(deltas)
+    running = np.zeros_like(deltas[0])
+    for t in range(deltas.shape[0] - 1, -1, -1):
+        running = deltas[t] + decay[t] * running
         advantages[t] = running
-    return advantages, advantages + values
+    adv = torch.from_numpy(advantages).to(rewards.dtype)
+    return adv, adv + values
 
 
 class Rollout:

@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from agents.nets import CategoricalDist, DiagGaussian, ObsNormalizer
-from agents.ppo import PPO, PPOConfig, clip_grad_norm
+from agents.ppo import PPO, PPOConfig
 from agents.rollout import Rollout, compute_gae
 
 
@@ -115,12 +115,40 @@ def test_value_loss_plain_and_clipped():
     assert _ppo(clip_vloss=True).value_loss(v, old, ret).item() == pytest.approx(0.5 * (3.24 + 1) / 2)
 
 
-def test_clip_grad_norm_scales_to_the_limit():
+def test_flat_adam_clips_the_global_gradient_norm():
+    from agents.optim import FlatAdam
+
     p1, p2 = torch.nn.Parameter(torch.zeros(2)), torch.nn.Parameter(torch.zeros(1))
-    p1.grad, p2.grad = torch.tensor([3.0, 0.0]), torch.tensor([4.0])
-    total = clip_grad_norm([p1, p2], 1.0)
-    assert total.item() == pytest.approx(5.0)
+    opt = FlatAdam([p1, p2], lr=0.1)
+    (3.0 * p1[0] + 4.0 * p2[0]).backward()  # gradients (3, 0) and (4): norm 5
+    assert p1.grad.tolist() == [3.0, 0.0] and p2.grad.tolist() == [4.0]  # accumulated into the flat buffer
+    assert opt.clip_grad_norm(1.0).item() == pytest.approx(5.0)
     assert torch.linalg.vector_norm(torch.cat([p1.grad, p2.grad])).item() == pytest.approx(1.0, abs=1e-5)
+    opt.zero_grad()
+    assert p1.grad.abs().sum().item() == 0.0
+
+
+def test_flat_adam_matches_torch_adam_step_by_step():
+    from agents.optim import FlatAdam
+
+    torch.manual_seed(0)
+    net_a = torch.nn.Sequential(torch.nn.Linear(3, 4), torch.nn.Tanh(), torch.nn.Linear(4, 2))
+    net_b = torch.nn.Sequential(torch.nn.Linear(3, 4), torch.nn.Tanh(), torch.nn.Linear(4, 2))
+    net_b.load_state_dict(net_a.state_dict())
+    ours = FlatAdam(net_a.parameters(), lr=0.01, eps=1e-5)
+    ref = torch.optim.Adam(net_b.parameters(), lr=0.01, eps=1e-5)
+    x = torch.randn(16, 3)
+    for _ in range(5):
+        for net, opt in ((net_a, ours), (net_b, ref)):
+            opt.zero_grad()
+            net(x).pow(2).mean().backward()
+            opt.step()
+    for pa, pb in zip(net_a.parameters(), net_b.parameters(), strict=True):
+        torch.testing.assert_close(pa, pb, atol=1e-6, rtol=1e-5)
+    state = ours.state_dict()
+    again = FlatAdam(net_a.parameters(), lr=0.5)
+    again.load_state_dict(state)
+    assert again.steps == 5 and again.lr == 0.01
 
 
 def test_obs_normalizer_running_stats_match_numpy():
@@ -149,3 +177,108 @@ def test_ppo_update_is_deterministic_under_a_seed():
         return algo.update(ro)
 
     assert once() == once()
+
+
+# ---------------------------------------------------------------- frozen numpy copies for acting
+def _random_obs(n: int, dim: int, seed: int = 0) -> np.ndarray:
+    return np.random.default_rng(seed).normal(size=(n, dim)).astype(np.float32)
+
+
+@pytest.mark.parametrize("space", [gym.spaces.Box(-1, 1, (3,)), gym.spaces.Discrete(5)], ids=["box", "discrete"])
+@pytest.mark.parametrize("tanh_mean", [False, True])
+def test_numpy_actor_matches_the_torch_actor(space, tanh_mean):
+    from agents.nets import Actor, NumpyActor
+
+    torch.manual_seed(0)
+    actor = Actor(4, space, (16, 16), "tanh", log_std_init=-0.3, tanh_mean=tanh_mean)
+    with torch.no_grad():  # make the output layer matter (it is initialized tiny)
+        actor.net[-1].weight.mul_(100.0)
+    frozen = NumpyActor(actor)
+    x = _random_obs(7, 4)
+    with torch.no_grad():
+        dist = actor(torch.as_tensor(x))
+        for key, value in dist.params().items():
+            np.testing.assert_allclose(frozen.params(x)[key], value.expand_as(dist.params()[key]).numpy(), atol=1e-5)
+        for deterministic in (True, False):
+            action, log_prob = frozen.act(x, np.random.default_rng(1), deterministic)
+            assert action.shape == ((7,) if space.shape == () else (7, 3))
+            np.testing.assert_allclose(log_prob, dist.log_prob(torch.as_tensor(action)).numpy(), atol=1e-5)
+        np.testing.assert_allclose(frozen.act(x, np.random.default_rng(1), True)[0], dist.mode().numpy(), atol=1e-5)
+
+
+def test_numpy_categorical_samples_follow_the_probabilities():
+    from agents.nets import Actor, NumpyActor
+
+    actor = Actor(2, gym.spaces.Discrete(3), (8,))
+    with torch.no_grad():
+        actor.net[-1].weight.zero_()
+        actor.net[-1].bias.copy_(torch.log(torch.tensor([0.2, 0.5, 0.3])))
+    x = np.zeros((20_000, 2), dtype=np.float32)
+    action, _ = NumpyActor(actor).act(x, np.random.default_rng(0), deterministic=False)
+    freq = np.bincount(action, minlength=3) / len(action)
+    np.testing.assert_allclose(freq, [0.2, 0.5, 0.3], atol=0.015)  # 4.5 standard errors at n = 20,000
+
+
+def test_acting_copies_follow_updates_and_normalization():
+    space = gym.spaces.Box(-1, 1, (2,))
+    obs_space = gym.spaces.Box(-np.inf, np.inf, (3,))
+    algo = PPO(obs_space, space, PPOConfig(rollout_steps=8, minibatch_size=4, update_epochs=1))
+    x = _random_obs(5, 3)
+    before = algo.value(x)
+    algo.update_obs_normalizer(x * 10 + 3)  # new statistics must reach the numpy normalizer
+    with torch.no_grad():
+        expected = algo.critic(algo._obs(x)).numpy()
+    np.testing.assert_allclose(algo.value(x), expected, atol=1e-5)
+    assert not np.allclose(algo.value(x), before)
+    with torch.no_grad():
+        algo.critic.net[-1].bias.add_(1.0)
+    algo.invalidate_frozen()
+    np.testing.assert_allclose(algo.value(x), expected + 1.0, atol=1e-5)
+
+
+@pytest.mark.parametrize("per_dim_ratio", [False, True])
+@pytest.mark.parametrize("clip_vloss", [False, True])
+@pytest.mark.parametrize("average_action_dims", [False, True])
+def test_closed_form_gaussian_loss_matches_autograd(per_dim_ratio, clip_vloss, average_action_dims):
+    from agents.ppo_loss import GaussianPPOLoss
+
+    cfg = dict(per_dim_ratio=per_dim_ratio, clip_vloss=clip_vloss, average_action_dims=average_action_dims,
+               ent_coef=0.03, vf_coef=0.7, clip_coef=0.2)
+    algo = _ppo(**cfg)
+    g = torch.Generator().manual_seed(3)
+    batch, dims = 32, 3
+    mean0 = torch.randn(batch, dims, generator=g)
+    log_std0 = torch.randn(dims, generator=g) * 0.3
+    values0 = torch.randn(batch, generator=g)
+    actions = mean0 + torch.randn(batch, dims, generator=g) * 0.7
+    # Old log-probs spread so that many ratios fall outside the clip range on both sides.
+    old = DiagGaussian(mean0, log_std0)
+    shift = torch.randn(batch, dims, generator=g) * 0.4
+    old_lp = old.log_prob_per_dim(actions) + shift if per_dim_ratio else old.log_prob(actions) + shift.sum(-1)
+    adv = torch.randn(batch, generator=g)
+    returns = torch.randn(batch, generator=g)
+    old_values = values0 + torch.randn(batch, generator=g) * 0.5
+    divisor = algo.action_dims
+
+    def plain():
+        mean, log_std, values = (t.clone().requires_grad_(True) for t in (mean0, log_std0, values0))
+        dist = DiagGaussian(mean, log_std)
+        pg, _, _ = algo.policy_loss(dist, actions, old_lp, adv)
+        ent = dist.entropy().mean() / divisor
+        v = algo.value_loss(values, old_values, returns)
+        loss = pg - 0.03 * ent + 0.7 * v
+        loss.backward()
+        return loss, (mean.grad, log_std.grad, values.grad)
+
+    def fused():
+        mean, log_std, values = (t.clone().requires_grad_(True) for t in (mean0, log_std0, values0))
+        loss, *_ = GaussianPPOLoss.apply(mean, log_std.expand_as(mean), values, actions, old_lp, adv, returns,
+                                         old_values, 0.2, 0.03, 0.7, clip_vloss, per_dim_ratio, divisor)
+        (2.0 * loss).backward()  # a non-unit upstream gradient must scale through
+        return loss, (mean.grad / 2, log_std.grad / 2, values.grad / 2)
+
+    loss_a, grads_a = plain()
+    loss_b, grads_b = fused()
+    torch.testing.assert_close(loss_b, loss_a)
+    for a, b in zip(grads_a, grads_b, strict=True):
+        torch.testing.assert_close(b, a, atol=1e-6, rtol=1e-5)
