@@ -16,7 +16,7 @@ pytest.importorskip("pymavlink")
 
 from domains.base import DomainError  # noqa: E402
 from domains.uav import DOMAIN  # noqa: E402
-from domains.uav.config import UAVConfig  # noqa: E402
+from domains.uav.config import UAVConfig, make_config  # noqa: E402
 from domains.uav.course import (  # noqa: E402
     bar,
     column,
@@ -494,3 +494,16 @@ def test_serve_port_taken_and_bad_address_exit_2():
     proc = subprocess.run([sys.executable, "-m", "domains.uav.serve", "--backend", "airsim", "--duration", "1"],
                           capture_output=True, text=True, timeout=20)
     assert proc.returncode == 2 and "unknown backend" in proc.stderr
+
+
+def test_window_first_layout_and_its_validation():
+    from domains.uav.config import LAYOUTS as CONFIG_LAYOUTS
+    from domains.uav.course import LAYOUTS
+
+    assert CONFIG_LAYOUTS == LAYOUTS
+    course = fixed_course(layout="window-first")
+    assert [o.kind for o in course.obstacles] == ["window", "bar", "curved_wall", "column"]
+    assert course.point_collides((0.0, 4.5, 1.5), 0.3) == "window"  # straight ahead of the start is the wall
+    assert course.point_collides((-1.8, 4.5, 2.5), 0.3) is None  # the hole
+    with pytest.raises(DomainError, match="layout"):
+        make_config(layout="zigzag")

@@ -10,6 +10,7 @@ from domains.base import DomainError
 
 TASKS = ("corridor", "corridor-random")
 BACKENDS = ("jsbsim", "kinematic")
+LAYOUTS = ("original", "window-first")  # the same tuple as domains.uav.course.LAYOUTS (tested)
 
 
 @dataclass(frozen=True)
@@ -20,6 +21,9 @@ class UAVConfig:
     """``corridor`` (the fixed course) or ``corridor-random`` (obstacles drawn per episode)."""
     backend: str = "jsbsim"
     """Dynamics: ``jsbsim`` (the F450 with a velocity cascade) or ``kinematic`` (point mass)."""
+    layout: str = "original"
+    """``corridor`` obstacle order: ``original`` (column, bar, window, curved wall) or ``window-first``
+    (AirsimDRL's variant order: window, bar, curved wall, column)."""
     agent_dt: float = 0.5
     """Seconds each velocity setpoint is held (AirsimDRL: 0.5 s)."""
     max_steps: int = 200
@@ -88,6 +92,8 @@ def make_config(**config: Any) -> UAVConfig:
     cfg = UAVConfig(**config)
     if cfg.task not in TASKS:
         raise DomainError(f"unknown uav task {cfg.task!r} (valid: {', '.join(TASKS)})")
+    if cfg.layout not in LAYOUTS:
+        raise DomainError(f"unknown uav layout {cfg.layout!r} (valid: {', '.join(LAYOUTS)})")
     if cfg.backend not in BACKENDS:
         raise DomainError(f"unknown uav backend {cfg.backend!r} (valid: {', '.join(BACKENDS)})")
     positive = ("agent_dt", "v_lateral_max", "v_forward_scale", "v_vertical_max", "drone_radius",

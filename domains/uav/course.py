@@ -373,19 +373,29 @@ CORRIDOR_WIDTH = 8.0
 CORRIDOR_HEIGHT = 5.0
 
 
-def fixed_course(width: float = CORRIDOR_WIDTH, height: float = CORRIDOR_HEIGHT) -> Course:
-    """The ``corridor`` task: AirsimDRL's original order (column, bar, window, curved wall).
+LAYOUTS = ("original", "window-first")
+"""Obstacle orders of the fixed course: AirsimDRL's original one and its variant order."""
 
-    The window's hole (2.6 m x 2.0 m, 1.5 .. 3.5 m up) is larger and lower than the first version's
-    (2.0 x 1.6 m at 2.2 .. 3.8 m): dense PPO on the JSBSim F450 stopped in front of that one (two
-    gates after 110k steps) while it passed it on the kinematic backend by 47k steps.
+
+def fixed_course(width: float = CORRIDOR_WIDTH, height: float = CORRIDOR_HEIGHT, layout: str = "original") -> Course:
+    """The ``corridor`` task's course, in one of AirsimDRL's two obstacle orders.
+
+    ``original``: column, bar, window, curved wall. ``window-first``: AirsimDRL's variant order,
+    window, bar (horizontal column), curved wall, column. The obstacles sit in the same four slots
+    either way. The window's hole (2.6 m x 2.0 m, 1.5 .. 3.5 m up) is larger and lower than the
+    first version's (2.0 x 1.6 m at 2.2 .. 3.8 m): dense PPO on the JSBSim F450 stopped in front
+    of that one (two gates after 110k steps) while it passed it on the kinematic backend by 47k steps.
     """
+    if layout not in LAYOUTS:
+        raise ValueError(f"unknown course layout {layout!r} (valid: {', '.join(LAYOUTS)})")
+    y_column, y_bar, y_window, y_curved = (4.5, 12.5, 22.5, 34.5) if layout == "original" else (34.5, 12.5, 4.5, 22.5)
     obstacles = [
-        column(y=4.5, x=0.0, radius=0.8, height=height),
-        bar(y=12.5, h=1.5, radius=0.45, width=width, height=height),
-        window(y=22.5, hole_x=-1.8, hole_h=2.5, hole_w=2.6, hole_ht=2.0, width=width, height=height),
-        curved_wall(y=34.5, width=width, height=height, gap_side=-1.0),
+        column(y=y_column, x=0.0, radius=0.8, height=height),
+        bar(y=y_bar, h=1.5, radius=0.45, width=width, height=height),
+        window(y=y_window, hole_x=-1.8, hole_h=2.5, hole_w=2.6, hole_ht=2.0, width=width, height=height),
+        curved_wall(y=y_curved, width=width, height=height, gap_side=-1.0),
     ]
+    obstacles.sort(key=lambda o: o.y_pass)
     return Course(width, height, obstacles)
 
 

@@ -57,7 +57,7 @@ class UAVCorridorEnv(gym.Env):
         self.backend = make_backend(cfg.backend, **backend_options)
         self.autopilot = MiniAutopilot(self.backend, limits=cfg.velocity_limits)
         self.codec = SetpointCodec()
-        self.course: Course = fixed_course()
+        self.course: Course = fixed_course(layout=self.config.layout)
         self._obs = self._builder_for(self.course)
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         self.observation_space = gym.spaces.Box(self._obs.low, self._obs.high, dtype=np.float32)
@@ -77,10 +77,13 @@ class UAVCorridorEnv(gym.Env):
         return ObservationBuilder(course, cfg.ray_azimuths_deg, cfg.ray_elevations_deg, cfg.ray_max_range)
 
     def _action_to_setpoint(self, action) -> tuple[float, float, float]:
-        try:
-            a0, a1, a2 = (float(v) for v in np.asarray(action, dtype=np.float64).reshape(3).tolist())
-        except (ValueError, TypeError):
-            raise DomainError(f"uav action must have 3 numeric components, got {action!r}") from None
+        if type(action) is np.ndarray and action.shape == (3,) and action.dtype.kind == "f":
+            a0, a1, a2 = action.tolist()  # the common case, without the general path's conversions
+        else:
+            try:
+                a0, a1, a2 = (float(v) for v in np.asarray(action, dtype=np.float64).reshape(3).tolist())
+            except (ValueError, TypeError):
+                raise DomainError(f"uav action must have 3 numeric components, got {action!r}") from None
         clipped = False
         if not (-1.0 <= a0 <= 1.0 and -1.0 <= a1 <= 1.0 and -1.0 <= a2 <= 1.0):
             clipped = True

@@ -63,10 +63,10 @@ class VehicleServer:
 
     def __init__(self, host: str, port: int, backend: str = "kinematic", speedup: float = 1.0,
                  task: str | None = "corridor", telemetry_hz: float = 20.0, setpoint_timeout: float = 1.0,
-                 system_id: int = 1) -> None:
+                 system_id: int = 1, layout: str | None = None) -> None:
         from domains.uav.backends import make_backend
         from domains.uav.config import UAVConfig
-        from domains.uav.course import fixed_course
+        from domains.uav.course import LAYOUTS, fixed_course
         from domains.uav.mavlink import MiniAutopilot, mavlink2
 
         if not (speedup > 0):
@@ -84,7 +84,10 @@ class VehicleServer:
             raise ServeError(f"cannot listen on {host}:{port}: {exc.strerror}") from None
         self.sock.setblocking(False)
         cfg = UAVConfig()
-        self.course = fixed_course() if task == "corridor" else None
+        layout = layout or cfg.layout
+        if layout not in LAYOUTS:
+            raise ServeError(f"unknown layout {layout!r} (valid: {', '.join(LAYOUTS)})")
+        self.course = fixed_course(layout=layout) if task == "corridor" else None
         self.radius = cfg.drone_radius
         options = {"dt": cfg.jsbsim_dt} if backend == "jsbsim" else {}
         self.backend = make_backend(backend, **options)
@@ -199,6 +202,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--backend", default="jsbsim", help="jsbsim (default) or kinematic")
     parser.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds")
     parser.add_argument("--task", default="corridor", help="course for crash detection: corridor or none")
+    parser.add_argument("--layout", default=None, help="corridor obstacle order: original or window-first "
+                        "(default: the env's)")
     parser.add_argument("--telemetry-hz", type=float, default=20.0, help="LOCAL_POSITION_NED/ATTITUDE rate (>= 10)")
     parser.add_argument("--setpoint-timeout", type=float, default=1.0, help="sim seconds a setpoint is held")
     parser.add_argument("--system-id", type=int, default=1, help="MAVLink system id of the vehicle")
@@ -216,7 +221,8 @@ def main(argv: list[str] | None = None) -> int:
         host, port = parse_endpoint(args.listen)
         server = VehicleServer(host, port, backend=args.backend, speedup=args.speedup,
                                task=None if args.task == "none" else args.task, telemetry_hz=args.telemetry_hz,
-                               setpoint_timeout=args.setpoint_timeout, system_id=args.system_id)
+                               setpoint_timeout=args.setpoint_timeout, system_id=args.system_id,
+                               layout=args.layout)
     except ServeError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
