@@ -70,14 +70,18 @@ def registry() -> Registry:
     return Registry(domains, algorithms, unavailable)
 
 
-def get_domain(name: str) -> Domain:
-    reg = registry()
-    if name not in reg.domains:
-        reason = reg.unavailable.get(f"domain {name}")
+def _lookup(kind: str, name: str, table: dict[str, Any], hint: str = "") -> Any:
+    """``table[name]``, or one HarnessError that says why not and what is valid."""
+    if name not in table:
+        reason = registry().unavailable.get(f"{kind} {name}")
         if reason:
-            raise HarnessError(f"domain {name!r} could not be loaded ({reason}); install its extra")
-        raise HarnessError(f"unknown domain {name!r} (valid: {', '.join(sorted(reg.domains))})")
-    return reg.domains[name]
+            raise HarnessError(f"{kind} {name!r} could not be loaded ({reason}){hint}")
+        raise HarnessError(f"unknown {kind} {name!r} (valid: {', '.join(sorted(table))})")
+    return table[name]
+
+
+def get_domain(name: str) -> Domain:
+    return _lookup("domain", name, registry().domains, "; install its extra")
 
 
 def get_task(domain: Domain, name: str | None) -> Task:
@@ -89,13 +93,7 @@ def get_task(domain: Domain, name: str | None) -> Task:
 
 
 def get_algorithm(name: str) -> type[Algorithm]:
-    reg = registry()
-    if name not in reg.algorithms:
-        reason = reg.unavailable.get(f"algorithm {name}")
-        if reason:
-            raise HarnessError(f"algorithm {name!r} could not be loaded ({reason})")
-        raise HarnessError(f"unknown algorithm {name!r} (valid: {', '.join(sorted(reg.algorithms))})")
-    return reg.algorithms[name]
+    return _lookup("algorithm", name, registry().algorithms)
 
 
 def variant_name(env_config: dict[str, Any] | None) -> str | None:
