@@ -166,6 +166,15 @@ def test_agent_starts_from_the_pretrained_guider():
     torch.testing.assert_close(algo.actor(x).mean, algo.guider(x).mean)
 
 
+def test_pretraining_fits_the_guider_std_only_when_asked():
+    space = SPACES[0]
+    kept = HYPO(OBS, space, HYPOConfig(**SMALL, log_std_init=0.0), demos=_demos(space))
+    assert torch.all(kept.guider.log_std == 0.0)  # mean fitted, std kept: the KL leaves the agent room to explore
+    assert kept.guider.log_std.requires_grad  # and it learns online
+    fitted = HYPO(OBS, space, HYPOConfig(**SMALL, log_std_init=0.0, pretrain_fits_std=True), demos=_demos(space))
+    assert not torch.all(fitted.guider.log_std == 0.0)
+
+
 def test_bad_demos_and_config():
     with pytest.raises(AlgorithmError, match="demonstrations"):
         HYPO(OBS, SPACES[0], HYPOConfig(**SMALL), demos=None)
