@@ -13,6 +13,12 @@ eta increases over training. Where the paper and the authors' code differ, a swi
 (``weight_mode``, ``per_dim_ratio``, ``guider_pretrain_steps``, ``kl_target``, ``nnpu``); the
 authors' bugs (see the project's reference notes) are not reproduced: the loop stores executed
 (clipped) actions for imitation, demo episodes are kept apart, and GAE stops at time limits.
+
+One choice of ours matters most on sparse Hopper: the guider's BC pre-training fits its mean only
+(``pretrain_fits_std=False``). Fitted by maximum likelihood, the std shrinks to the demos' spread
+(about 0.13 on the shipped Hopper demos), and ``KL(pi_agent || pi_b)`` with C near 1 then drags the
+agent's std down to it within a few iterations: the agent stops exploring and stays at the demo
+level (4 of 6 seeds at 2M steps). Keeping the initial std, every seed tried took off past the demos.
 """
 
 from __future__ import annotations
