@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -14,6 +15,15 @@ ROOT = Path(__file__).resolve().parents[1]
 # A tiny but complete run: 2 envs x 64 steps per iteration, 1 evaluation episode.
 TINY = ["--num-envs", "2", "--set", "rollout_steps=64", "--set", "minibatch_size=64", "--set", "update_epochs=2",
         "--set", "train.eval_episodes=1", "--no-progress"]
+
+
+def free_port() -> int:
+    """A UDP port on the loopback that was free a moment ago."""
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()
+    return port
 
 
 def run_cli(*args: str, module: str = "hypo_bench.run", timeout: float = 300, cwd: Path | None = None,

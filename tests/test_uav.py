@@ -14,6 +14,8 @@ import pytest
 
 pytest.importorskip("pymavlink")
 
+from conftest import free_port  # noqa: E402
+
 from domains.base import DomainError  # noqa: E402
 from domains.uav import DOMAIN  # noqa: E402
 from domains.uav.config import UAVConfig, make_config  # noqa: E402
@@ -375,14 +377,6 @@ def test_render_and_save_picture(tmp_path):
 
 
 # ---------------------------------------------------------------- served vehicle
-
-
-def free_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
 
 
 def serve(port: int, *args: str) -> subprocess.Popen:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import socket
 import subprocess
 import sys
 import time
@@ -13,15 +12,7 @@ import pytest
 
 pytest.importorskip("pymavlink")
 
-from conftest import ROOT, TINY, only_run_dir, run_cli  # noqa: E402
-
-
-def free_port() -> int:
-    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    s.bind(("127.0.0.1", 0))
-    port = s.getsockname()[1]
-    s.close()
-    return port
+from conftest import ROOT, TINY, free_port, only_run_dir, run_cli  # noqa: E402
 
 
 @pytest.fixture(scope="module")
