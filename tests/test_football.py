@@ -423,8 +423,9 @@ def test_task_defaults_and_presets():
     """The benchmark difficulty lives in the tasks' kwargs; the PPO and HYPO presets in the domain."""
     bt = DOMAIN.make("breakthrough").unwrapped
     assert bt.config.keeper_save_prob == 0.75
-    assert bt.sim.layout.left[1] == (bt.config.attack_x, 0.0) == (-0.1, 0.0)
-    assert bt.sim.layout.left[2] == pytest.approx((-0.05, -0.22))
+    assert bt.sim.layout.left[1] == (bt.config.attack_x, 0.0) == (-0.3, 0.0)
+    assert bt.config.shot_noise_per_m == 0.02
+    assert bt.sim.layout.left[2] == pytest.approx((-0.25, -0.22))
     v31 = DOMAIN.make("3v1").unwrapped
     assert v31.sim.layout.left == ((-1.0, 0.0), (0.6, 0.0), (0.7, 0.2), (0.7, -0.2))  # GRF's layout, untouched
     assert v31.config.keeper_save_prob == 1.0 and v31.config.shot_noise_per_m > make_config().shot_noise_per_m
