@@ -1,0 +1,53 @@
+"""Goal rate of a uniform-random policy on a football task (how sparse its scoring reward is).
+
+    python benchmarks/football_random.py --task breakthrough --episodes 3000 [--set KEY=VALUE ...]
+
+One env, seeds 0..episodes-1, actions uniform over GRF's 19; prints the goal rate, its binomial
+standard error and the mean episode length. ``--set`` overrides a FootballConfig field
+(e.g. ``--set attack_x=-0.1``) to compare difficulty settings.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import math
+
+import numpy as np
+
+
+def goal_rate(task: str, episodes: int, **config) -> tuple[float, float]:
+    from domains.football import DOMAIN
+
+    env = DOMAIN.make(task, reward="sparse", **config)
+    rng = np.random.default_rng(0)
+    goals, steps = 0, 0
+    for episode in range(episodes):
+        env.reset(seed=episode)
+        while True:
+            _, _, terminated, truncated, info = env.step(int(rng.integers(19)))
+            steps += 1
+            if terminated or truncated:
+                break
+        goals += bool(info.get("is_success"))
+    return goals / episodes, steps / episodes
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--task", default="breakthrough")
+    p.add_argument("--episodes", type=int, default=3000)
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    args = p.parse_args()
+    config = {}
+    for pair in args.overrides:
+        key, _, value = pair.partition("=")
+        config[key] = ast.literal_eval(value)
+    rate, length = goal_rate(args.task, args.episodes, **config)
+    se = math.sqrt(max(rate * (1 - rate), 1e-12) / args.episodes)
+    print(f"{args.task} {config or ''}: goal rate {rate:.4%} (s.e. {se:.4%}) over {args.episodes} episodes, "
+          f"mean length {length:.1f} steps")
+
+
+if __name__ == "__main__":
+    main()
