@@ -36,7 +36,8 @@ class SparseLocomotionEnv(gym.Env):
 
     The wrapped env is held unwrapped, so this class is what ``env.unwrapped`` returns and what
     Gymnasium's checker sees. It applies its own time limit (1000 steps), so the final step's
-    ``info`` (with ``is_success``) is produced here.
+    ``info`` (with ``is_success``) is produced here. ``info`` holds ``x_progress``, ``sparse_reward``,
+    ``dense_reward`` and ``max_level``; ``full_info=True`` adds the v5 env's own keys.
     """
 
     metadata = {"render_modes": ["human", "rgb_array", "depth_array"], "render_fps": 125}
@@ -50,6 +51,7 @@ class SparseLocomotionEnv(gym.Env):
         indicator_threshold: float = 2.0,
         success_distance: float = 10.0,
         max_episode_steps: int = 1000,
+        full_info: bool = False,
         render_mode: str | None = None,
         **base_kwargs: Any,
     ) -> None:
@@ -68,6 +70,10 @@ class SparseLocomotionEnv(gym.Env):
         if max_episode_steps <= 0:
             raise DomainError(f"max_episode_steps must be positive, got {max_episode_steps!r}")
         self.max_episode_steps = int(max_episode_steps)
+        # A vector env merges every info key of every sub-env on every step: the v5 env's six keys
+        # (x_position, x_velocity, reward terms) cost about 13% of 8-env PPO training, so they are
+        # passed on only when asked for.
+        self.full_info = bool(full_info)
         self._elapsed = 0
         self.render_mode = render_mode
         # The unwrapped v5 class: no duplicate checker/time-limit wrappers inside ours.
@@ -90,7 +96,7 @@ class SparseLocomotionEnv(gym.Env):
         self._x0 = self._x_position()
         self._max_level = 0
         self._elapsed = 0
-        info = dict(info)
+        info = dict(info) if self.full_info else {}
         info["x_progress"] = 0.0
         return obs, info
 
@@ -113,7 +119,7 @@ class SparseLocomotionEnv(gym.Env):
         truncated = bool(truncated) or self._elapsed >= self.max_episode_steps
         progress = self._x_position() - self._x0
         sparse = self.sparse_reward(progress)
-        info = dict(info)
+        info = dict(info) if self.full_info else {}
         info["x_progress"] = progress
         info["sparse_reward"] = sparse
         info["dense_reward"] = float(dense)

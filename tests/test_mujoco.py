@@ -105,3 +105,15 @@ def test_public_api():
     assert env.unwrapped.reward_setting == "dense" and env.spec.id == "hypo_bench/Hopper-v0"
     assert "mujoco" in hypo_bench.domains()
     assert {"ppo", "hypo"} <= set(hypo_bench.algorithms())
+
+
+def test_v5_info_keys_only_on_request():
+    import hypo_bench
+
+    lean = hypo_bench.make("mujoco", "hopper")
+    lean.reset(seed=0)
+    info = lean.step(lean.action_space.sample())[4]
+    assert set(info) >= {"x_progress", "sparse_reward", "dense_reward"} and "x_velocity" not in info
+    full = hypo_bench.make("mujoco", "hopper", full_info=True)
+    full.reset(seed=0)
+    assert "x_velocity" in full.step(full.action_space.sample())[4]
