@@ -59,7 +59,8 @@ DOMAIN = Domain(
     # Presets (measured on a 2-core machine, see the report): the dense PPO expert completes
     # the course well within 200k steps. HYPO's main job (jsbsim, shipped demos): at 150k steps with
     # 40k-step schedules it ended at the demo level (15.5 vs 14.5); at 300k with 75k-step schedules
-    # it completed every course (99.9 normalized) in 495 s.
+    # one seed completed every course (99.9 normalized) on the earlier acting code, while on the
+    # current code seeds 0 and 1 pass two gates (35.9, 34.7), as sparse PPO does.
     default_budget=200_000,
     budgets={"ppo": 200_000, "hypo": 300_000},
     eval_every=10_000,
