@@ -321,35 +321,35 @@ class NumpyActor:
             self.log_std = actor.log_std.detach().numpy().astype(np.float32)
             self.std = np.exp(self.log_std)
 
-    def params(self, x: np.ndarray) -> dict[str, np.ndarray]:
-        """As :meth:`DiagGaussian.params` / :meth:`CategoricalDist.params`, as arrays."""
+    def _head(self, x: np.ndarray) -> np.ndarray:
+        """Normalized log-probabilities (Discrete) or the mean (Box)."""
         out = self.net(x)
         if self.discrete:
             shifted = out - out.max(-1, keepdims=True)
-            return {"logits": shifted - np.log(np.exp(shifted).sum(-1, keepdims=True))}
-        mean = np.tanh(out) if self.tanh_mean else out
-        return {"mean": mean, "log_std": np.broadcast_to(self.log_std, mean.shape)}
+            return shifted - np.log(np.exp(shifted).sum(-1, keepdims=True))
+        return np.tanh(out) if self.tanh_mean else out
+
+    def params(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        """As :meth:`DiagGaussian.params` / :meth:`CategoricalDist.params`, as arrays."""
+        head = self._head(x)
+        if self.discrete:
+            return {"logits": head}
+        return {"mean": head, "log_std": np.broadcast_to(self.log_std, head.shape)}
 
     def act(self, x: np.ndarray, rng: np.random.Generator, deterministic: bool) -> tuple[np.ndarray, np.ndarray]:
         """``(action, joint log-prob)`` for a batch of normalized observations."""
-        out = self.net(x)
+        head = self._head(x)
         if self.discrete:
-            shifted = out - out.max(-1, keepdims=True)
-            logits = shifted - np.log(np.exp(shifted).sum(-1, keepdims=True))
             if deterministic:
-                action = logits.argmax(-1)
+                action = head.argmax(-1)
             else:  # inverse-CDF sampling
-                cdf = np.exp(logits).cumsum(-1)
+                cdf = np.exp(head).cumsum(-1)
                 u = rng.random((len(x), 1)) * cdf[:, -1:]
-                action = np.minimum((cdf < u).sum(-1), logits.shape[-1] - 1)
-            log_prob = np.take_along_axis(logits, action[:, None], -1)[:, 0]
+                action = np.minimum((cdf < u).sum(-1), head.shape[-1] - 1)
+            log_prob = np.take_along_axis(head, action[:, None], -1)[:, 0]
             return action.astype(np.int64), log_prob.astype(np.float32)
-        mean = np.tanh(out) if self.tanh_mean else out
-        if deterministic:
-            noise = np.zeros_like(mean)
-        else:
-            noise = rng.standard_normal(mean.shape, dtype=np.float32)
-        action = mean + self.std * noise
+        noise = np.zeros_like(head) if deterministic else rng.standard_normal(head.shape, dtype=np.float32)
+        action = head + self.std * noise
         log_prob = (-0.5 * noise * noise - self.log_std - np.float32(0.5 * LOG_2PI)).sum(-1)
         return action.astype(np.float32), log_prob.astype(np.float32)
 

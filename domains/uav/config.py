@@ -7,10 +7,10 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from domains.base import DomainError
+from domains.uav.course import LAYOUTS
 
 TASKS = ("corridor", "corridor-random")
 BACKENDS = ("jsbsim", "kinematic")
-LAYOUTS = ("original", "window-first")  # the same tuple as domains.uav.course.LAYOUTS (tested)
 
 
 @dataclass(frozen=True)

@@ -64,9 +64,10 @@ class VehicleServer:
     def __init__(self, host: str, port: int, backend: str = "kinematic", speedup: float = 1.0,
                  task: str | None = "corridor", telemetry_hz: float = 20.0, setpoint_timeout: float = 1.0,
                  system_id: int = 1, layout: str | None = None) -> None:
+        from domains.base import DomainError
         from domains.uav.backends import make_backend
-        from domains.uav.config import UAVConfig
-        from domains.uav.course import LAYOUTS, fixed_course
+        from domains.uav.config import make_config
+        from domains.uav.course import fixed_course
         from domains.uav.mavlink import MiniAutopilot, mavlink2
 
         if not (speedup > 0):
@@ -83,11 +84,12 @@ class VehicleServer:
                 raise ServeError(f"port {host}:{port} is already in use") from None
             raise ServeError(f"cannot listen on {host}:{port}: {exc.strerror}") from None
         self.sock.setblocking(False)
-        cfg = UAVConfig()
-        layout = layout or cfg.layout
-        if layout not in LAYOUTS:
-            raise ServeError(f"unknown layout {layout!r} (valid: {', '.join(LAYOUTS)})")
-        self.course = fixed_course(layout=layout) if task == "corridor" else None
+        try:
+            cfg = make_config(**({"layout": layout} if layout else {}))
+        except DomainError as exc:
+            self.sock.close()
+            raise ServeError(str(exc)) from None
+        self.course = fixed_course(layout=cfg.layout) if task == "corridor" else None
         self.radius = cfg.drone_radius
         options = {"dt": cfg.jsbsim_dt} if backend == "jsbsim" else {}
         self.backend = make_backend(backend, **options)
