@@ -352,6 +352,28 @@ def test_keeper_save_probability_falls_with_speed():
     assert probs[1] > probs[2] > probs[3] > probs[4] == probs[5] == 0.0
 
 
+def _shot_angle_spread(distance_m: float, trials: int = 400, **config) -> float:
+    """Standard deviation (rad) of a standing shot's direction from ``distance_m`` in front of goal."""
+    sim = S.FootballSim(make_config(right_positions=[(1.0, 0.0)], **config))
+    angles = []
+    for seed in range(trials):
+        sim.reset(seed)
+        p = sim.left[1]
+        p.x, p.y, p.vx, p.vy, p.fx, p.fy = S.HALF_LENGTH - distance_m, 0.0, 0.0, 0.0, 1.0, 0.0
+        sim.set_ball(p.x + S.BALL_OFFSET, 0.0, owner=p)
+        sim.step([None, S.SHOT, None, None])
+        angles.append(math.atan2(sim.bvy, sim.bvx))
+    return float(np.std(angles))
+
+
+def test_shot_noise_grows_with_distance_beyond_the_clean_distance():
+    cfg = dict(shot_noise=0.02, shot_noise_per_m=0.02, shot_clean_distance=12.0)
+    assert _shot_angle_spread(10.0, **cfg) == pytest.approx(0.02, rel=0.15)  # inside: shot_noise only
+    assert _shot_angle_spread(30.0, **cfg) == pytest.approx(0.02 + 0.02 * 18.0, rel=0.15)
+    no_clean = dict(cfg, shot_clean_distance=0.0)  # the config default: the distance term from 0 m
+    assert _shot_angle_spread(10.0, **no_clean) == pytest.approx(0.02 + 0.02 * 10.0, rel=0.15)
+
+
 # ----------------------------------------------------------------------------- determinism, config
 def _trajectory(env, seed, steps=400):
     obs, _ = env.reset(seed=seed)
@@ -424,7 +446,7 @@ def test_task_defaults_and_presets():
     bt = DOMAIN.make("breakthrough").unwrapped
     assert bt.config.keeper_save_prob == 0.75
     assert bt.sim.layout.left[1] == (bt.config.attack_x, 0.0) == (-0.3, 0.0)
-    assert bt.config.shot_noise_per_m == 0.02
+    assert bt.config.shot_noise_per_m == 0.02 and bt.config.shot_clean_distance == 12.0
     assert bt.sim.layout.left[2] == pytest.approx((-0.25, -0.22))
     v31 = DOMAIN.make("3v1").unwrapped
     assert v31.sim.layout.left == ((-1.0, 0.0), (0.6, 0.0), (0.7, 0.2), (0.7, -0.2))  # GRF's layout, untouched

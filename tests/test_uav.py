@@ -67,7 +67,7 @@ def test_bar_inside_outside():
 
 
 def test_window_hole_is_free_and_wall_is_solid():
-    course = fixed_course()
+    course = fixed_course(layout="original", curved_gap=1.7)
     w = window(y=22.5, hole_x=-1.8, hole_h=2.5, hole_w=2.6, hole_ht=2.0, width=8.0, height=5.0)
     assert w.kind == "window" and len(w.parts) == 4
     assert course.point_collides((-1.8, 22.5, 2.5), 0.3) is None  # centre of the hole
@@ -79,7 +79,7 @@ def test_window_hole_is_free_and_wall_is_solid():
 
 def test_curved_wall_blocks_except_gap():
     cw = curved_wall(y=34.5, width=8.0, height=5.0, gap_side=-1.0)
-    course = fixed_course()
+    course = fixed_course(layout="original", curved_gap=1.7)
     gx = cw.passage[0]
     assert -4.0 < gx < -2.0
     ys = np.linspace(33.0, 40.0, 200)
@@ -91,7 +91,7 @@ def test_curved_wall_blocks_except_gap():
 
 
 def test_bounds_and_course_kinds():
-    course = fixed_course()
+    course = fixed_course(layout="original", curved_gap=1.7)
     assert [o.kind for o in course.obstacles] == ["column", "bar", "window", "curved_wall"]
     assert course.gates == (7.0, 17.0, 27.5, 45.0, 57.0)
     assert course.point_collides((0.0, 1.0, 0.1), 0.3) == "floor"
@@ -132,9 +132,9 @@ def test_ray_cast_matches_marching():
             first = next((t for t in ts if course.point_collides(o + t * d) is not None), 10.0)
             assert abs(first - r) <= 0.011, (o, d, first, r)
         checked += 1
-    # from the start the middle forward ray sees the column's face (y = 3.7)
+    # from the start the middle forward ray sees the window wall's face (y = 4.5 - 0.15)
     mid = caster.cast(np.array([0.0, 0.0, 1.5]))[list(map(tuple, dirs)).index(tuple(ray_directions([0], [0])[0]))]
-    assert mid == pytest.approx(3.7, abs=1e-6)
+    assert mid == pytest.approx(4.35, abs=1e-6)
 
 
 # ---------------------------------------------------------------- rewards and ends
@@ -174,12 +174,13 @@ def run_until_end(env, action, limit=200):
     raise AssertionError("episode did not end")
 
 
-def test_end_crash_into_column():
-    env = kin_env()
-    env.reset(seed=0)
-    r, terminated, truncated, info = run_until_end(env, FORWARD)
-    assert terminated and not truncated
-    assert info["end_reason"] == "crash:column" and info["is_success"] is False and r == -2.0
+def test_end_crash_into_the_first_obstacle():
+    for layout, first in (("window-column", "window"), ("original", "column")):
+        env = kin_env(layout=layout)
+        env.reset(seed=0)
+        r, terminated, truncated, info = run_until_end(env, FORWARD)
+        assert terminated and not truncated
+        assert info["end_reason"] == f"crash:{first}" and info["is_success"] is False and r == -2.0
 
 
 def test_end_floor_and_backward():
@@ -490,14 +491,22 @@ def test_serve_port_taken_and_bad_address_exit_2():
     assert proc.returncode == 2 and "unknown backend" in proc.stderr
 
 
-def test_window_first_layout_and_its_validation():
+def test_layouts_and_their_validation():
     from domains.uav.config import LAYOUTS as CONFIG_LAYOUTS
     from domains.uav.course import LAYOUTS
 
     assert CONFIG_LAYOUTS == LAYOUTS
     course = fixed_course(layout="window-first")
     assert [o.kind for o in course.obstacles] == ["window", "bar", "curved_wall", "column"]
+    assert [o.kind for o in fixed_course().obstacles] == ["window", "column", "bar", "curved_wall"]
+    assert make_config().layout == "window-column" and make_config().curved_wall_gap == 2.4
     assert course.point_collides((0.0, 4.5, 1.5), 0.3) == "window"  # straight ahead of the start is the wall
     assert course.point_collides((-1.8, 4.5, 2.5), 0.3) is None  # the hole
     with pytest.raises(DomainError, match="layout"):
         make_config(layout="zigzag")
+    with pytest.raises(DomainError, match="curved_wall_gap"):
+        make_config(curved_wall_gap=7.5)
+    # the gap knob widens the curved wall's opening: a point in the cup's lip is free only at 2.4 m
+    lip = (-2.0, 34.5 + 3.5 * math.sin(math.acos((-2.0 - 0.5) / 3.5)), 1.5)
+    assert fixed_course(curved_gap=1.7).point_collides(lip, 0.1) == "curved_wall"
+    assert fixed_course(curved_gap=2.4).point_collides(lip, 0.1) is None

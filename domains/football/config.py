@@ -107,7 +107,9 @@ class FootballConfig:
     shot_noise: float = 0.02
     """Standard deviation (rad) of a shot's direction error at zero distance."""
     shot_noise_per_m: float = 0.003
-    """Added shot direction error (rad) per metre of distance to the goal."""
+    """Added shot direction error (rad) per metre of distance to the goal beyond ``shot_clean_distance``."""
+    shot_clean_distance: float = 0.0
+    """Distance (m) to the goal within which a shot carries only ``shot_noise`` (no distance term)."""
     sprint_shot_noise_factor: float = 2.0
     """Multiplier on the shot error when shooting while sprinting (worse ball handling)."""
     pass_noise: float = 0.04
@@ -128,7 +130,8 @@ class FootballConfig:
         for name in (
             "defender_speed", "keeper_speed", "tackle_radius", "control_radius", "mark_radius", "line_gap",
             "keeper_line", "keeper_rush_radius", "keeper_reach", "keeper_save_full_speed",
-            "keeper_save_zero_speed", "ball_friction", "shot_noise", "shot_noise_per_m", "pass_noise",
+            "keeper_save_zero_speed", "ball_friction", "shot_noise", "shot_noise_per_m", "shot_clean_distance",
+            "pass_noise",
             "sprint_shot_noise_factor", "dribble_tackle_factor", "carrier_speed_factor",
         ):
             _check_number(name, getattr(self, name), positive=False)

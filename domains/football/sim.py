@@ -233,7 +233,7 @@ class FootballSim:
             side = -1.0 if keeper is not None and keeper.y >= 0.0 else 1.0  # the post away from the keeper
             tx, ty = HALF_LENGTH, side * 0.6 * GOAL_HALF_WIDTH
             dist = math.hypot(tx - bx, ty - by)
-            sigma = cfg.shot_noise + cfg.shot_noise_per_m * dist
+            sigma = cfg.shot_noise + cfg.shot_noise_per_m * max(0.0, dist - cfg.shot_clean_distance)
             if p.sprint and not p.dribble:
                 sigma *= cfg.sprint_shot_noise_factor
             angle = math.atan2(ty - by, tx - bx) + rng.gauss(0.0, sigma)

@@ -12,14 +12,18 @@
 Importing this package is cheap: jsbsim and pymavlink load only when an env is built.
 
 Benchmark tuning (issue 5). The sparse reward is AirsimDRL's (gate k pays 2(1 + k/5), a crash -2)
-and the dense one adds its forward-speed shaping. Two task settings differ from AirsimDRL, both in
+and the dense one adds its forward-speed shaping. Task settings that differ from AirsimDRL, all in
 :class:`~domains.uav.config.UAVConfig`:
 
-* ``v_forward_bias = 0`` (AirsimDRL: +0.5 m/s at action 0). The crash penalty teaches a sparse
-  learner to avoid crashing long before it finds a gate; with the +0.5 bias, "avoid crashing"
-  drifts forward through the first gates for free, and sparse PPO learned to pass two gates and
-  hover (about 35 normalized). With 0, such a policy hovers at the start and sparse PPO stays low;
-  the forward speed spans -1.5 .. 1.5 m/s.
+* ``layout = "window-column"``: the window wall comes first and the column second (AirsimDRL's
+  order is column, bar, window, curved wall). With the column first, a learner that merely avoids
+  crashing drifts past it and over the bar into two gates by chance: sparse PPO passed two gates
+  (36 normalized, above the demos). Behind a full wall whose hole is off the start line it passes
+  none (0 gates through 200k steps on the kinematic backend), while dense PPO completes the course.
+* ``curved_wall_gap = 2.4`` m (1.7 before): arriving from the centre line, dense PPO hovered inside
+  the curved wall's cup at 1.7 m; at 2.4 m it completes the course (kinematic, by 40k steps).
+* ``v_forward_bias = 0`` (AirsimDRL: +0.5 m/s at action 0): with the bias, "avoid crashing"
+  drifts forward through the first gates for free; the forward speed spans -1.5 .. 1.5 m/s.
 * ``max_steps = 200`` (100 s; AirsimDRL: 600). The dense expert needs about 80 steps; 600 steps
   of dense still penalty after a gate or two made a hovering policy's score a large negative.
 
@@ -51,7 +55,7 @@ DOMAIN = Domain(
     description="Quadrotor obstacle corridor (JSBSim F450 or kinematic) on MAVLink velocity setpoints; gates 7-57 m",
     tasks={
         "corridor": _task("corridor", "UAVCorridor",
-                          "fixed course: column, bar, window, curved wall; gate reward 2(1+k/5), -2 crash"),
+                          "fixed course: window, column, bar, curved wall; gate reward 2(1+k/5), -2 crash"),
         "corridor-random": _task("corridor-random", "UAVCorridorRandom",
                                  "obstacle order, positions and shapes drawn per episode"),
     },

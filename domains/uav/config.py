@@ -7,7 +7,7 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from domains.base import DomainError
-from domains.uav.course import LAYOUTS
+from domains.uav.course import CORRIDOR_WIDTH, LAYOUTS
 
 TASKS = ("corridor", "corridor-random")
 BACKENDS = ("jsbsim", "kinematic")
@@ -21,9 +21,14 @@ class UAVConfig:
     """``corridor`` (the fixed course) or ``corridor-random`` (obstacles drawn per episode)."""
     backend: str = "jsbsim"
     """Dynamics: ``jsbsim`` (the F450 with a velocity cascade) or ``kinematic`` (point mass)."""
-    layout: str = "original"
-    """``corridor`` obstacle order: ``original`` (column, bar, window, curved wall) or ``window-first``
-    (AirsimDRL's variant order: window, bar, curved wall, column)."""
+    layout: str = "window-column"
+    """``corridor`` obstacle order: ``window-column`` (window, column, bar, curved wall: the benchmark's),
+    ``original`` (AirsimDRL's: column, bar, window, curved wall) or ``window-first`` (AirsimDRL's
+    variant order: window, bar, curved wall, column)."""
+    curved_wall_gap: float = 2.4
+    """``corridor``: width (m) of the gap the curved wall leaves between its open end and the side wall."""
+    curved_wall_radius: float = 3.5
+    """``corridor``: radius (m) of the curved wall's arc (how deep the cup it forms is)."""
     agent_dt: float = 0.5
     """Seconds each velocity setpoint is held (AirsimDRL: 0.5 s)."""
     max_steps: int = 200
@@ -97,7 +102,7 @@ def make_config(**config: Any) -> UAVConfig:
     if cfg.backend not in BACKENDS:
         raise DomainError(f"unknown uav backend {cfg.backend!r} (valid: {', '.join(BACKENDS)})")
     positive = ("agent_dt", "v_lateral_max", "v_forward_scale", "v_vertical_max", "drone_radius",
-                "ray_max_range", "kinematic_tau", "jsbsim_dt")
+                "ray_max_range", "kinematic_tau", "jsbsim_dt", "curved_wall_gap", "curved_wall_radius")
     for key in positive:
         value = getattr(cfg, key)
         if isinstance(value, bool) or not isinstance(value, int | float) or not (math.isfinite(value) and value > 0):
@@ -115,6 +120,9 @@ def make_config(**config: Any) -> UAVConfig:
         raise DomainError("uav ray_azimuths_deg and ray_elevations_deg must not be empty")
     if cfg.start_jitter < 0 or cfg.start_jitter > 1.0:
         raise DomainError(f"uav start_jitter must be in [0, 1] m, got {cfg.start_jitter!r}")
+    if cfg.curved_wall_gap >= CORRIDOR_WIDTH - 1.0:
+        raise DomainError(f"uav curved_wall_gap must be below {CORRIDOR_WIDTH - 1.0} m (the corridor is "
+                          f"{CORRIDOR_WIDTH} m wide), got {cfg.curved_wall_gap!r}")
     if cfg.jsbsim_dt > 0.02:
         raise DomainError(f"uav jsbsim_dt must be <= 0.02 s, got {cfg.jsbsim_dt!r}")
     return cfg

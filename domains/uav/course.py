@@ -373,27 +373,42 @@ CORRIDOR_WIDTH = 8.0
 CORRIDOR_HEIGHT = 5.0
 
 
-LAYOUTS = ("original", "window-first")
-"""Obstacle orders of the fixed course: AirsimDRL's original one and its variant order."""
+LAYOUTS = ("original", "window-first", "window-column")
+"""Obstacle orders of the fixed course: AirsimDRL's original one, its variant order, and the original
+with the window and the column swapped."""
+
+_SLOTS_BY_LAYOUT = {  # y of (column, bar, window, curved wall)
+    "original": (4.5, 12.5, 22.5, 34.5),
+    "window-first": (34.5, 12.5, 4.5, 22.5),
+    "window-column": (12.5, 22.5, 4.5, 34.5),
+}
 
 
-def fixed_course(width: float = CORRIDOR_WIDTH, height: float = CORRIDOR_HEIGHT, layout: str = "original") -> Course:
-    """The ``corridor`` task's course, in one of AirsimDRL's two obstacle orders.
+def fixed_course(width: float = CORRIDOR_WIDTH, height: float = CORRIDOR_HEIGHT, layout: str = "window-column",
+                 curved_gap: float = 2.4, curved_radius: float = 3.5) -> Course:
+    """The ``corridor`` task's course (the defaults are the benchmark's, as in ``UAVConfig``).
 
-    ``original``: column, bar, window, curved wall. ``window-first``: AirsimDRL's variant order,
-    window, bar (horizontal column), curved wall, column. The obstacles sit in the same four slots
-    either way. The window's hole (2.6 m x 2.0 m, 1.5 .. 3.5 m up) is larger and lower than the
+    The four obstacles sit in four slots (4.5, 12.5, 22.5, 34.5 m) in one of three orders:
+    ``window-column`` (window, column, bar, curved wall; the benchmark's), ``original`` (AirsimDRL's:
+    column, bar, window, curved wall) and ``window-first`` (AirsimDRL's variant: window, bar, curved
+    wall, column). The window's hole (2.6 m x 2.0 m, 1.5 .. 3.5 m up) is larger and lower than the
     first version's (2.0 x 1.6 m at 2.2 .. 3.8 m): dense PPO on the JSBSim F450 stopped in front
     of that one (two gates after 110k steps) while it passed it on the kinematic backend by 47k steps.
+
+    Why ``window-column``: with the column first (``original``), a sparse learner drifts past the
+    column and under the bar into two gates by chance (sparse PPO: 2 of 5 gates, above the demos);
+    behind a full wall whose hole is off the start line, it finds none (0 gates, 200k steps). The
+    curved wall's gap is 2.4 m (AirsimDRL-like 1.7 m before): unless the drone arrives lined up
+    with the gap, as it does behind the ``original`` window, dense PPO hovered inside the cup.
     """
     if layout not in LAYOUTS:
         raise ValueError(f"unknown course layout {layout!r} (valid: {', '.join(LAYOUTS)})")
-    y_column, y_bar, y_window, y_curved = (4.5, 12.5, 22.5, 34.5) if layout == "original" else (34.5, 12.5, 4.5, 22.5)
+    y_column, y_bar, y_window, y_curved = _SLOTS_BY_LAYOUT[layout]
     obstacles = [
         column(y=y_column, x=0.0, radius=0.8, height=height),
         bar(y=y_bar, h=1.5, radius=0.45, width=width, height=height),
         window(y=y_window, hole_x=-1.8, hole_h=2.5, hole_w=2.6, hole_ht=2.0, width=width, height=height),
-        curved_wall(y=y_curved, width=width, height=height, gap_side=-1.0),
+        curved_wall(y=y_curved, width=width, height=height, gap_side=-1.0, radius=curved_radius, gap=curved_gap),
     ]
     obstacles.sort(key=lambda o: o.y_pass)
     return Course(width, height, obstacles)

@@ -70,7 +70,8 @@ class MavlinkVehicleClient:
         if course is None:
             if task != "corridor":
                 raise LinkError(f"no fixed course for task {task!r}: pass course=")
-            course = fixed_course(layout=self.config.layout)
+            course = fixed_course(layout=self.config.layout, curved_gap=self.config.curved_wall_gap,
+                                  curved_radius=self.config.curved_wall_radius)
         self.course = course
         self.builder = ObservationBuilder(course, self.config.ray_azimuths_deg, self.config.ray_elevations_deg,
                                           self.config.ray_max_range)

@@ -89,7 +89,8 @@ class VehicleServer:
         except DomainError as exc:
             self.sock.close()
             raise ServeError(str(exc)) from None
-        self.course = fixed_course(layout=cfg.layout) if task == "corridor" else None
+        self.course = fixed_course(layout=cfg.layout, curved_gap=cfg.curved_wall_gap,
+                                   curved_radius=cfg.curved_wall_radius) if task == "corridor" else None
         self.radius = cfg.drone_radius
         options = {"dt": cfg.jsbsim_dt} if backend == "jsbsim" else {}
         self.backend = make_backend(backend, **options)
@@ -204,8 +205,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--backend", default="jsbsim", help="jsbsim (default) or kinematic")
     parser.add_argument("--duration", type=float, default=None, help="stop after this many wall seconds")
     parser.add_argument("--task", default="corridor", help="course for crash detection: corridor or none")
-    parser.add_argument("--layout", default=None, help="corridor obstacle order: original or window-first "
-                        "(default: the env's)")
+    parser.add_argument("--layout", default=None,
+                        help="corridor obstacle order: window-column, original or window-first (default: the env's)")
     parser.add_argument("--telemetry-hz", type=float, default=20.0, help="LOCAL_POSITION_NED/ATTITUDE rate (>= 10)")
     parser.add_argument("--setpoint-timeout", type=float, default=1.0, help="sim seconds a setpoint is held")
     parser.add_argument("--system-id", type=int, default=1, help="MAVLink system id of the vehicle")
