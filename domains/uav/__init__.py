@@ -60,11 +60,10 @@ DOMAIN = Domain(
                                  "obstacle order, positions and shapes drawn per episode"),
     },
     default_task="corridor",
-    # Presets (measured on a 2-core machine, see the report): the dense PPO expert completes
-    # the course well within 200k steps. HYPO's main job (jsbsim, shipped demos): at 150k steps with
-    # 40k-step schedules it ended at the demo level (15.5 vs 14.5); at 300k with 75k-step schedules
-    # one seed completed every course (99.9 normalized) on the earlier acting code, while on the
-    # current code seeds 0 and 1 pass two gates (35.9, 34.7), as sparse PPO does.
+    # Presets (measured on a 2-core machine, see the README's domain table): the dense PPO expert
+    # (kinematic backend) completes the course from about 40k steps. HYPO's main job (jsbsim,
+    # shipped demos) at 300k steps with 75k-step schedules completed every course from 90k steps
+    # on (seed 0: 100.0 normalized, demo 35.7) in under 10 minutes beside other trainings.
     default_budget=200_000,
     budgets={"ppo": 200_000, "hypo": 300_000},
     eval_every=10_000,
