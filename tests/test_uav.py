@@ -317,6 +317,23 @@ def test_backend_tracks_constant_velocity(backend):
     assert abs(roll) < 0.1 and abs(pitch) < 0.1 and yaw == pytest.approx(math.pi / 2, abs=0.05)
 
 
+def test_jsbsim_reset_reproduces_a_fresh_backend():
+    """A reset after a flight (engines started once, at construction) flies exactly as a new backend."""
+    pytest.importorskip("jsbsim")
+    from domains.uav.backends import make_backend
+
+    def flight(b):
+        b.reset((0.5, 0.0, 1.8))
+        b.set_velocity(0.8, 1.2, -0.4)
+        return b.advance(2.0, 4) + [b.velocity]
+
+    used = make_backend("jsbsim")
+    used.reset((0.0, 0.0, 1.5))
+    used.set_velocity(-1.0, 1.5, 0.5)
+    used.advance(3.0, 1)  # a different flight first
+    assert flight(used) == flight(make_backend("jsbsim"))
+
+
 def test_jsbsim_writes_nothing_into_cwd(tmp_path, monkeypatch):
     pytest.importorskip("jsbsim")
     monkeypatch.chdir(tmp_path)

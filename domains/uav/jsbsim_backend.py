@@ -196,6 +196,7 @@ class JSBSimBackend:
         self._get = fdm.__getitem__
         self._set = fdm.__setitem__
         self._offset = (0.0, 0.0, 0.0)
+        self._engines_started = False
         self.reset((0.0, 0.0, 1.5))
 
     # ------------------------------------------------------------------ control
@@ -215,7 +216,11 @@ class JSBSimBackend:
             fdm[prop] = 0.0
         with _quiet_stdout():
             fdm.reset_to_initial_conditions(0)
-        fdm["propulsion/set-running"] = -1
+        if not self._engines_started:
+            # Starting every engine costs ~2.5 ms (most of a reset); the motors keep running through
+            # reset_to_initial_conditions, so once is enough (tested: same trajectories either way).
+            fdm["propulsion/set-running"] = -1
+            self._engines_started = True
         fdm["fcs/ScasEngage"] = 1.0
         self.set_velocity(0.0, 0.0, 0.0)
         if h > 0.05 and self.settle_time > 0:
