@@ -25,6 +25,9 @@ Benchmark difficulty (GRF's rules and rewards untouched; only the knobs of
   noise, random 0.6%, dense PPO 75%, but sparse PPO learned as well (44% goals); from -0.3 with
   0.01 rad/m from 0 m, dense and sparse PPO both near 47%; with 0.02 rad/m from 0 m, sparse PPO
   0% but the dense expert 51% (it shot from 8-12 m and missed a third of its shots).
+  The shipped demos come from the weakest snapshots that score at all (``--quality 45``: 38
+  normalized, 2 of 10 episodes score): from demos that never score (25-quality: 21 normalized)
+  HYPO never scored either, from these it scores in about 86% of episodes.
 * ``3v1``: GRF's academy_3_vs_1_with_keeper layout, with a keeper that saves every reachable
   ball up to 18 m/s and none from 30 m/s (``keeper_save_prob`` 1.0, ``keeper_save_full_speed``
   18, ``keeper_save_zero_speed`` 30) and shots less accurate with distance
