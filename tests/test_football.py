@@ -446,7 +446,7 @@ def test_task_defaults_and_presets():
     bt = DOMAIN.make("breakthrough").unwrapped
     assert bt.config.keeper_save_prob == 0.75
     assert bt.sim.layout.left[1] == (bt.config.attack_x, 0.0) == (-0.3, 0.0)
-    assert bt.config.shot_noise_per_m == 0.02 and bt.config.shot_clean_distance == 12.0
+    assert bt.config.shot_noise_per_m == 0.02 and bt.config.shot_clean_distance == 8.0
     assert bt.sim.layout.left[2] == pytest.approx((-0.25, -0.22))
     v31 = DOMAIN.make("3v1").unwrapped
     assert v31.sim.layout.left == ((-1.0, 0.0), (0.6, 0.0), (0.7, 0.2), (0.7, -0.2))  # GRF's layout, untouched

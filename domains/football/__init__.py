@@ -16,18 +16,17 @@ Benchmark difficulty (GRF's rules and rewards untouched; only the knobs of
 
 * ``breakthrough``: the carrier kicks off at x = -0.3 (``attack_x``; the config default is -0.1),
   the keeper saves a reachable slow ball with probability 0.75 (``keeper_save_prob``; default 0.9),
-  and shots lose accuracy with distance beyond 12 m (``shot_noise_per_m`` 0.02 rad/m past
-  ``shot_clean_distance`` 12 m; defaults 0.003 rad/m from 0 m). From -0.3 the goal is 71 m away and
-  the first checkpoint 17 m, and a long shot misses: a uniform-random policy scored once in 3,000
-  episodes. A carrier who gets within 12 m finishes cleanly: the dense PPO expert scores in 75% of
-  episodes, while sparse PPO (1M steps, seed 0) scored in no evaluation before 560k steps and in
-  25% at its last one. Tried before this setting, for the record: from -0.1 with the default shot
-  noise, random 0.6%, dense PPO 75%, but sparse PPO learned as well (44% goals); from -0.3 with
-  0.01 rad/m from 0 m, dense and sparse PPO both near 47%; with 0.02 rad/m from 0 m, sparse PPO
-  0% but the dense expert 51% (it shot from 8-12 m and missed a third of its shots).
-  The shipped demos come from the weakest snapshots that score at all (``--quality 45``: 38
-  normalized, 2 of 10 episodes score): from demos that never score (25-quality: 21 normalized)
-  HYPO never scored either, from these it scores in about 86% of episodes.
+  and shots lose accuracy with distance beyond 8 m (``shot_noise_per_m`` 0.02 rad/m past
+  ``shot_clean_distance`` 8 m; defaults 0.003 rad/m from 0 m). From -0.3 the goal is 71 m away and
+  the first checkpoint 17 m, and a long shot misses: a uniform-random policy scored twice in 3,000
+  episodes. A carrier who gets within 8 m finishes cleanly: the dense PPO expert scores in 90% of
+  its final evaluation (94% for the shipped snapshot), while sparse PPO (1M steps, 3 seeds) scored
+  in 2 evaluations of 153 (5% each). Tried before this setting (1M, seed 0 unless said): the 0.02 rad/m
+  error from 0 m: sparse 0% but the dense expert 51% (it shot from 8-12 m and missed a third of its
+  shots); clean inside 12 m: dense 75%, but sparse PPO learned it in 1 of 3 seeds (63.5% goals);
+  0.01 rad/m from 0 m: dense and sparse both near 47%; from -0.1 with the default noise: sparse 44%.
+  The shipped demos come from a snapshot that scores: demos from snapshots that never score (all
+  those below about 40 normalized here) gave HYPO no goal to learn from (measured on the 12 m setting).
 * ``3v1``: GRF's academy_3_vs_1_with_keeper layout, with a keeper that saves every reachable
   ball up to 18 m/s and none from 30 m/s (``keeper_save_prob`` 1.0, ``keeper_save_full_speed``
   18, ``keeper_save_zero_speed`` 30) and shots less accurate with distance
@@ -68,7 +67,7 @@ DOMAIN = Domain(
         "breakthrough": _task(
             "breakthrough", "FootballBreakthrough",
             "3 attackers vs a line of 4 defenders and a keeper; GRF scoring reward",
-            keeper_save_prob=0.75, attack_x=-0.3, shot_noise_per_m=0.02, shot_clean_distance=12.0,
+            keeper_save_prob=0.75, attack_x=-0.3, shot_noise_per_m=0.02, shot_clean_distance=8.0,
         ),
         "3v1": _task(
             "3v1", "Football3v1", "academy_3_vs_1_with_keeper layout; GRF scoring reward",
