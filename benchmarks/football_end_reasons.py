@@ -15,12 +15,13 @@ expert of the 0.02 rad/m setting scored 53%, and 34% of its episodes ended with 
 from __future__ import annotations
 
 import argparse
-import ast
 import collections
 import math
 from pathlib import Path
 
 import numpy as np
+
+from hypo_bench.config import split_overrides
 
 
 def end_reasons(policy: Path, task: str, episodes: int, **overrides) -> tuple[collections.Counter, list]:
@@ -62,10 +63,7 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=300)
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     args = p.parse_args()
-    overrides = {}
-    for pair in args.overrides:
-        key, _, value = pair.partition("=")
-        overrides[key] = ast.literal_eval(value)
+    overrides = split_overrides(["env." + pair for pair in args.overrides])[2]  # the CLI's own parser
     ends, shots = end_reasons(Path(args.policy), args.task, args.episodes, **overrides)
     print(f"{args.task} {overrides or ''}: {args.episodes} episodes")
     for reason, count in ends.most_common():

@@ -10,10 +10,11 @@ standard error and the mean episode length. ``--set`` overrides a FootballConfig
 from __future__ import annotations
 
 import argparse
-import ast
 import math
 
 import numpy as np
+
+from hypo_bench.config import split_overrides
 
 
 def goal_rate(task: str, episodes: int, **config) -> tuple[float, float]:
@@ -39,10 +40,7 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=3000)
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     args = p.parse_args()
-    config = {}
-    for pair in args.overrides:
-        key, _, value = pair.partition("=")
-        config[key] = ast.literal_eval(value)
+    config = split_overrides(["env." + pair for pair in args.overrides])[2]  # the CLI's own parser
     rate, length = goal_rate(args.task, args.episodes, **config)
     se = math.sqrt(max(rate * (1 - rate), 1e-12) / args.episodes)
     print(f"{args.task} {config or ''}: goal rate {rate:.4%} (s.e. {se:.4%}) over {args.episodes} episodes, "

@@ -408,7 +408,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def pipeline(args: argparse.Namespace) -> dict[str, Any]:
-    from hypo_bench.config import literal
+    from hypo_bench.config import split_overrides
 
     domain = reg.get_domain(args.domain)
     task = reg.get_task(domain, args.task)
@@ -416,10 +416,7 @@ def pipeline(args: argparse.Namespace) -> dict[str, Any]:
         raise HarnessError(f"--episodes must be positive, got {args.episodes}")
     if not 0 <= args.noise <= 1:
         raise HarnessError(f"--noise must be in [0, 1], got {args.noise}")
-    env_config = {}
-    for pair in args.env_overrides:
-        key, _, value = pair.partition("=")
-        env_config[key.removeprefix("env.")] = literal(value)
+    _, _, env_config = split_overrides(["env." + pair.removeprefix("env.") for pair in args.env_overrides])
     data_root = Path(args.out) if args.out else reg.DATA_DIR
     task_dir = data_root / domain.name / task.name
     if reg.variant_name(env_config):

@@ -7,7 +7,15 @@ from dataclasses import dataclass, fields
 from typing import Any
 
 from domains.base import DomainError
-from domains.uav.course import CORRIDOR_WIDTH, LAYOUTS
+from domains.uav.course import (
+    CORRIDOR_WIDTH,
+    CURVED_WALL_GAP,
+    CURVED_WALL_RADIUS,
+    DEFAULT_LAYOUT,
+    LAYOUTS,
+    Course,
+    fixed_course,
+)
 
 TASKS = ("corridor", "corridor-random")
 BACKENDS = ("jsbsim", "kinematic")
@@ -21,13 +29,13 @@ class UAVConfig:
     """``corridor`` (the fixed course) or ``corridor-random`` (obstacles drawn per episode)."""
     backend: str = "jsbsim"
     """Dynamics: ``jsbsim`` (the F450 with a velocity cascade) or ``kinematic`` (point mass)."""
-    layout: str = "window-column"
+    layout: str = DEFAULT_LAYOUT
     """``corridor`` obstacle order: ``window-column`` (window, column, bar, curved wall: the benchmark's),
     ``original`` (AirsimDRL's: column, bar, window, curved wall) or ``window-first`` (AirsimDRL's
     variant order: window, bar, curved wall, column)."""
-    curved_wall_gap: float = 2.4
+    curved_wall_gap: float = CURVED_WALL_GAP
     """``corridor``: width (m) of the gap the curved wall leaves between its open end and the side wall."""
-    curved_wall_radius: float = 3.5
+    curved_wall_radius: float = CURVED_WALL_RADIUS
     """``corridor``: radius (m) of the curved wall's arc (how deep the cup it forms is)."""
     agent_dt: float = 0.5
     """Seconds each velocity setpoint is held (AirsimDRL: 0.5 s)."""
@@ -74,6 +82,10 @@ class UAVConfig:
     """Kinematic backend: velocity time constant (s)."""
     jsbsim_dt: float = 0.01
     """JSBSim backend: physics step (s); the F450's rate loop wants <= 0.01."""
+
+    def fixed_course(self) -> Course:
+        """The ``corridor`` course these settings describe (layout and curved wall)."""
+        return fixed_course(layout=self.layout, curved_gap=self.curved_wall_gap, curved_radius=self.curved_wall_radius)
 
     @property
     def velocity_limits(self) -> tuple[float, float, float, float]:

@@ -373,19 +373,23 @@ CORRIDOR_WIDTH = 8.0
 CORRIDOR_HEIGHT = 5.0
 
 
-LAYOUTS = ("original", "window-first", "window-column")
-"""Obstacle orders of the fixed course: AirsimDRL's original one, its variant order, and the original
-with the window and the column swapped."""
-
 _SLOTS_BY_LAYOUT = {  # y of (column, bar, window, curved wall)
     "original": (4.5, 12.5, 22.5, 34.5),
     "window-first": (34.5, 12.5, 4.5, 22.5),
     "window-column": (12.5, 22.5, 4.5, 34.5),
 }
+LAYOUTS = tuple(_SLOTS_BY_LAYOUT)
+"""Obstacle orders of the fixed course: AirsimDRL's original one, its variant order, and the original
+with the window and the column swapped."""
+
+# The benchmark's course (UAVConfig's defaults are these): see fixed_course for why.
+DEFAULT_LAYOUT = "window-column"
+CURVED_WALL_GAP = 2.4
+CURVED_WALL_RADIUS = 3.5
 
 
-def fixed_course(width: float = CORRIDOR_WIDTH, height: float = CORRIDOR_HEIGHT, layout: str = "window-column",
-                 curved_gap: float = 2.4, curved_radius: float = 3.5) -> Course:
+def fixed_course(width: float = CORRIDOR_WIDTH, height: float = CORRIDOR_HEIGHT, layout: str = DEFAULT_LAYOUT,
+                 curved_gap: float = CURVED_WALL_GAP, curved_radius: float = CURVED_WALL_RADIUS) -> Course:
     """The ``corridor`` task's course (the defaults are the benchmark's, as in ``UAVConfig``).
 
     The four obstacles sit in four slots (4.5, 12.5, 22.5, 34.5 m) in one of three orders:

@@ -31,7 +31,7 @@ import numpy as np
 from domains.base import DomainError, check_reward_setting
 from domains.uav.backends import make_backend
 from domains.uav.config import UAVConfig, make_config
-from domains.uav.course import Course, fixed_course, random_course
+from domains.uav.course import Course, random_course
 from domains.uav.mavlink import MiniAutopilot, SetpointCodec
 from domains.uav.observation import ObservationBuilder
 
@@ -57,8 +57,7 @@ class UAVCorridorEnv(gym.Env):
         self.backend = make_backend(cfg.backend, **backend_options)
         self.autopilot = MiniAutopilot(self.backend, limits=cfg.velocity_limits)
         self.codec = SetpointCodec()
-        self.course: Course = fixed_course(layout=self.config.layout, curved_gap=self.config.curved_wall_gap,
-                                  curved_radius=self.config.curved_wall_radius)
+        self.course: Course = self.config.fixed_course()
         self._obs = self._builder_for(self.course)
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
         self.observation_space = gym.spaces.Box(self._obs.low, self._obs.high, dtype=np.float32)

@@ -46,7 +46,7 @@ import time
 import numpy as np
 
 from domains.uav.config import UAVConfig
-from domains.uav.course import Course, fixed_course
+from domains.uav.course import Course
 from domains.uav.observation import ObservationBuilder, observation_from_telemetry
 
 __all__ = ["LinkError", "MavlinkVehicleClient", "observation_from_telemetry"]
@@ -70,8 +70,7 @@ class MavlinkVehicleClient:
         if course is None:
             if task != "corridor":
                 raise LinkError(f"no fixed course for task {task!r}: pass course=")
-            course = fixed_course(layout=self.config.layout, curved_gap=self.config.curved_wall_gap,
-                                  curved_radius=self.config.curved_wall_radius)
+            course = self.config.fixed_course()
         self.course = course
         self.builder = ObservationBuilder(course, self.config.ray_azimuths_deg, self.config.ray_elevations_deg,
                                           self.config.ray_max_range)

@@ -67,7 +67,6 @@ class VehicleServer:
         from domains.base import DomainError
         from domains.uav.backends import make_backend
         from domains.uav.config import make_config
-        from domains.uav.course import fixed_course
         from domains.uav.mavlink import MiniAutopilot, mavlink2
 
         if not (speedup > 0):
@@ -89,8 +88,7 @@ class VehicleServer:
         except DomainError as exc:
             self.sock.close()
             raise ServeError(str(exc)) from None
-        self.course = fixed_course(layout=cfg.layout, curved_gap=cfg.curved_wall_gap,
-                                   curved_radius=cfg.curved_wall_radius) if task == "corridor" else None
+        self.course = cfg.fixed_course() if task == "corridor" else None
         self.radius = cfg.drone_radius
         options = {"dt": cfg.jsbsim_dt} if backend == "jsbsim" else {}
         self.backend = make_backend(backend, **options)
