@@ -1,6 +1,6 @@
 """UAV domain throughput: agent steps/s with random actions per backend, and MAVLink overhead.
 
-    python benchmarks/uav_speed.py [--seconds 5] [--backends kinematic,jsbsim]
+    python benchmarks/uav_speed.py [--seconds 5] [--repeats 3] [--backends kinematic,jsbsim]
 
 Reports, per backend, env steps/s (uniform-random actions, resets included, through
 ``gymnasium.make``) with the MAVLink codec on (the default: each setpoint pymavlink-framed and
@@ -8,7 +8,9 @@ decoded by the in-process autopilot) and off (``mavlink=False``), and the codec'
 step: encoding a SET_POSITION_TARGET_LOCAL_NED frame (fast framing and pymavlink's ``pack``),
 decoding it (the autopilot's checked fast path and pymavlink's ``decode``), and building the
 LOCAL_POSITION_NED telemetry object. Targets (issue 5): kinematic >= 20,000 steps/s, jsbsim >=
-1,000 at a 0.5 s agent step. Timings depend on machine load: run on a quiet machine.
+1,000 at a 0.5 s agent step. Timings depend on machine load and on the host's speed, which
+drifts on this machine: raw Gymnasium Hopper-v5 (random actions) is measured in every repeat for
+scale, and each rate is reported as the median over the repeats with its median ratio to Hopper.
 """
 
 from __future__ import annotations
@@ -45,6 +47,27 @@ def env_rate(backend: str, seconds: float, **config) -> tuple[float, float]:
     return n / elapsed, n / max(episodes, 1)
 
 
+def hopper_rate(seconds: float) -> float:
+    """Raw Gymnasium Hopper-v5 steps/s with random actions (resets included), for scale."""
+    import gymnasium as gym
+
+    env = gym.make("Hopper-v5")
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    actions = [env.action_space.sample() for _ in range(1024)]
+    n = 0
+    start = time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        for i in range(100):
+            _, _, terminated, truncated, _ = env.step(actions[(n + i) % 1024])
+            if terminated or truncated:
+                env.reset()
+        n += 100
+    elapsed = time.perf_counter() - start
+    env.close()
+    return n / elapsed
+
+
 def codec_costs(number: int = 20000) -> dict[str, float]:
     from domains.uav.backends import KinematicBackend
     from domains.uav.mavlink import MiniAutopilot, SetpointCodec
@@ -69,14 +92,27 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=5.0, help="measuring time per configuration")
     parser.add_argument("--backends", default="kinematic,jsbsim")
+    parser.add_argument("--repeats", type=int, default=3, help="rounds (each measures everything once)")
     args = parser.parse_args()
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"load average (1 min) at start: {load:.2f} on {os.cpu_count()} CPUs; numpy {np.__version__}")
-    print(f"{'backend':<10} {'mavlink':<8} {'steps/s':>10} {'mean ep len':>12}")
-    for backend in args.backends.split(","):
-        for mavlink in (True, False):
-            rate, ep_len = env_rate(backend, args.seconds, mavlink=mavlink)
-            print(f"{backend:<10} {str(mavlink):<8} {rate:>10,.0f} {ep_len:>12.1f}", flush=True)
+    configs = [(b, m) for b in args.backends.split(",") for m in (True, False)]
+    rates: dict[tuple[str, bool], list[float]] = {c: [] for c in configs}
+    ratios: dict[tuple[str, bool], list[float]] = {c: [] for c in configs}
+    hopper: list[float] = []
+    ep_lens: dict[tuple[str, bool], float] = {}
+    for _ in range(args.repeats):  # interleaved, so a drift of the host's speed hits every row alike
+        hopper.append(hopper_rate(args.seconds))
+        for backend, mavlink in configs:
+            rate, ep_lens[(backend, mavlink)] = env_rate(backend, args.seconds, mavlink=mavlink)
+            rates[(backend, mavlink)].append(rate)
+            ratios[(backend, mavlink)].append(rate / hopper[-1])
+    print(f"Hopper-v5 raw: {np.median(hopper):,.0f} steps/s (median of {args.repeats}; "
+          f"{min(hopper):,.0f}-{max(hopper):,.0f})")
+    print(f"{'backend':<10} {'mavlink':<8} {'steps/s':>10} {'x Hopper':>9} {'mean ep len':>12}")
+    for c in configs:
+        print(f"{c[0]:<10} {str(c[1]):<8} {np.median(rates[c]):>10,.0f} {np.median(ratios[c]):>9.2f} "
+              f"{ep_lens[c]:>12.1f}", flush=True)
     print("MAVLink cost per step (us):")
     for name, us in codec_costs().items():
         print(f"  {name:<36} {us:6.2f}")

@@ -27,6 +27,7 @@ import argparse
 import csv
 import json
 import os
+import shlex
 import shutil
 import sys
 import tempfile
@@ -162,6 +163,15 @@ def _checkpoints(run_dir: Path) -> dict[int, Path]:
     if not ckpts:
         raise HarnessError(f"{run_dir} has no policy snapshots (train with --set train.snapshot_policies=true)")
     return ckpts
+
+
+def _run_command(run_dir: Path) -> str | None:
+    """The command that trained a run (from its config.json), so the data says how to remake it."""
+    try:
+        command = json.loads((run_dir / "config.json").read_text()).get("command")
+    except (OSError, ValueError):
+        return None
+    return shlex.join(command) if isinstance(command, list) else None
 
 
 def _logged_returns(run_dir: Path) -> dict[int, float]:
@@ -495,7 +505,7 @@ def pipeline(args: argparse.Namespace) -> dict[str, Any]:
         "expert_step": best_step, "expert_success_rate": expert.success_rate,
         "demo": demo_return, "demo_normalized": demo_norm, "demo_episodes": args.episodes,
         "partial_expert_step": partial_step, "partial_expert_normalized": scores[str(partial_step)],
-        "env_config": env_config, "source_run": str(run_dir),
+        "env_config": env_config, "source_run": str(run_dir), "source_run_command": _run_command(run_dir),
         "command": "python -m hypo_bench.demos " + " ".join(sys.argv[1:]),
     }
     atomic_write_text(task_dir / "references.json", json.dumps(record, indent=2) + "\n")

@@ -82,6 +82,9 @@ def test_pipeline_writes_everything(tiny_demos):
     refs = json.loads((tiny_demos / "references.json").read_text())
     for key in ("random", "expert", "demo", "demo_normalized", "partial_expert_step", "command"):
         assert key in refs
+    # the expert run's own command, so the data says how to remake the run it came from
+    assert refs["source_run_command"].startswith("python -m hypo_bench.run --domain mujoco --task hopper")
+    assert "--reward dense" in refs["source_run_command"]
     assert (tiny_demos / "expert.pt").is_file() and (tiny_demos / "partial_expert.pt").is_file()
     meta = dataset_metadata(tiny_demos / "demos")
     assert meta["total_episodes"] == 3
