@@ -62,8 +62,9 @@ DOMAIN = Domain(
     default_task="corridor",
     # Presets (measured on a 2-core machine, see the README's domain table): the dense PPO expert
     # (kinematic backend) completes the course from about 40k steps. HYPO's main job (jsbsim,
-    # shipped demos) at 300k steps with 75k-step schedules completed every course from 90k steps
-    # on (seed 0: 100.0 normalized, demo 35.7) in under 10 minutes beside other trainings.
+    # shipped demos) at 300k steps with 75k-step schedules completed every course from 233k steps
+    # on (seed 0: 100.2 normalized, demo 36.6; seed 1 from 164k) in under 8 minutes beside another
+    # training.
     default_budget=200_000,
     budgets={"ppo": 200_000, "hypo": 300_000},
     eval_every=10_000,
