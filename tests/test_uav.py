@@ -20,6 +20,7 @@ from domains.base import DomainError  # noqa: E402
 from domains.uav import DOMAIN  # noqa: E402
 from domains.uav.config import UAVConfig, make_config  # noqa: E402
 from domains.uav.course import (  # noqa: E402
+    LAYOUTS,
     bar,
     column,
     curved_wall,
@@ -135,6 +136,29 @@ def test_ray_cast_matches_marching():
     # from the start the middle forward ray sees the window wall's face (y = 4.5 - 0.15)
     mid = caster.cast(np.array([0.0, 0.0, 1.5]))[list(map(tuple, dirs)).index(tuple(ray_directions([0], [0])[0]))]
     assert mid == pytest.approx(4.35, abs=1e-6)
+
+
+def test_compiled_ray_cast_matches_the_numpy_reference():
+    # every layout and a few random courses, from anywhere, inside solids too (negative hits)
+    rng = np.random.default_rng(5)
+    courses = [fixed_course(layout=name) for name in LAYOUTS] + [random_course(rng) for _ in range(3)]
+    dirs = ray_directions([-60, -40, -20, 0, 20, 40, 60], [-30, 0, 30])
+    worst = 0.0
+    for course in courses:
+        caster = course.ray_caster(dirs, 10.0)
+        for _ in range(400):
+            o = rng.uniform([-4.5, -12.0, -0.5], [4.5, 70.0, 5.5])
+            worst = max(worst, float(np.max(np.abs(caster.cast(o) - caster.cast_reference(o)))))
+    assert worst < 1e-9
+    # the observation's form: clipped at 0, scaled, written into a float32 buffer in place
+    caster = fixed_course().ray_caster(dirs, 10.0)
+    above_ceiling = (0.0, 2.0, 5.3)  # where a crash can overshoot to: the interior's exit is behind
+    raw = caster.cast_reference(above_ceiling)
+    assert raw.min() < 0.0
+    out = np.full(caster.n_rays + 2, 7.0, dtype=np.float32)
+    caster.cast_into(above_ceiling, out, 0.0, 0.1)
+    np.testing.assert_allclose(out[:-2], np.maximum(raw, 0.0) * 0.1, atol=1e-6)
+    assert (out[-2:] == 7.0).all()
 
 
 # ---------------------------------------------------------------- rewards and ends
@@ -510,7 +534,6 @@ def test_serve_port_taken_and_bad_address_exit_2():
 
 def test_layouts_and_their_validation():
     from domains.uav.config import LAYOUTS as CONFIG_LAYOUTS
-    from domains.uav.course import LAYOUTS
 
     assert CONFIG_LAYOUTS == LAYOUTS
     course = fixed_course(layout="window-first")

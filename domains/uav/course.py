@@ -276,13 +276,14 @@ class Course:
 
 
 class RayCaster:
-    """Exact ray casting of fixed directions against convex polytopes (slab method, numpy).
+    """Exact ray casting of fixed directions against convex polytopes (slab method).
 
     The corridor is one ``interior`` box whose exit distance (the far slab crossing) bounds every
     ray; obstacles use the near crossing. Because the directions are fixed, every slab crossing
-    is an affine function of the origin, ``t = G - A @ origin``: one matrix-vector product per
-    cast. Obstacles out of reach (behind a forward-only fan, or beyond ``max_range``) are culled
-    per stretch of y, with the sliced arrays cached.
+    is an affine function of the origin, ``t = G - A @ origin``, precomputed here. Obstacles out
+    of reach (behind a forward-only fan, or beyond ``max_range``) are culled per stretch of y,
+    with the sliced arrays cached. A cast is one call of a numba kernel (``_raycast``);
+    :meth:`cast_reference` is the same arithmetic in numpy.
     """
 
     def __init__(self, interior: Polytope, polytopes: list[Polytope], directions: np.ndarray,
@@ -324,7 +325,10 @@ class RayCaster:
             mid = hi - 1.0 if lo <= -_BIG else (lo + 1.0 if hi >= _BIG else (lo + hi) / 2)
             self._keys.append((0, *(j + 1 for j, (a, b) in enumerate(ranges)
                                      if a - self.max_range <= mid <= b + reach_back)))
-        self._cache: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray, int]] = {}
+        self._cache: dict[tuple[int, ...], tuple[np.ndarray, np.ndarray, tuple[int, int, int, int]]] = {}
+        from domains.uav._raycast import cast_into  # numba: imported when a fan is first built
+
+        self._kernel = cast_into
 
     def _arrays(self, key: tuple[int, ...]):
         got = self._cache.get(key)
@@ -338,6 +342,20 @@ class RayCaster:
 
     def cast(self, origin) -> np.ndarray:
         """Range along each direction from ``origin`` (x, y, h) to the first surface (<= max_range)."""
+        out = np.empty(self.n_rays)
+        self.cast_into(origin, out)
+        return out
+
+    def cast_into(self, origin, out: np.ndarray, low: float = -math.inf, scale: float = 1.0) -> None:
+        """``out[:n_rays] = max(range, low) * scale`` (the observation's clipped, scaled fan), in
+        one compiled call."""
+        x, y, h = float(origin[0]), float(origin[1]), float(origin[2])
+        g, a, shape = self._arrays(self._keys[bisect.bisect_right(self._edges, y)])
+        self._kernel(g, a, shape[1], shape[2], shape[3], x, y, h, self.max_range, low, scale, out)
+
+    def cast_reference(self, origin) -> np.ndarray:
+        """:meth:`cast` in numpy (the same arithmetic; what the compiled kernel is tested against)."""
+        origin = np.asarray(origin, dtype=np.float64)
         g, a, shape = self._arrays(self._keys[bisect.bisect_right(self._edges, float(origin[1]))])
         x = g - a @ origin
         x.shape = shape

@@ -53,22 +53,15 @@ class ObservationBuilder:
         x, y, h = position
         n = self.n_rays
         out = np.empty(self.size, dtype=np.float32)
-        ranges = self.caster.cast(np.array(position, dtype=np.float64))  # already <= max_range
         # From inside a solid (the last position of a crash can overshoot a wall or the ceiling) the
-        # slab method gives negative hits: a range sensor reads 0 there. (ufuncs, not np.clip: the
-        # wrapper's overhead is a tenth of the step.)
-        _maximum(ranges, 0.0, out=ranges)
-        _multiply(ranges, self._inv_range, out=out[:n])
+        # slab method gives negative hits: a range sensor reads 0 there (low=0).
+        self.caster.cast_into(position, out, 0.0, self._inv_range)
         k = bisect.bisect_right(self._gates, y)
         gate = min((self._gates[k] - y) * 0.1, 2.0) if k < len(self._gates) else 0.0
         out[n:] = (_clip(velocity[0] * 0.5, 3.0), _clip(velocity[1] * 0.5, 3.0), _clip(velocity[2] * 0.5, 3.0),
                    _clip(x / self._half_w, 1.5), min(max(h / self._height, -0.5), 1.5), max(gate, 0.0),
                    _clip(y / self._last_gate, 1.5) if y < 0 else min(y / self._last_gate, 1.5))
         return out
-
-
-_maximum = np.maximum
-_multiply = np.multiply
 
 
 def _clip(v: float, bound: float) -> float:
