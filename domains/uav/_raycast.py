@@ -1,8 +1,9 @@
 """The range fan's inner loop, compiled with numba (imported by ``RayCaster`` on first use).
 
-The numpy formulation in ``RayCaster.cast_reference`` is the same arithmetic: it spends most of
-its ~15 us in a dozen small array calls, where this kernel takes about 1 us; the tests hold the
-two to 1e-9 m at thousands of random points of every course.
+The numpy formulation in ``RayCaster.cast_reference`` is the same arithmetic, spread over a dozen
+small array calls whose overhead dominates: a cast through this kernel took 6.5 us against the
+reference's 23 us here (most of the 6.5 is the call's argument dispatch). The tests hold the two
+to 1e-9 m at thousands of random points of every course.
 """
 
 from __future__ import annotations
