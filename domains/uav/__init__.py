@@ -9,7 +9,8 @@
 * :mod:`domains.uav.render`: top-down and side views; ``save_flight_picture``;
 * :mod:`domains.uav.pilot`: a scripted pilot (flies toward the next obstacle's opening).
 
-Importing this package is cheap: jsbsim and pymavlink load only when an env is built.
+Importing this package is cheap: jsbsim, pymavlink and numba (the range fan's compiled kernel) load
+only when an env is built.
 
 Benchmark tuning (issue 5). The sparse reward is AirsimDRL's (gate k pays 2(1 + k/5), a crash -2)
 and the dense one adds its forward-speed shaping. Task settings that differ from AirsimDRL, all in
