@@ -34,6 +34,7 @@ from torch.nn import functional as F
 
 from agents.base import AlgorithmError
 from agents.nets import (
+    DiagGaussian,
     Distribution,
     NumpyActor,
     action_feature_dim,
@@ -47,6 +48,7 @@ from agents.rollout import Demonstrations, Rollout
 
 WEIGHT_MODES = ("batch_mean", "per_sample")
 KL_TARGETS = ("collection", "fresh")
+KL_STDS = ("guider", "agent")
 
 
 @dataclass
@@ -121,6 +123,8 @@ class HYPOConfig(PPOConfig):
     """Steps over which C decays to its floor."""
     kl_target: str = "collection"
     """Guider the KL pulls toward: as at collection (authors) or fresh after this iteration's update."""
+    kl_std: str = "guider"
+    """Std of the KL target: the guider's (paper, authors) or the agent's own (the KL moves the mean only)."""
 
 
 # ------------------------------------------------------------------------------------------
@@ -239,7 +243,6 @@ class HYPO(PPO):
             raise AlgorithmError(f"demo observations have {self.demo_obs.shape[1]} dims, the env {self.obs_dim}")
         c = config
         self.guider = self.make_actor()
-        self.guider_optimizer = FlatAdam(list(self.guider.parameters()), c.guider_lr)
         self.disc = Discriminator(self.obs_dim, action_space, c.disc_hidden)
         self.disc_optimizer = FlatAdam(list(self.disc.parameters()), c.disc_lr)
         self.eta = eta_schedule(0, c)
@@ -254,6 +257,9 @@ class HYPO(PPO):
             # The demos are the only data there is yet: they set the first normalization statistics.
             self.obs_normalizer.update(self.demo_obs)
             self.pretrain_loss = self.pretrain_guider(c.guider_pretrain_steps)
+        # Built after pre-training, so every guider parameter starts online with fresh Adam moments and
+        # step count (a log-std skipped by pre-training would otherwise take 3-6x guider_lr steps).
+        self.guider_optimizer = FlatAdam(list(self.guider.parameters()), c.guider_lr)
         if c.agent_from_guider:
             self.actor.load_state_dict(self.guider.state_dict())
             if c.agent_log_std is not None and not self.discrete:
@@ -292,20 +298,21 @@ class HYPO(PPO):
 
     # ---------------------------------------------------------------- guider pre-training
     def pretrain_guider(self, steps: int) -> float:
-        """Plain BC (maximum likelihood) of the guider on the demos; returns the last loss."""
+        """Plain BC (maximum likelihood) of the guider on the demos; returns the last loss.
+
+        It has its own optimizer over the parameters it fits (the mean's, and the log-std's only
+        with ``pretrain_fits_std``); the online optimizer is built afterwards.
+        """
+        fitted = [p for name, p in self.guider.named_parameters()
+                  if name != "log_std" or self.config.pretrain_fits_std]
+        optimizer = FlatAdam(fitted, self.config.guider_lr)
         loss = torch.zeros(())
-        log_std = getattr(self.guider, "log_std", None)
-        frozen = log_std is not None and not self.config.pretrain_fits_std
-        if frozen:
-            log_std.requires_grad_(False)  # Adam skips it: no gradient
         for _ in range(steps):
             obs, actions = self._demo_batch(self.config.batch_size)
             loss = -self.guider(obs).log_prob(self._actions_for_dist(actions)).mean()
-            self.guider_optimizer.zero_grad()
+            optimizer.zero_grad()
             loss.backward()
-            self.guider_optimizer.step()
-        if frozen:
-            log_std.requires_grad_(True)
+            optimizer.step()
         return float(loss.detach())
 
     # ---------------------------------------------------------------- acting
@@ -386,7 +393,12 @@ class HYPO(PPO):
         else:
             with torch.no_grad():
                 target = self.guider(batch["obs"])
-        kl = dist.kl(target.detach()).mean() / self.action_dims
+        target = target.detach()
+        if self.config.kl_std == "agent" and not self.discrete:
+            # The agent's own std (no gradient): KL = sum (mu - mu_b)^2 / (2 sigma^2), and its gradient
+            # on the agent's std is 0, so the guider says where to act, not how widely to explore.
+            target = DiagGaussian(target.mean, dist.log_std.detach())
+        kl = dist.kl(target).mean() / self.action_dims
         return self.kl_coef_now * kl, {"hypo/kl": float(kl.detach())}
 
     # ---------------------------------------------------------------- persistence
@@ -424,6 +436,8 @@ class HYPO(PPO):
 def _validate(c: HYPOConfig) -> None:
     if c.weight_mode not in WEIGHT_MODES:
         raise AlgorithmError(f"unknown weight_mode {c.weight_mode!r} (valid: {', '.join(WEIGHT_MODES)})")
+    if c.kl_std not in KL_STDS:
+        raise AlgorithmError(f"unknown kl_std {c.kl_std!r} (valid: {', '.join(KL_STDS)})")
     if c.kl_target not in KL_TARGETS:
         raise AlgorithmError(f"unknown kl_target {c.kl_target!r} (valid: {', '.join(KL_TARGETS)})")
     if not 0.0 < c.d_clip_low < c.d_clip_high < 1.0:

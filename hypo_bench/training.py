@@ -210,8 +210,8 @@ class Trainer:
         def policy(obs: np.ndarray) -> np.ndarray:
             return self.algo.act(obs, deterministic=True)[0]
 
-        seed = self.eval_seed + 1000 * self.eval_index
-        return run_episodes(self._eval_envs(), policy, seed, render_first=render)
+        # The same start states at every evaluation: scores of one run differ by the policy only.
+        return run_episodes(self._eval_envs(), policy, self.eval_seed, render_first=render)
 
     def _record_eval(self, result: EvalResult, sps: float) -> dict[str, Any]:
         wall = self.elapsed_before + (time.perf_counter() - self.start_time)
