@@ -110,6 +110,8 @@ class Domain:
     """Per-algorithm config defaults on this domain, by algorithm name (e.g. shorter schedules)."""
     train_settings: Mapping[str, Any] = field(default_factory=dict)
     """Training-loop defaults on this domain (e.g. ``eval_episodes``, ``num_envs``)."""
+    simulator_packages: tuple[str, ...] = ()
+    """Distributions whose versions change this domain's trajectories (checked against shipped data)."""
 
     def __post_init__(self) -> None:
         if self.default_task not in self.tasks:

@@ -188,4 +188,5 @@ DOMAIN = Domain(
     budgets={"hypo": 2_000_000, "ppo": 1_000_000, "bc": 50_000},
     # 5 episodes swing by several normalized points from start states alone; 10 halve that.
     train_settings={"eval_episodes": 10},
+    simulator_packages=("mujoco", "gymnasium"),
 )

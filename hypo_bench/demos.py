@@ -42,6 +42,7 @@ import torch
 from agents.base import Algorithm, AlgorithmError
 from agents.rollout import Demonstrations
 from domains.base import Domain, DomainError, ReferenceScores, Task
+from hypo_bench import provenance
 from hypo_bench import registry as reg
 from hypo_bench.evaluation import EvalResult, clip_actions, random_policy, run_episodes
 from hypo_bench.registry import HarnessError
@@ -124,26 +125,24 @@ def noisy(algo: Algorithm, space: gym.Space, noise: float, seed: int):
 
 
 # ------------------------------------------------------------------------------------------
-def evaluate_until_precise(
-    task: Task, policy_fn, seed: int, gap: float | None, min_episodes: int = 20, max_episodes: int = 400,
-    batch: int = 10, env_config: dict | None = None,
-) -> EvalResult:
-    """Evaluate in batches until the standard error is under 2% of ``gap`` (or ``max_episodes``)."""
-    envs = [task.make(reward="dense", **(env_config or {})) for _ in range(batch)]
+def evaluate_fixed(task: Task, policy_fn, seed: int, episodes: int, env_config: dict | None = None,
+                   batch: int = 10) -> EvalResult:
+    """``episodes`` dense-reward episodes (seeds ``seed .. seed + episodes - 1``), ``batch`` at a time.
+
+    A fixed count, not "until the standard error is small": stopping on the data biases the mean.
+    """
+    envs = [task.make(reward="dense", **(env_config or {})) for _ in range(min(batch, episodes))]
     try:
         results: list[EvalResult] = []
         done = 0
-        while True:
-            results.append(run_episodes(envs, policy_fn, seed + done))
-            done += batch
-            merged = EvalResult(
-                sum((r.dense_returns for r in results), []), sum((r.sparse_returns for r in results), []),
-                sum((r.successes for r in results), []), sum((r.lengths for r in results), []),
-            )
-            if done >= max_episodes:
-                return merged
-            if done >= min_episodes and gap is not None and merged.stderr() < 0.02 * abs(gap):
-                return merged
+        while done < episodes:
+            n = min(len(envs), episodes - done)
+            results.append(run_episodes(envs[:n], policy_fn, seed + done))
+            done += n
+        return EvalResult(
+            sum((r.dense_returns for r in results), []), sum((r.sparse_returns for r in results), []),
+            sum((r.successes for r in results), []), sum((r.lengths for r in results), []),
+        )
     finally:
         for env in envs:
             env.close()
@@ -313,6 +312,7 @@ def load_demos(
         "ref_min_score": meta.get("ref_min_score"),
         "ref_max_score": meta.get("ref_max_score"),
         "source": (meta.get("hypo_bench") or {}).get("source_checkpoint"),
+        "versions": (meta.get("hypo_bench") or {}).get("versions"),
     }
     return Demonstrations(observations, actions, np.concatenate(starts)), info
 
@@ -397,7 +397,11 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m hypo_bench.demos", description=__doc__.split("\n\n")[0])
     p.add_argument("--domain", required=True)
     p.add_argument("--task")
-    p.add_argument("--expert-run", help="reuse a finished dense PPO run (with policy snapshots)")
+    source = p.add_mutually_exclusive_group()
+    source.add_argument("--expert-run", help="reuse a finished dense PPO run (with policy snapshots)")
+    source.add_argument("--policies", metavar="DIR",
+                        help="remake the data from DIR/expert.pt and DIR/partial_expert.pt (e.g. the shipped ones, "
+                             "under other library versions): references and demos re-measured, no selection")
     p.add_argument(
         "--steps", type=float, default=None, help="expert training budget (default: the domain's ppo budget)"
     )
@@ -407,14 +411,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--noise", type=float, default=0.01, help="collection noise (default 0.01)")
     p.add_argument("--candidates", type=int, default=8, help="checkpoints re-evaluated around the quality (default 8)")
     p.add_argument("--candidate-episodes", type=int, default=10, help="episodes per candidate re-evaluation")
+    p.add_argument("--reference-episodes", type=int, default=50,
+                   help="episodes of the random, expert and partial-expert scores (fresh seeds; default 50)")
     p.add_argument("--out", default=None, help="data root (default: the package's hypo_bench/data)")
     p.add_argument("--runs", default="runs", help="where the expert run folder goes")
     p.add_argument("--eval-every", type=int, default=20480)
     p.add_argument("--eval-every-early", type=int, default=2048)
     p.add_argument("--eval-early-until", type=int, default=250_000)
-    p.add_argument("--max-reference-episodes", type=int, default=400)
     p.add_argument("--set", dest="env_overrides", action="append", default=[], metavar="env.KEY=VALUE")
     return p
+
+
+# Seeds of each evaluation round, offsets from 10_000 + 101 * seed: every round sees fresh start states,
+# so no score is measured on the episodes that selected its policy.
+SEED_OFFSETS = {"random": 0, "expert_selection": 1000, "expert": 5000, "partial_selection": 9000,
+                "partial": 15_000, "noise": 20_000, "demos": 30_000}
 
 
 def pipeline(args: argparse.Namespace) -> dict[str, Any]:
@@ -422,8 +433,9 @@ def pipeline(args: argparse.Namespace) -> dict[str, Any]:
 
     domain = reg.get_domain(args.domain)
     task = reg.get_task(domain, args.task)
-    if args.episodes <= 0:
-        raise HarnessError(f"--episodes must be positive, got {args.episodes}")
+    for flag in ("episodes", "reference_episodes", "candidate_episodes"):
+        if getattr(args, flag) <= 0:
+            raise HarnessError(f"--{flag.replace('_', '-')} must be positive, got {getattr(args, flag)}")
     if not 0 <= args.noise <= 1:
         raise HarnessError(f"--noise must be in [0, 1], got {args.noise}")
     _, _, env_config = split_overrides(["env." + pair.removeprefix("env.") for pair in args.env_overrides])
@@ -431,87 +443,126 @@ def pipeline(args: argparse.Namespace) -> dict[str, Any]:
     task_dir = data_root / domain.name / task.name
     if reg.variant_name(env_config):
         task_dir = task_dir / reg.variant_name(env_config)
-    # 1. the expert run
-    if args.expert_run:
-        run_dir = Path(args.expert_run)
-        if not (run_dir / "metrics.csv").is_file():
-            raise HarnessError(f"{run_dir} is not a run folder")
-    else:
-        steps = int(args.steps) if args.steps else domain.budget("ppo")
-        if steps <= 0:
-            raise HarnessError(f"the budget must be positive, got {steps}")
-        run_dir = train_expert(domain, task, steps, args.seed, Path(args.runs), args.eval_early_until,
-                               args.eval_every_early, args.eval_every, env_config)
-    ckpts = _checkpoints(run_dir)
-    logged = _logged_returns(run_dir)
     env = task.make(reward="dense", **env_config)
     space = env.action_space
     seed0 = 10_000 + 101 * args.seed
-    print(f"expert run: {run_dir} ({len(ckpts)} snapshots)", file=sys.stderr)
-    # 2. references
-    rand = evaluate_until_precise(task, random_policy(space, seed0), seed0, gap=None, min_episodes=50,
-                                  max_episodes=50, env_config=env_config)
-    top = sorted((s for s in ckpts if s in logged), key=lambda s: logged[s], reverse=True)[:3]
-    best_step, best = None, None
-    for step in top:
-        res = evaluate_until_precise(task, greedy(load_policy(ckpts[step])), seed0 + 1000, gap=None,
-                                     min_episodes=20, max_episodes=20, env_config=env_config)
-        if best is None or res.dense_return > best.dense_return:
-            best_step, best = step, res
-    gap = best.dense_return - rand.dense_return
-    if not rand.stderr() < 0.02 * abs(gap):  # the 50 episodes above are kept unless too few
-        rand = evaluate_until_precise(task, random_policy(space, seed0), seed0, gap=gap,
-                                      max_episodes=args.max_reference_episodes, env_config=env_config)
-    expert = evaluate_until_precise(task, greedy(load_policy(ckpts[best_step])), seed0 + 5000, gap=gap,
-                                    max_episodes=args.max_reference_episodes, env_config=env_config)
+    seeds = {k: seed0 + v for k, v in SEED_OFFSETS.items()}
+    n_ref = args.reference_episodes
+    command = "python -m hypo_bench.demos " + shlex.join(sys.argv[1:]) if sys.argv[1:] else None
+    selection: dict[str, Any] = {}
+    # 1. the expert and the partial expert: chosen from a dense run's snapshots, or given
+    if args.policies:
+        pdir = Path(args.policies)
+        expert_path, partial_path = pdir / "expert.pt", pdir / "partial_expert.pt"
+        for path in (expert_path, partial_path):
+            if not path.is_file():
+                raise HarnessError(f"{path} does not exist (--policies needs expert.pt and partial_expert.pt)")
+        expert_policy, partial_policy = load_policy(expert_path), load_policy(partial_path)
+        previous_path = pdir / "references.json"
+        previous = json.loads(previous_path.read_text()) if previous_path.is_file() else {}
+        expert_checkpoint = torch.load(expert_path, map_location="cpu", weights_only=False)
+        partial_checkpoint = torch.load(partial_path, map_location="cpu", weights_only=False)
+        run_dir = previous.get("source_run")
+        run_command = previous.get("source_run_command")
+        # The command that chose these two policies from the expert run's snapshots.
+        selection["chosen_by"] = previous.get("selection", {}).get("chosen_by") if previous.get("selection") else \
+            previous.get("command")
+        expert_step = (expert_checkpoint.get("info") or {}).get("step")
+        partial_step = (partial_checkpoint.get("info") or {}).get("step")
+        rand = evaluate_fixed(task, random_policy(space, seeds["random"]), seeds["random"], n_ref, env_config)
+    else:
+        if args.expert_run:
+            run_dir = Path(args.expert_run)
+            if not (run_dir / "metrics.csv").is_file():
+                raise HarnessError(f"{run_dir} is not a run folder")
+        else:
+            steps = int(args.steps) if args.steps else domain.budget("ppo")
+            if steps <= 0:
+                raise HarnessError(f"the budget must be positive, got {steps}")
+            run_dir = train_expert(domain, task, steps, args.seed, Path(args.runs), args.eval_early_until,
+                                   args.eval_every_early, args.eval_every, env_config)
+        run_command = _run_command(run_dir)
+        ckpts = _checkpoints(run_dir)
+        logged = _logged_returns(run_dir)
+        print(f"expert run: {run_dir} ({len(ckpts)} snapshots)", file=sys.stderr)
+        rand = evaluate_fixed(task, random_policy(space, seeds["random"]), seeds["random"], n_ref, env_config)
+        # The best of the three best-logged snapshots on 20 episodes, then re-measured on fresh ones.
+        top = sorted((s for s in ckpts if s in logged), key=lambda s: logged[s], reverse=True)[:3]
+        expert_round = {
+            step: evaluate_fixed(task, greedy(load_policy(ckpts[step])), seeds["expert_selection"], 20,
+                                 env_config).dense_return
+            for step in top
+        }
+        expert_step = max(expert_round, key=lambda s: expert_round[s])
+        expert_policy = load_policy(ckpts[expert_step])
+        selection["expert"] = {"episodes": 20, "seed": seeds["expert_selection"],
+                               "dense_returns": {str(k): v for k, v in expert_round.items()}}
+        # The partial expert: candidates logged nearest the quality, re-evaluated; normalized with a
+        # provisional expert score from the selection round (the final one is measured below).
+        provisional = ReferenceScores(rand.dense_return, expert_round[expert_step])
+        logged_norm = {s: provisional.normalize(logged[s]) for s in ckpts if s in logged}
+        near = sorted(logged_norm, key=lambda s: abs(logged_norm[s] - args.quality))[: args.candidates]
+        candidate_returns: dict[str, float] = {}
+        for step in sorted(near):
+            res = evaluate_fixed(task, greedy(load_policy(ckpts[step])), seeds["partial_selection"],
+                                 args.candidate_episodes, env_config)
+            candidate_returns[str(step)] = res.dense_return
+            print(f"  candidate step {step}: normalized {provisional.normalize(res.dense_return):.1f}",
+                  file=sys.stderr)
+        partial_step = int(select_nearest({k: provisional.normalize(v) for k, v in candidate_returns.items()},
+                                          args.quality))
+        partial_policy = load_policy(ckpts[partial_step])
+        selection["partial_expert"] = {"episodes": args.candidate_episodes, "seed": seeds["partial_selection"],
+                                       "dense_returns": candidate_returns}
+        expert_checkpoint = load_checkpoint(ckpts[expert_step])
+        partial_checkpoint = load_checkpoint(ckpts[partial_step])
+    # 2. references and the partial expert's score, each on fresh episodes of a fixed count
+    expert = evaluate_fixed(task, greedy(expert_policy), seeds["expert"], n_ref, env_config)
     refs = ReferenceScores(random=rand.dense_return, expert=expert.dense_return)
-    print(f"references: random {refs.random:.1f} ({len(rand.dense_returns)} ep), expert {refs.expert:.1f} "
-          f"({len(expert.dense_returns)} ep, step {best_step})", file=sys.stderr)
-    # 3. partial expert: re-evaluate the checkpoints logged nearest the quality
-    logged_norm = {s: refs.normalize(logged[s]) for s in ckpts if s in logged}
-    near = sorted(logged_norm, key=lambda s: abs(logged_norm[s] - args.quality))[: args.candidates]
-    scores: dict[str, float] = {}
-    for step in sorted(near):
-        res = evaluate_until_precise(task, greedy(load_policy(ckpts[step])), seed0 + 9000, gap=None,
-                                     min_episodes=args.candidate_episodes, max_episodes=args.candidate_episodes,
-                                     env_config=env_config)
-        scores[str(step)] = refs.normalize(res.dense_return)
-        print(f"  candidate step {step}: normalized {scores[str(step)]:.1f}", file=sys.stderr)
-    partial_step = int(select_nearest(scores, args.quality))
-    partial = load_policy(ckpts[partial_step])
-    # 4. demos
-    episodes = collect(task, noisy(partial, space, args.noise, seed0 + 20_000), args.episodes, seed0 + 30_000,
-                       env_config)
+    partial = evaluate_fixed(task, greedy(partial_policy), seeds["partial"], n_ref, env_config)
+    partial_norm = refs.normalize(partial.dense_return)
+    print(f"references: random {refs.random:.1f}, expert {refs.expert:.1f} ({n_ref} episodes each, step "
+          f"{expert_step}); partial expert {partial_norm:.1f} normalized", file=sys.stderr)
+    # 3. demos
+    episodes = collect(task, noisy(partial_policy, space, args.noise, seeds["noise"]), args.episodes,
+                       seeds["demos"], env_config)
     demo_return = float(np.mean([ep["rewards"].sum() for ep in episodes]))
     demo_norm = refs.normalize(demo_return)
-    # 5. write everything (the dataset atomically, then the small files)
+    made_with = provenance.versions()
+    # 4. write everything (the dataset atomically, then the small files)
     task_dir.mkdir(parents=True, exist_ok=True)
     meta = {
-        "domain": domain.name, "task": task.name, "source_run": str(run_dir),
-        "source_checkpoint": f"step_{partial_step:09d}.pt", "source_step": partial_step,
-        "checkpoint_normalized_score": scores[str(partial_step)], "demo_normalized_score": demo_norm,
-        "demo_dense_return": demo_return, "collection_noise": args.noise, "episodes": args.episodes,
-        "quality_requested": args.quality, "env_config": env_config,
-        "command": "python -m hypo_bench.demos " + " ".join(sys.argv[1:]),
+        "domain": domain.name, "task": task.name, "source_run": None if run_dir is None else str(run_dir),
+        "source_checkpoint": None if partial_step is None else f"step_{int(partial_step):09d}.pt",
+        "source_step": partial_step, "partial_expert_normalized_score": partial_norm,
+        "demo_normalized_score": demo_norm, "demo_dense_return": demo_return, "collection_noise": args.noise,
+        "episodes": args.episodes, "quality_requested": None if args.policies else args.quality,
+        "env_config": env_config, "seeds": {"noise": seeds["noise"], "episodes": seeds["demos"]},
+        "command": command, "versions": made_with,
     }
     write_dataset(task_dir / "demos", f"{domain.name}-{task.name}-demos-v0", episodes, env, refs, meta)
-    export_policy(load_checkpoint(ckpts[best_step]), task_dir / "expert.pt",
-                  {"step": best_step, "dense_return": refs.expert})
-    export_policy(load_checkpoint(ckpts[partial_step]), task_dir / "partial_expert.pt",
-                  {"step": partial_step, "normalized_score": scores[str(partial_step)]})
+    if not args.policies:
+        export_policy(expert_checkpoint, task_dir / "expert.pt", {"step": expert_step, "dense_return": refs.expert})
+        export_policy(partial_checkpoint, task_dir / "partial_expert.pt",
+                      {"step": partial_step, "normalized_score": partial_norm})
+    elif Path(args.policies).resolve() != task_dir.resolve():
+        for name in ("expert.pt", "partial_expert.pt"):
+            shutil.copyfile(Path(args.policies) / name, task_dir / name)
     record = {
-        "random": refs.random, "random_episodes": len(rand.dense_returns), "random_stderr": rand.stderr(),
-        "expert": refs.expert, "expert_episodes": len(expert.dense_returns), "expert_stderr": expert.stderr(),
-        "expert_step": best_step, "expert_success_rate": expert.success_rate,
+        "random": refs.random, "random_episodes": n_ref, "random_stderr": rand.stderr(), "random_seed": seeds["random"],
+        "expert": refs.expert, "expert_episodes": n_ref, "expert_stderr": expert.stderr(),
+        "expert_seed": seeds["expert"], "expert_step": expert_step, "expert_success_rate": expert.success_rate,
         "demo": demo_return, "demo_normalized": demo_norm, "demo_episodes": args.episodes,
-        "partial_expert_step": partial_step, "partial_expert_normalized": scores[str(partial_step)],
-        "env_config": env_config, "source_run": str(run_dir), "source_run_command": _run_command(run_dir),
-        "command": "python -m hypo_bench.demos " + " ".join(sys.argv[1:]),
+        "partial_expert_step": partial_step, "partial_expert_normalized": partial_norm,
+        "partial_expert_episodes": n_ref, "partial_expert_seed": seeds["partial"],
+        "selection": selection or None,
+        "env_config": env_config, "source_run": None if run_dir is None else str(run_dir),
+        "source_run_command": run_command, "command": command, "versions": made_with,
     }
     atomic_write_text(task_dir / "references.json", json.dumps(record, indent=2) + "\n")
     env.close()
-    print(f"partial expert: step {partial_step}, checkpoint {scores[str(partial_step)]:.1f}, demos {demo_norm:.1f} "
-          f"normalized ({demo_return:.1f} dense); written to {task_dir}")
+    print(f"partial expert: step {partial_step}, {partial_norm:.1f} normalized on fresh episodes, demos "
+          f"{demo_norm:.1f} ({demo_return:.1f} dense); written to {task_dir}")
     return record
 
 

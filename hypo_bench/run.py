@@ -18,7 +18,6 @@ import dataclasses
 import json
 import math
 import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -26,6 +25,7 @@ from typing import Any
 
 from agents.base import AlgorithmError
 from domains.base import DomainError
+from hypo_bench import provenance
 from hypo_bench import registry as reg
 from hypo_bench.config import apply_overrides, describe, split_overrides
 from hypo_bench.registry import HarnessError
@@ -125,15 +125,6 @@ def _new_run_dir(out: Path, domain: str, task: str, algo: str, seed: int) -> Pat
     raise HarnessError(f"cannot find a free run folder name in {out}")
 
 
-def _versions() -> dict[str, str]:
-    import gymnasium
-    import numpy
-    import torch
-
-    return {"python": platform.python_version(), "torch": torch.__version__,
-            "gymnasium": gymnasium.__version__, "numpy": numpy.__version__, "machine": platform.machine()}
-
-
 @dataclasses.dataclass
 class Plan:
     """A fully resolved run: what ``config.json`` records."""
@@ -141,6 +132,31 @@ class Plan:
     ctx: RunContext
     train: TrainConfig
     demos_path: str | None
+    version_mismatch: dict[str, dict[str, list[str]]] = dataclasses.field(default_factory=dict)
+    """Shipped data (``demos``, ``references``) made with other simulator versions than installed."""
+
+
+def check_data_versions(domain, task, env_config: dict[str, Any], demo_info: dict[str, Any],
+                        demos_shipped: bool) -> dict[str, dict[str, list[str]]]:
+    """Compare the simulator versions the shipped references and demos were made with to the
+    installed ones; print one line if any differ, and return what differs (for config.json)."""
+    packages = tuple(domain.simulator_packages) or provenance.SIMULATOR_PACKAGES
+    installed = provenance.versions()
+    found: dict[str, dict[str, list[str]]] = {}
+    shipped = reg.reference_info(domain.name, task, env_config)
+    if shipped:
+        diff = provenance.mismatches(shipped.get("versions"), installed, packages)
+        if diff:
+            found["references"] = {k: list(v) for k, v in diff.items()}
+    if demos_shipped and demo_info:
+        diff = provenance.mismatches(demo_info.get("versions"), installed, packages)
+        if diff:
+            found["demos"] = {k: list(v) for k, v in diff.items()}
+    if found:
+        merged = {k: tuple(v) for part in found.values() for k, v in part.items()}
+        what = f"the shipped {domain.name}/{task.name} data ({' and '.join(found)})"
+        print(f"hypo_bench.run: note: {provenance.mismatch_line(what, merged)}", file=sys.stderr)
+    return found
 
 
 def resolve(args: argparse.Namespace) -> Plan:
@@ -198,8 +214,10 @@ def resolve(args: argparse.Namespace) -> Plan:
         shipped = reg.reference_info(domain.name, task, train.env_config)
         if "demo" in shipped and refs is not None:
             demo_info = {"normalized_score": refs.normalize(float(shipped["demo"])), "source": "shipped references"}
+    mismatch = check_data_versions(domain, task, train.env_config, demo_info,
+                                   demos_shipped=demos is not None and not args.demos)
     ctx = RunContext(domain, task, algo_name, algo_class, algo_config, refs, demos, demo_info)
-    return Plan(ctx, train, demos_path)
+    return Plan(ctx, train, demos_path, mismatch)
 
 
 def write_config(run_dir: Path, plan: Plan, argv: list[str]) -> None:
@@ -215,7 +233,8 @@ def write_config(run_dir: Path, plan: Plan, argv: list[str]) -> None:
         "references": {"random": refs.random, "expert": refs.expert} if refs else None,
         "demos": {**ctx.demo_info, "path": plan.demos_path} if plan.demos_path or ctx.demo_info else None,
         "command": ["python", "-m", "hypo_bench.run", *argv],
-        "versions": _versions(),
+        "versions": provenance.versions(),
+        "version_mismatch": plan.version_mismatch,
     }
     atomic_write_text(run_dir / "config.json", json.dumps(record, indent=2) + "\n")
 

@@ -50,7 +50,7 @@ def tiny_demos(tmp_path_factory) -> Path:
     proc = run_cli(
         "--domain", "mujoco", "--task", "hopper", "--steps", "2048", "--out", str(root), "--runs", str(runs),
         "--eval-every", "1024", "--eval-every-early", "512", "--eval-early-until", "1024", "--candidates", "2",
-        "--candidate-episodes", "2", "--max-reference-episodes", "20", "--episodes", "3",
+        "--candidate-episodes", "2", "--reference-episodes", "4", "--episodes", "3",
         module="hypo_bench.demos",
     )
     assert proc.returncode == 0, proc.stderr[-3000:]

@@ -82,4 +82,5 @@ DOMAIN = Domain(
     # of a 2M budget, scaled to football's 1M).
     algo_settings={"ppo": {"ent_coef": 0.01}, "hypo": {"eta_steps": 250_000, "kl_steps": 250_000}},
     train_settings={"eval_episodes": 20},
+    simulator_packages=("numpy", "gymnasium"),
 )

@@ -71,4 +71,5 @@ DOMAIN = Domain(
     eval_every=10_000,
     algo_settings={"hypo": {"eta_steps": 75_000, "kl_steps": 75_000}},
     train_settings={"eval_episodes": 10},
+    simulator_packages=("jsbsim", "numba", "pymavlink", "numpy"),
 )
