@@ -189,7 +189,8 @@ def test_kl_std_agent_moves_the_mean_only():
     ro = _rollout(algo, seed=3)
     log_std_before = algo.actor.log_std.detach().clone()
     assert not torch.allclose(ro.flat("guider_log_std")[0], log_std_before)  # the stds differ (0 vs -0.5)
-    gap_before = (lambda a, g: (a.mean - g.mean).abs().mean().item())(*_agent_vs_stored_guider(algo, ro))
+    agent, guider = _agent_vs_stored_guider(algo, ro)
+    gap_before = (agent.mean - guider.mean).abs().mean().item()
     algo.update(ro)
     agent, guider = _agent_vs_stored_guider(algo, ro)
     assert (agent.mean - guider.mean).abs().mean().item() < 0.5 * gap_before
