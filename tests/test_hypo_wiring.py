@@ -4,16 +4,19 @@ Each test builds a small rollout by hand (zero rewards and zero stored values, s
 exactly 0 and, with ``ent_coef=0``, the PPO terms put no gradient on the actor) and runs
 ``HYPO.update`` / ``extra_updates`` / ``extra_loss`` as ``hypo_bench.training`` does.
 
-Mistake (applied by hand to agents/hypo.py) -> test that catches it (each one verified):
+Mistake (applied by hand to agents/hypo.py) -> tests that fail (each one verified):
 
 1. KL term's sign flipped                         -> test_kl_pulls_the_agent_mean_toward_the_guider,
-                                                     test_kl_value_and_log_std_gradient_by_hand
-2. KL(guider||agent) instead of KL(agent||guider) -> test_kl_value_and_log_std_gradient_by_hand,
-                                                     test_kl_direction_keeps_a_matched_std
+                                                     test_kl_value_and_log_std_gradient_by_hand,
+                                                     test_kl_std_agent_moves_the_mean_only
+2. KL(guider||agent) instead of KL(agent||guider) -> test_kl_direction_keeps_a_matched_std,
+                                                     test_kl_value_and_log_std_gradient_by_hand,
+                                                     test_kl_std_agent_moves_the_mean_only
 3. F and G swapped between demo and agent samples -> test_guider_weights_demo_by_f_and_agent_by_g
+   (weights on the other NLL, outputs of guider_weights swapped, or F/G fed the other set's d)
 4. PU labels swapped (demo/agent logits)          -> test_discriminator_separates_demos_from_agent_samples
 5. log pi_agent fed to the discriminator          -> test_discriminator_sees_log_pi_b
-6. eta frozen at eta_min                          -> test_eta_and_c_follow_their_schedules_through_the_update
+6. eta frozen at eta_min (or never updated)       -> test_eta_and_c_follow_their_schedules_through_the_update
 7. agent-buffer term dropped from the guider loss -> test_guider_learns_from_the_agent_buffer,
                                                      test_guider_weights_demo_by_f_and_agent_by_g
 Old guider optimizer (one FlatAdam built before pre-training, log-std frozen by requires_grad_(False))
