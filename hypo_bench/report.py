@@ -4,12 +4,12 @@
 
 Reads every run folder below the given paths (a folder with ``summary.json`` and
 ``metrics.csv``), groups runs by (domain, task, algorithm), and prints per group: the number of
-seeds, the final and best normalized score (mean, standard deviation, min..max), the final
-success rate, the mean steps/s and the budget. ``--plot`` draws the mean normalized-score curve
-of each group with a min..max band, plus the demo and expert lines, as in the paper's figures.
-
-(Interquartile means with stratified-bootstrap intervals and probability of improvement, via
-rliable, are the next step of this command.)
+seeds; each seed's mean normalized score over its last 10 evaluations, and their interquartile
+mean (IQM) with a 95% stratified-bootstrap interval (rliable); how many seeds passed Demo + 25
+and at which step each first did; the final normalized score (mean, min..max); the final success
+rate, the mean steps/s and the budget. Everything is computed from ``metrics.csv``. ``--plot``
+draws the mean normalized-score curve of each group with a min..max band, plus the demo and
+expert lines, as in the paper's figures.
 """
 
 from __future__ import annotations
@@ -53,7 +53,32 @@ def _load(run: Path) -> dict[str, Any]:
         raise HarnessError(f"cannot read run folder {run}: {exc}") from exc
     steps = np.array([float(r["step"]) for r in rows])
     scores = np.array([float(r["eval/normalized_score"] or "nan") for r in rows])
-    return {"summary": summary, "steps": steps, "scores": scores, "path": run}
+    if len(rows) == 0:
+        raise HarnessError(f"run folder {run} has no evaluations")
+    demo = (summary.get("references") or {}).get("demo_normalized")
+    passed = None
+    if demo is not None and summary.get("demos"):
+        above = np.nonzero(scores >= float(demo) + DEMO_MARGIN)[0]
+        passed = int(steps[above[0]]) if len(above) else None
+    return {"summary": summary, "steps": steps, "scores": scores, "path": run,
+            "last": float(np.mean(scores[-LAST_EVALUATIONS:])), "passed_step": passed}
+
+
+LAST_EVALUATIONS = 10
+"""A run's score is the mean of its last this-many evaluations (a single final one swings)."""
+DEMO_MARGIN = 25.0
+"""A run "passes the demos" at its first evaluation this many normalized points above them."""
+
+
+def iqm_interval(scores: np.ndarray, reps: int = 2000, seed: int = 0) -> tuple[float, float, float]:
+    """IQM of ``scores`` (one per run) with rliable's 95% stratified-bootstrap interval."""
+    from rliable import library as rly
+    from rliable import metrics
+
+    np.random.seed(seed)  # rliable's bootstrap draws from numpy's global generator
+    point, interval = rly.get_interval_estimates({"x": np.asarray(scores, float)[:, None]},
+                                                 lambda x: np.array([metrics.aggregate_iqm(x)]), reps=reps)
+    return float(point["x"][0]), float(interval["x"][0, 0]), float(interval["x"][1, 0])
 
 
 def _num(x: Any) -> float:
@@ -77,22 +102,31 @@ def table(groups: dict[tuple[str, str, str], list[dict[str, Any]]], markdown: bo
 
 
 def _table(groups: dict[tuple[str, str, str], list[dict[str, Any]]], markdown: bool) -> str:
-    header = ["domain/task", "algo", "seeds", "steps", "final normalized (mean ± sd)", "final min..max",
-              "best normalized (mean)", "final success", "demo", "steps/s"]
+    header = ["domain/task", "algo", "seeds", "steps", "last-10 mean per seed", "IQM [95% CI]",
+              "passed demo + 25 (first step)", "final normalized (mean, min..max)", "final success", "demo",
+              "steps/s"]
     lines = []
     for (domain, task, algo), runs in groups.items():
         final = np.array([_num(r["summary"]["final_normalized_score"]) for r in runs])
-        best = np.array([_num(r["summary"]["best_normalized_score"]) for r in runs])
+        last = np.array([r["last"] for r in runs])
+        if np.all(np.isfinite(last)):
+            point, low, high = iqm_interval(last)
+            iqm = f"{point:.1f} [{low:.1f}, {high:.1f}]"
+        else:
+            iqm = "n/a"
+        passed = [r["passed_step"] for r in runs]
+        passed_text = "n/a" if not any(r["summary"].get("demos") for r in runs) else (
+            f"{sum(p is not None for p in passed)} of {len(runs)} ("
+            + ", ".join("-" if p is None else f"{p / 1000:,.0f}k" for p in passed) + ")")
         success = np.array([_num(r["summary"]["final_success_rate"]) for r in runs])
         sps = np.array([_num(r["summary"]["steps_per_second"]) for r in runs])
         steps = sorted({int(r["summary"]["total_steps"]) for r in runs})
         demo = [(r["summary"].get("references") or {}).get("demo_normalized") for r in runs]
         demo = [d for d in demo if d is not None]
-        sd = final.std(ddof=1) if len(final) > 1 else float("nan")
         lines.append([
             f"{domain}/{task}", algo, str(len(runs)), "/".join(f"{s:,}" for s in steps),
-            f"{np.nanmean(final):.1f} ± {sd:.1f}", f"{np.nanmin(final):.1f}..{np.nanmax(final):.1f}",
-            f"{np.nanmean(best):.1f}", f"{np.nanmean(success):.2f}",
+            ", ".join(f"{x:.1f}" for x in last), iqm, passed_text,
+            f"{np.nanmean(final):.1f} ({np.nanmin(final):.1f}..{np.nanmax(final):.1f})", f"{np.nanmean(success):.2f}",
             f"{np.mean(demo):.1f}" if demo else "n/a", f"{np.nanmean(sps):,.0f}",
         ])
     if markdown:

@@ -280,7 +280,8 @@ def print_result(summary: dict[str, Any], run_dir: Path) -> None:
     print(f"run folder: {run_dir}")
     print(
         f"{summary['algo']} on {summary['domain']}/{summary['task']}: "
-        f"normalized score {f(summary['final_normalized_score'])} (best {f(summary['best_normalized_score'])}); "
+        f"normalized score {f(summary['final_normalized_score'])} (mean of the last {summary['last_evaluations']} "
+        f"evaluations {f(summary['last_normalized_score'])}); "
         f"demo {f(refs.get('demo_normalized'))}, expert 100.0, random 0.0; "
         f"dense return {f(summary['final_dense_return'])}; success rate {summary['final_success_rate']:.2f}; "
         f"{summary['total_steps']:,} steps in {summary['wall_time_s']:.0f} s "

@@ -40,6 +40,9 @@ from hypo_bench.evaluation import EvalResult, clip_actions, normalized, run_epis
 from hypo_bench.registry import HarnessError
 
 CHECKPOINT_FORMAT = 1
+LAST_EVALUATIONS = 10
+"""summary.json's ``last_*`` figures average this many final evaluations."""
+
 BASE_COLUMNS = (
     "step",
     "wall_time_s",
@@ -422,10 +425,10 @@ class Trainer:
     # ------------------------------------------------------------------ end of run
     def finish(self) -> dict[str, Any]:
         wall = self.elapsed_before + (time.perf_counter() - self.start_time)
-        scores = [r["eval/normalized_score"] for r in self.rows]
-        finite = [s for s in scores if isinstance(s, float) and math.isfinite(s)]
-        returns = [r["eval/dense_return"] for r in self.rows]
         last = self.rows[-1]
+        # The mean of the last evaluations, not the maximum: a maximum over ~50 noisy evaluations is
+        # biased upward, and a single final evaluation swings (85.0 then 39.1 was seen on Hopper).
+        tail = self.rows[-LAST_EVALUATIONS:]
         refs = self.ctx.references
         summary = {
             "domain": self.ctx.domain.name,
@@ -437,10 +440,12 @@ class Trainer:
             "wall_time_s": round(wall, 2),
             "steps_per_second": round(self.global_step / wall, 1) if wall > 0 else math.nan,
             "final_dense_return": last["eval/dense_return"],
-            "best_dense_return": max(returns),
             "final_normalized_score": last["eval/normalized_score"],
-            "best_normalized_score": max(finite) if finite else math.nan,
             "final_success_rate": last["eval/success_rate"],
+            "last_evaluations": len(tail),
+            "last_dense_return": float(np.mean([r["eval/dense_return"] for r in tail])),
+            "last_normalized_score": float(np.mean([r["eval/normalized_score"] for r in tail])),
+            "last_success_rate": float(np.mean([r["eval/success_rate"] for r in tail])),
             "references": {
                 "random": refs.random if refs else None,
                 "expert": refs.expert if refs else None,

@@ -18,7 +18,7 @@ from domains.mujoco import DOMAIN as MUJOCO
 
 RUN_FILES = ("config.json", "metrics.csv", "summary.json", "curve.png", "checkpoints/last.pt")
 SUMMARY_KEYS = ("domain", "task", "algo", "seed", "total_steps", "wall_time_s", "steps_per_second",
-                "final_normalized_score", "best_normalized_score", "final_success_rate")
+                "final_normalized_score", "last_normalized_score", "final_success_rate")
 
 
 def _rows(run_dir):
