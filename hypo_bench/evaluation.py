@@ -1,8 +1,9 @@
 """Evaluation episodes on the dense reward, and normalized scores.
 
 Evaluation runs ``episodes`` environments side by side, one episode each, so the policy is
-queried once per step for all of them. Each evaluation is seeded from the evaluation seed and its
-index, so a resumed run evaluates on the same start states an uninterrupted one would.
+queried once per step for all of them. The training loop evaluates every time on the same start
+states (seeds ``eval_seed .. eval_seed + episodes - 1``), so two evaluations of a run differ by
+the policy only, and a resumed run evaluates as an uninterrupted one would.
 """
 
 from __future__ import annotations

@@ -2,17 +2,22 @@
 
 They assert a statistically clear improvement, by an exact one-sided permutation test over
 seeds, rather than a fixed score: HYPO, given the shipped partial-expert demos of sparse Hopper,
-beats sparse-reward PPO on a short budget.
+beats sparse-reward PPO on a short budget. The robustness check trains HYPO on Hopper at its full
+default budget for several seeds (two at a time, about 25 minutes on a 2-core machine) and counts
+the seeds that outgrow the demos.
 """
 
 from __future__ import annotations
 
+import csv
 import itertools
 import json
+import subprocess
+import sys
 
 import numpy as np
 import pytest
-from conftest import only_run_dir, run_cli
+from conftest import ROOT, only_run_dir, run_cli
 
 SEEDS = (0, 1, 2, 3)
 BUDGET = "60000"
@@ -55,3 +60,34 @@ def test_hypo_beats_sparse_ppo_on_hopper(tmp_path):
     ppo = _final_scores(tmp_path, "ppo")
     p = permutation_p_value(hypo, ppo)
     assert p <= 1 / 70 + 1e-9, (hypo, ppo, p)  # 4 vs 4 seeds: every HYPO run above every PPO run
+
+
+ROBUSTNESS_SEEDS = (0, 1, 2)
+
+
+@pytest.mark.slow
+def test_hypo_outgrows_the_demos_on_hopper_in_every_seed(tmp_path):
+    """The README's Hopper command, several seeds: every one passes Demo + 25 (the issue's target)
+    and its last 10 evaluations average at least Demo + 25."""
+    procs = {}
+    pending = list(ROBUSTNESS_SEEDS)
+    results = {}
+    while pending or procs:
+        while pending and len(procs) < 2:
+            seed = pending.pop(0)
+            out = tmp_path / f"hypo-{seed}"
+            procs[seed] = (out, subprocess.Popen(
+                [sys.executable, "-m", "hypo_bench.run", "--domain", "mujoco", "--task", "hopper", "--algo", "hypo",
+                 "--seed", str(seed), "--out", str(out), "--no-progress"],
+                cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True))
+        seed, (out, proc) = next(iter(procs.items()))
+        _, err = proc.communicate(timeout=3600)
+        del procs[seed]
+        assert proc.returncode == 0, err[-2000:]
+        run = only_run_dir(out)
+        with open(run / "metrics.csv", newline="") as fh:
+            scores = [float(r["eval/normalized_score"]) for r in csv.DictReader(fh)]
+        demo = json.loads((run / "summary.json").read_text())["references"]["demo_normalized"]
+        results[seed] = (max(scores) >= demo + 25, float(np.mean(scores[-10:])), demo)
+    passed = [seed for seed, (ok, last, demo) in results.items() if ok and last >= demo + 25]
+    assert passed == list(ROBUSTNESS_SEEDS), results
