@@ -13,7 +13,8 @@ from hypo_bench.training import RunContext, TrainConfig, Trainer
 
 
 class CountdownEnv(gym.Env):
-    """Observation = steps left; truncates after 5 steps; optionally emits NaN at step 3."""
+    """Observation = steps left + 1 (the final one is not 0, so V(final) is not V(0) = 0 of a fresh
+    critic); truncates after 5 steps; optionally emits NaN at step 3."""
 
     observation_space = gym.spaces.Box(-10, 10, (1,), np.float32)
     action_space = gym.spaces.Box(-1, 1, (1,), np.float32)
@@ -24,11 +25,11 @@ class CountdownEnv(gym.Env):
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         self.t = 0
-        return np.array([5.0], np.float32), {}
+        return np.array([6.0], np.float32), {}
 
     def step(self, action):
         self.t += 1
-        obs = np.array([5.0 - self.t], np.float32)
+        obs = np.array([6.0 - self.t], np.float32)
         if self.nan and self.t == 3:
             obs[0] = np.nan
         done = self.t >= 5
@@ -51,28 +52,56 @@ def test_nan_observation_is_a_clear_error(tmp_path):
         trainer.train()
 
 
-def test_loop_bootstraps_truncations_from_the_final_observation(tmp_path):
-    seen = {}
-    trainer = Trainer(_ctx(nan=False), TrainConfig(total_steps=20, num_envs=2, eval_episodes=1, progress=False,
+def test_loop_bootstraps_truncations_from_the_final_observation(tmp_path, monkeypatch):
+    """At a truncation the bootstrap is V(final obs), as the critic saw it at collection, and it
+    reaches GAE: the truncated step's return is r + gamma * V(final obs)."""
+    import agents.ppo
+
+    seen: list[dict] = []
+    trainer = Trainer(_ctx(nan=False), TrainConfig(total_steps=40, num_envs=2, eval_episodes=1, progress=False,
                                                    tensorboard=False), tmp_path)
-    original = trainer.algo.update
+    algo = trainer.algo
+    original_update, original_gae = algo.update, agents.ppo.compute_gae
+
+    def spy_gae(*args, **kwargs):
+        advantages, returns = original_gae(*args, **kwargs)
+        seen[-1]["returns"] = returns.clone()
+        return advantages, returns
 
     def spy(rollout):
-        seen["truncated"] = rollout.truncated.clone()
-        seen["terminated"] = rollout.terminated.clone()
-        seen["next_values"] = rollout.next_values.clone()
-        seen["obs"] = rollout.obs.clone()
-        return original(rollout)
+        # Before the update: the critic and the normalizer are as they were during collection.
+        seen.append({
+            "truncated": rollout.truncated.clone(), "terminated": rollout.terminated.clone(),
+            "next_values": rollout.next_values.clone(), "values": rollout.values.clone(),
+            "rewards": rollout.rewards.clone(), "obs": rollout.obs.clone(),
+            "v_final": float(algo.value(np.array([[1.0]], np.float32))[0]),  # 0 steps left
+            "v_reset": float(algo.value(np.array([[6.0]], np.float32))[0]),
+        })
+        return original_update(rollout)
 
-    trainer.algo.update = spy  # type: ignore[method-assign]
-    before = trainer.algo.obs_normalizer.count.item()
+    monkeypatch.setattr(agents.ppo, "compute_gae", spy_gae)
+    algo.update = spy  # type: ignore[method-assign]
+    before = algo.obs_normalizer.count.item()
     trainer.train()
-    trunc = seen["truncated"][:, 0].bool()
-    assert trunc.nonzero().flatten().tolist() == [4, 9]  # every 5th step truncates
-    assert not seen["terminated"].any()
-    # V(final obs = 0 steps left) under the normalizer as it was at collection, not V(reset obs = 5).
-    assert seen["obs"][5, 0].item() == 5.0  # the step after a truncation starts from the reset obs
-    assert trainer.algo.obs_normalizer.count.item() > before  # statistics advanced between iterations
+    assert len(seen) == 2  # two iterations of 2 envs x 10 steps
+    gamma = algo.config.gamma
+    for it in seen:
+        trunc = it["truncated"][:, 0].bool()
+        assert trunc.nonzero().flatten().tolist() == [4, 9]  # every 5th step truncates
+        assert (it["truncated"][:, 0] == it["truncated"][:, 1]).all()
+        assert not it["terminated"].any()
+        assert it["obs"][5, 0].item() == 6.0  # the step after a truncation starts from the reset obs
+        # V(final obs: 0 steps left), not V(reset obs) and not 0: the three must differ for this to mean much.
+        assert abs(it["v_final"] - it["v_reset"]) > 1e-4 and abs(it["v_final"]) > 1e-4
+        for t in (4, 9):
+            assert it["next_values"][t].tolist() == pytest.approx([it["v_final"]] * 2, abs=1e-6)
+            # the trace is cut at the truncation: advantage = delta, so return = r + gamma * V(final obs)
+            expected = it["rewards"][t] + gamma * it["v_final"]
+            assert it["returns"][t].tolist() == pytest.approx(expected.tolist(), abs=1e-5)
+        # elsewhere the bootstrap is the next step's value
+        assert it["next_values"][3].tolist() == pytest.approx(it["values"][4].tolist(), abs=1e-6)
+    assert seen[0]["v_final"] != seen[1]["v_final"]  # the critic (and normalizer) moved between iterations
+    assert algo.obs_normalizer.count.item() > before  # statistics advanced between iterations
 
 
 def test_non_positive_budget_is_rejected(tmp_path):
