@@ -1,0 +1,309 @@
+"""The main job's paths through the real CLIs, on tiny budgets, checking the numbers they write.
+
+* ``python -m hypo_bench.run --domain uav`` (HYPO on JSBSim with the shipped demos), and the same on
+  ``--domain football`` and ``--domain mujoco``;
+* ``python -m hypo_bench.demos`` on football and UAV, reusing a tiny dense PPO run (``--expert-run``);
+* ``python -m hypo_bench.report`` on a few tiny run folders.
+
+A run folder is checked against what it must hold, not only for existing: the shipped references
+and demos it used, one metrics row per evaluation whose normalized score is its own dense return
+on the references' scale, a summary equal to the last row, and (on MuJoCo) a final dense return
+that an evaluation written here, of the saved policy, reproduces.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import re
+import shutil
+
+import h5py
+import numpy as np
+import pytest
+import torch
+from conftest import ROOT, TINY, only_run_dir, run_cli
+
+DATA = ROOT / "hypo_bench" / "data"
+# 2 envs x 64 steps per iteration; an evaluation (2 episodes) every 128 steps: rows at 0, 128, 256.
+STEPS = 256
+EVAL = [*TINY, "--set", "train.eval_every=128", "--set", "train.eval_episodes=2"]
+ROW_STEPS = [0, 128, 256]
+HYPO_TINY = ["--set", "guider_pretrain_steps=10", "--set", "disc_steps=1", "--set", "guider_steps=1",
+             "--set", "batch_size=32"]
+HYPO_COLUMNS = ("hypo/eta", "hypo/kl_coef", "disc/loss", "guider/bc_loss")
+
+
+def rows_of(run_dir):
+    with open(run_dir / "metrics.csv", newline="") as fh:
+        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(fh)]
+
+
+def shipped_references(domain: str, task: str, variant: str | None = None) -> dict:
+    folder = DATA / domain / task / (variant or "")
+    return json.loads((folder / "references.json").read_text())
+
+
+def normalize(refs: dict, ret: float) -> float:
+    return 100.0 * (ret - refs["random"]) / (refs["expert"] - refs["random"])
+
+
+def dataset_returns(dataset_dir) -> list[float]:
+    """Each episode's summed (dense) reward, read from the Minari file directly."""
+    with h5py.File(dataset_dir / "data" / "main_data.hdf5", "r") as fh:
+        return [float(np.sum(fh[k]["rewards"][()])) for k in sorted(fh, key=lambda k: int(k.split("_")[1]))]
+
+
+def check_run_numbers(run_dir, refs: dict, steps: int = STEPS, row_steps=ROW_STEPS) -> tuple[list, dict, dict]:
+    """The numbers of a finished run folder agree with the references and with each other."""
+    rows = rows_of(run_dir)
+    summary = json.loads((run_dir / "summary.json").read_text())
+    config = json.loads((run_dir / "config.json").read_text())
+    assert [int(r["step"]) for r in rows] == row_steps
+    for r in rows:
+        assert math.isfinite(r["eval/dense_return"]) and math.isfinite(r["eval/normalized_score"]), r
+        assert r["eval/normalized_score"] == pytest.approx(normalize(refs, r["eval/dense_return"]), rel=1e-9)
+        assert 0.0 <= r["eval/success_rate"] <= 1.0 and r["eval/episode_length"] >= 1
+    last = rows[-1]
+    assert summary["total_steps"] == steps and summary["evaluations"] == len(rows)
+    assert summary["final_dense_return"] == pytest.approx(last["eval/dense_return"], rel=1e-12)
+    assert summary["final_normalized_score"] == pytest.approx(last["eval/normalized_score"], rel=1e-12)
+    assert summary["final_success_rate"] == pytest.approx(last["eval/success_rate"])
+    assert summary["best_dense_return"] == pytest.approx(max(r["eval/dense_return"] for r in rows), rel=1e-12)
+    assert summary["best_normalized_score"] == pytest.approx(max(r["eval/normalized_score"] for r in rows),
+                                                             rel=1e-12)
+    assert summary["references"]["random"] == refs["random"] and summary["references"]["expert"] == refs["expert"]
+    assert config["references"] == {"random": refs["random"], "expert": refs["expert"]}
+    assert config["train"]["total_steps"] == steps
+    return rows, summary, config
+
+
+def check_shipped_demos(domain: str, task: str, config: dict, summary: dict, refs: dict) -> None:
+    """The run learned from the task's shipped demos, and recorded their normalized score."""
+    demos_dir = DATA / domain / task / "demos"
+    returns = dataset_returns(demos_dir)
+    demos = config["demos"]
+    assert demos["path"] == str(demos_dir)
+    assert demos["episodes_used"] == demos["episodes_available"] == len(returns) == refs["demo_episodes"]
+    assert demos["dense_return"] == pytest.approx(np.mean(returns), rel=1e-9)
+    assert demos["dense_return"] == pytest.approx(refs["demo"], rel=1e-9)
+    assert demos["normalized_score"] == pytest.approx(normalize(refs, np.mean(returns)), rel=1e-9)
+    assert demos["normalized_score"] == pytest.approx(refs["demo_normalized"], rel=1e-9)
+    assert summary["references"]["demo_normalized"] == pytest.approx(refs["demo_normalized"], rel=1e-9)
+    assert summary["demos"]["path"] == str(demos_dir)
+
+
+# ------------------------------------------------------------------------------------------ run
+def hypo_run(tmp_path_factory, domain: str, *extra: str):
+    out = tmp_path_factory.mktemp(f"{domain}-hypo")
+    proc = run_cli("--domain", domain, "--steps", str(STEPS), "--out", str(out), *EVAL, *HYPO_TINY, *extra)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    run_dir = only_run_dir(out)
+    return run_dir, proc
+
+
+@pytest.fixture(scope="module")
+def mujoco_hypo(tmp_path_factory):
+    return hypo_run(tmp_path_factory, "mujoco")
+
+
+@pytest.mark.parametrize("domain, task", [("uav", "corridor"), ("football", "breakthrough"), ("mujoco", "hopper")])
+def test_hypo_on_the_shipped_demos(tmp_path_factory, mujoco_hypo, domain, task):
+    """``python -m hypo_bench.run --domain D``: HYPO, the default task, the shipped demos and references."""
+    run_dir, proc = mujoco_hypo if domain == "mujoco" else hypo_run(tmp_path_factory, domain)
+    assert run_dir.name.startswith(f"{domain}-{task}-hypo-s0-")
+    refs = shipped_references(domain, task)
+    rows, summary, config = check_run_numbers(run_dir, refs)
+    assert summary["algo"] == config["algo"] == "hypo" and summary["reward"] == "sparse"
+    assert config["train"]["env_config"] == {}  # the defaults: on UAV, the JSBSim backend
+    check_shipped_demos(domain, task, config, summary, refs)
+    for key in HYPO_COLUMNS:  # HYPO itself ran (its discriminator and guider updated)
+        assert math.isfinite(rows[-1][key]), key
+    assert math.isnan(rows[0]["hypo/eta"])  # no update before the first evaluation
+    # the one-line result a user reads
+    assert f"normalized score {summary['final_normalized_score']:.1f}" in proc.stdout
+    assert f"demo {refs['demo_normalized']:.1f}" in proc.stdout
+
+
+def evaluate_here(policy_path, domain: str, task: str, seeds, env_config: dict | None = None):
+    """Deterministic episodes of a saved policy from the given reset seeds, written here (not the
+    harness's evaluation): the mean dense and sparse returns."""
+    from hypo_bench.demos import load_policy
+    from hypo_bench.registry import get_domain
+
+    policy = load_policy(policy_path)
+    spec = get_domain(domain).task(task)
+    dense, sparse = [], []
+    for seed in seeds:
+        env = spec.make(reward="dense", **(env_config or {}))
+        obs, _ = env.reset(seed=seed)
+        total = total_sparse = 0.0
+        while True:
+            action = policy.act(np.asarray(obs)[None], deterministic=True)[0][0]
+            if hasattr(env.action_space, "low"):
+                action = np.clip(action, env.action_space.low, env.action_space.high)
+            else:
+                action = int(action)
+            obs, _, terminated, truncated, info = env.step(action)
+            total += info["dense_reward"]
+            total_sparse += info["sparse_reward"]
+            if terminated or truncated:
+                break
+        env.close()
+        dense.append(total)
+        sparse.append(total_sparse)
+    return float(np.mean(dense)), float(np.mean(sparse))
+
+
+EVAL_SEED = 1_000_003  # hypo_bench.training.Trainer: evaluation seed of seed 0; episode i starts from EVAL_SEED + i
+
+
+def test_final_dense_return_is_that_of_the_saved_policy(mujoco_hypo):
+    """The last evaluation, redone here on the saved policy: same start states, deterministic actions,
+    the dense reward summed over each episode."""
+    run_dir, _ = mujoco_hypo
+    dense, sparse = evaluate_here(run_dir / "checkpoints" / "last.pt", "mujoco", "hopper", [EVAL_SEED, EVAL_SEED + 1])
+    last = rows_of(run_dir)[-1]
+    assert last["eval/dense_return"] == pytest.approx(dense, rel=1e-6)
+    assert last["eval/sparse_return"] == pytest.approx(sparse, abs=1e-9)
+
+
+# ------------------------------------------------------------------------------------------ demos
+def expert_run(tmp_path_factory, domain: str, *extra: str):
+    """A tiny dense PPO run with a policy snapshot at every evaluation (steps 0, 128, 256, 384)."""
+    out = tmp_path_factory.mktemp(f"{domain}-expert")
+    proc = run_cli("--domain", domain, "--algo", "ppo", "--reward", "dense", "--steps", "384", "--out", str(out),
+                   *EVAL, "--set", "train.snapshot_policies=true", *extra)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return only_run_dir(out)
+
+
+def _actor(path):
+    state = torch.load(path, map_location="cpu", weights_only=False)
+    return state["actor"] if "actor" in state else state["algorithm"]["actor"]
+
+
+@pytest.mark.parametrize("domain, task, env_set", [
+    ("football", "breakthrough", ()),
+    # The kinematic backend keeps this test to seconds (untrained policies hover to the time limit); it
+    # also exercises the data folder of a non-default env config.
+    ("uav", "corridor", ("--set", "env.backend=kinematic")),
+])
+def test_demos_from_an_existing_expert_run(tmp_path_factory, domain, task, env_set):
+    run_dir = expert_run(tmp_path_factory, domain, *env_set)
+    snapshots = sorted(int(p.stem.split("_")[1]) for p in (run_dir / "checkpoints").glob("step_*.pt"))
+    assert snapshots == [0, 128, 256, 384]
+    out = tmp_path_factory.mktemp(f"{domain}-data")
+    quality, episodes, noise = 40.0, 3, 0.05
+    proc = run_cli("--domain", domain, "--task", task, "--expert-run", str(run_dir), "--out", str(out),
+                   "--quality", str(quality), "--episodes", str(episodes), "--noise", str(noise),
+                   "--candidates", "3", "--candidate-episodes", "2", "--max-reference-episodes", "10", *env_set,
+                   module="hypo_bench.demos")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    variant = "backend=kinematic" if env_set else ""
+    task_dir = out / domain / task / variant
+    refs = json.loads((task_dir / "references.json").read_text())
+    assert refs["source_run"] == str(run_dir)
+    assert refs["env_config"] == ({"backend": "kinematic"} if env_set else {})
+    assert "--reward dense" in refs["source_run_command"]
+
+    # the expert: the best of the three best-logged snapshots, exported with its weights
+    logged = {int(r["step"]): r["eval/dense_return"] for r in rows_of(run_dir)}
+    top3 = sorted(logged, key=lambda s: logged[s], reverse=True)[:3]
+    assert refs["expert_step"] in top3
+    assert refs["random_episodes"] >= 10 and refs["expert_episodes"] >= 10
+
+    # the partial expert: the re-evaluated candidate nearest the requested quality
+    candidates = {int(s): float(v) for s, v in re.findall(r"candidate step (\d+): normalized (-?[\d.]+)", proc.stderr)}
+    assert len(candidates) == 3 and set(candidates) <= set(snapshots)
+    nearest = min(candidates.values(), key=lambda v: abs(v - quality))
+    assert candidates[refs["partial_expert_step"]] == nearest
+    assert refs["partial_expert_normalized"] == pytest.approx(candidates[refs["partial_expert_step"]], abs=0.05)
+    # hypo_bench.demos evaluates from reset seeds 10_000 + 101 * seed + 5000 + i (the expert reference) and
+    # + 9000 + i (the candidates); the exported policies, re-evaluated here from those, give the recorded numbers.
+    env_config = refs["env_config"]
+    expert_seeds = range(15_000, 15_000 + refs["expert_episodes"])
+    assert refs["expert"] == pytest.approx(evaluate_here(task_dir / "expert.pt", domain, task, expert_seeds,
+                                                         env_config)[0], rel=1e-6)
+    # (evaluations run in batches of 10 episodes: --candidate-episodes 2 evaluates 10)
+    partial = evaluate_here(task_dir / "partial_expert.pt", domain, task, range(19_000, 19_010), env_config)[0]
+    assert refs["partial_expert_normalized"] == pytest.approx(normalize(refs, partial), rel=1e-6)
+    for name, step in (("expert.pt", refs["expert_step"]), ("partial_expert.pt", refs["partial_expert_step"])):
+        exported, snapshot = _actor(task_dir / name), _actor(run_dir / "checkpoints" / f"step_{step:09d}.pt")
+        assert exported.keys() == snapshot.keys()
+        assert all(torch.equal(exported[k], snapshot[k]) for k in exported), name
+
+    # the dataset: the requested episodes, their return on the references' scale, the metadata
+    returns = dataset_returns(task_dir / "demos")
+    assert len(returns) == episodes == refs["demo_episodes"]
+    assert refs["demo"] == pytest.approx(np.mean(returns), rel=1e-9)
+    assert refs["demo_normalized"] == pytest.approx(normalize(refs, np.mean(returns)), rel=1e-9)
+    meta = json.loads((task_dir / "demos" / "data" / "metadata.json").read_text())
+    assert meta["total_episodes"] == episodes
+    assert meta["ref_min_score"] == pytest.approx(refs["random"]) and meta["ref_max_score"] == pytest.approx(
+        refs["expert"])
+    ours = meta["hypo_bench"]
+    assert ours["source_checkpoint"] == f"step_{refs['partial_expert_step']:09d}.pt"
+    assert ours["quality_requested"] == quality and ours["collection_noise"] == noise and ours["episodes"] == episodes
+    assert ours["checkpoint_normalized_score"] == pytest.approx(refs["partial_expert_normalized"])
+    assert ours["demo_normalized_score"] == pytest.approx(refs["demo_normalized"])
+    with h5py.File(task_dir / "demos" / "data" / "main_data.hdf5", "r") as fh:
+        for key in fh:
+            ep = fh[key]
+            n = len(ep["actions"])
+            assert len(ep["observations"]) == n + 1 and n >= 1
+            ends = np.logical_or(ep["terminations"][()], ep["truncations"][()])
+            assert ends[-1] and not ends[:-1].any(), key  # one episode per entry, ended at its last step
+
+
+# ------------------------------------------------------------------------------------------ report
+def only_run_dir_with(folder, needle: str):
+    dirs = [p for p in folder.iterdir() if p.is_dir() and needle in p.name]
+    assert len(dirs) == 1, dirs
+    return dirs[0]
+
+
+def test_report_table_and_plot(tmp_path, mujoco_hypo):
+    runs = tmp_path / "runs"
+    for seed in (0, 1):
+        proc = run_cli("--domain", "mujoco", "--algo", "ppo", "--steps", str(STEPS), "--seed", str(seed),
+                       "--out", str(runs), *EVAL)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+    # A third seed with a known, distant final score (a copy of seed 1's folder): tiny runs of two seeds
+    # score within a few tenths of each other, where the table's one decimal would not show the
+    # standard deviation's divisor.
+    seed1 = only_run_dir_with(runs, "-s1-")
+    copy = runs / seed1.name.replace("-s1-", "-s2-")
+    shutil.copytree(seed1, copy)
+    edited = json.loads((copy / "summary.json").read_text())
+    edited.update(seed=2, final_normalized_score=50.0)
+    (copy / "summary.json").write_text(json.dumps(edited))
+    hypo_dir, _ = mujoco_hypo
+    plot = tmp_path / "curves.png"
+    proc = run_cli(str(runs), str(hypo_dir), "--markdown", "--plot", str(plot), module="hypo_bench.report")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    lines = [x for x in proc.stdout.splitlines() if x.startswith("| mujoco/hopper")]
+    table = {cells[1]: cells for cells in ([c.strip() for c in x.strip("|").split("|")] for x in lines)}
+    assert sorted(table) == ["hypo", "ppo"]
+
+    summaries = [json.loads(p.read_text()) for p in sorted(runs.glob("*/summary.json"))]
+    assert sorted(s["seed"] for s in summaries) == [0, 1, 2]
+    final = np.array([s["final_normalized_score"] for s in summaries])
+    ppo = table["ppo"]
+    assert ppo[2] == "3" and ppo[3] == f"{STEPS:,}"
+    assert ppo[4] == f"{final.mean():.1f} ± {final.std(ddof=1):.1f}"
+    assert ppo[5] == f"{final.min():.1f}..{final.max():.1f}"
+    assert ppo[6] == f"{np.mean([s['best_normalized_score'] for s in summaries]):.1f}"
+    assert ppo[7] == f"{np.mean([s['final_success_rate'] for s in summaries]):.2f}"
+    assert ppo[8] == f"{shipped_references('mujoco', 'hopper')['demo_normalized']:.1f}"
+    hypo = json.loads((hypo_dir / "summary.json").read_text())
+    assert table["hypo"][2] == "1" and table["hypo"][4] == f"{hypo['final_normalized_score']:.1f} ± nan"
+
+    from PIL import Image
+
+    image = np.asarray(Image.open(plot).convert("RGB"))
+    assert image.shape[0] >= 200 and image.shape[1] >= 300
+    assert len(np.unique(image.reshape(-1, 3), axis=0)) > 10  # curves, bands and text, not a blank canvas
+    for colour in ((31, 119, 180), (255, 127, 14)):  # matplotlib's first two line colours: the two groups' curves
+        assert (np.abs(image.astype(int) - colour).sum(axis=2) < 30).sum() > 100, colour
