@@ -459,20 +459,32 @@ def test_task_defaults_and_presets():
     assert hypo["eta_steps"] <= DOMAIN.budget("hypo") and hypo["kl_steps"] <= DOMAIN.budget("hypo")
 
 
-@pytest.mark.parametrize("task, ceiling", [("breakthrough", 0.03), ("3v1", 0.08)])
-def test_random_policy_rarely_scores(task, ceiling):
-    """A benchmark task: the uniform-random policy scores almost never (measured: 0.6% and 2.4%)."""
-    env = DOMAIN.make(task, reward="sparse").unwrapped
-    rng = np.random.default_rng(0)
+def _goal_rate(env, act, episodes: int) -> float:
     goals = 0
-    for k in range(200):
-        env.reset(seed=k)
+    for k in range(episodes):
+        obs, _ = env.reset(seed=k)
         while True:
-            _, _, terminated, truncated, info = env.step(int(rng.integers(19)))
+            obs, _, terminated, truncated, info = env.step(act(obs))
             if terminated or truncated:
                 break
         goals += info["is_success"]
-    assert goals / 200 <= ceiling
+    return goals / episodes
+
+
+@pytest.mark.parametrize("task, ceiling, floor", [("breakthrough", 0.03, 0.5), ("3v1", 0.08, 0.3)])
+def test_random_policy_rarely_scores_and_the_shipped_expert_does(task, ceiling, floor):
+    """A benchmark task: the uniform-random policy scores almost never (measured: 0.6% and 2.4%),
+    and scoring is possible: the shipped dense expert scores often (measured: 94% and 54%; 80% and
+    52% over these 40 start states)."""
+    from hypo_bench.demos import load_policy
+    from hypo_bench.registry import DATA_DIR
+
+    rng = np.random.default_rng(0)
+    assert _goal_rate(DOMAIN.make(task, reward="sparse").unwrapped, lambda obs: int(rng.integers(19)), 200) <= ceiling
+    expert = load_policy(DATA_DIR / "football" / task / "expert.pt")
+    rate = _goal_rate(DOMAIN.make(task, reward="sparse"),
+                      lambda obs: int(expert.act(np.asarray(obs)[None], deterministic=True)[0][0]), 40)
+    assert rate >= floor
 
 
 # ----------------------------------------------------------------------------- rendering, heuristic
@@ -483,12 +495,34 @@ def test_render_and_save_animation(tmp_path):
     for _ in range(5):
         env.step(S.RIGHT)
         frames.append(env.render())
+    from PIL import Image, ImageSequence
+
+    from domains.football import render as R
+
+    h, w = frames[0].shape[:2]
     assert frames[0].dtype == np.uint8 and frames[0].ndim == 3 and frames[0].shape[2] == 3
-    assert not np.array_equal(frames[0], frames[-1])
+    assert h >= 100 and w > h  # a pitch is wider than high
+    for f in frames:
+        assert f.shape == frames[0].shape
+        assert len(np.unique(f.reshape(-1, 3), axis=0)) >= 4  # grass, lines, two teams, ball: not one colour
+        for colour in (R.LEFT_COLOR, R.RIGHT_COLOR, R.BALL_COLOR):  # both teams and the ball are drawn
+            assert (f == np.array(colour, np.uint8)).all(axis=2).sum() > 10, colour
+    # the controlled player runs right: every step changes the picture
+    assert all(not np.array_equal(a, b) for a, b in zip(frames, frames[1:], strict=False))
     gif = save_episode_animation(frames, str(tmp_path / "episode.gif"))
-    assert gif.endswith(".gif") and (tmp_path / "episode.gif").stat().st_size > 0
+    assert gif.endswith(".gif")
+    with Image.open(gif) as im:
+        decoded = [np.asarray(f.convert("RGB")) for f in ImageSequence.Iterator(im)]
+    assert len(decoded) == len(frames) and decoded[0].shape == frames[0].shape
+    # what was saved is the episode (GIF palettes may shift a colour slightly), frames still distinct
+    assert all(np.mean(np.abs(d.astype(int) - f.astype(int))) < 2.0 for d, f in zip(decoded, frames, strict=True))
+    assert not np.array_equal(decoded[0], decoded[-1])
     png = save_episode_animation(frames, str(tmp_path / "strip.png"))
-    assert png.endswith(".png") and (tmp_path / "strip.png").stat().st_size > 0
+    assert png.endswith(".png")
+    strip = np.asarray(Image.open(png).convert("RGB"))
+    assert strip.shape == (h, len(frames) * w + (len(frames) - 1) * 4, 3)  # the 6 frames side by side
+    np.testing.assert_array_equal(strip[:, :w], frames[0])
+    np.testing.assert_array_equal(strip[:, -w:], frames[-1])
     assert make_env("3v1").render() is None
     par = parallel_env("3v1", render_mode="rgb_array")
     par.reset(seed=0)

@@ -32,8 +32,21 @@ def permutation_p_value(a: list[float], b: list[float]) -> float:
 
 
 def test_permutation_p_value_by_hand():
+    # 2 vs 2: of the 6 relabellings only the observed one has a difference >= 2; every one has >= -2.
     assert permutation_p_value([3.0, 4.0], [1.0, 2.0]) == pytest.approx(1 / 6)
     assert permutation_p_value([1.0, 2.0], [3.0, 4.0]) == 1.0
+    # Ties count: {1,4}, {2,3}, {2,4}, {3,4} of the 6 pairs have a difference >= the observed 0.
+    assert permutation_p_value([1.0, 4.0], [2.0, 3.0]) == pytest.approx(4 / 6)
+    assert permutation_p_value([1.0, 1.0], [1.0, 1.0]) == 1.0
+    # Unequal sizes: a = {3} of {1, 2, 3}; only the observed split reaches a difference of 1.5.
+    assert permutation_p_value([3.0], [1.0, 2.0]) == pytest.approx(1 / 3)
+    # 4 vs 4 over 1..8: the difference grows with the sum of a. 4-subsets of 1..8 by sum 10..16 number
+    # 1, 1, 2, 3, 5, 5, 7 (24 subsets), and by symmetry 24 have a sum >= 20 = 5 + 6 + 7 + 2.
+    assert permutation_p_value([5.0, 6.0, 7.0, 2.0], [1.0, 8.0, 3.0, 4.0]) == pytest.approx(24 / 70)
+    # The slow test's threshold 1/70: met only when every run of a is above every run of b (one swap:
+    # sums 25 and 26 reach 25, so 2/70).
+    assert permutation_p_value([5.0, 6.0, 7.0, 8.0], [1.0, 2.0, 3.0, 4.0]) == pytest.approx(1 / 70)
+    assert permutation_p_value([4.0, 6.0, 7.0, 8.0], [1.0, 2.0, 3.0, 5.0]) == pytest.approx(2 / 70)
 
 
 def _final_scores(tmp_path, algo: str) -> list[float]:

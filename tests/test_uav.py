@@ -405,17 +405,35 @@ def test_render_and_save_picture(tmp_path):
     from domains.uav.render import save_flight_picture
 
     env = DOMAIN.make("corridor", reward="dense", backend="kinematic", render_mode="rgb_array")
+    from PIL import Image
+
+    red = np.array([220, 30, 30], dtype=np.uint8)  # the path's colour
     env.reset(seed=0)
+    frames = []
     for _ in range(5):
         env.step(FORWARD)
-    frame = env.render()
+        frames.append(env.render())
+    frame = frames[-1]
     assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
-    assert frame.shape[1] > 2 * frame.shape[0]
-    assert (frame == np.array([220, 30, 30], dtype=np.uint8)).all(axis=2).any()  # the path is drawn
+    assert frame.shape[0] >= 100 and frame.shape[1] > 2 * frame.shape[0]
+    assert len(np.unique(frame.reshape(-1, 3), axis=0)) >= 4  # background, obstacles, path, marks
+    path_pixels = [int((f == red).all(axis=2).sum()) for f in frames]
+    assert path_pixels[-1] > 0  # the path is drawn
+    assert path_pixels == sorted(path_pixels) and path_pixels[-1] > path_pixels[0]  # and grows as the drone flies
+    assert not np.array_equal(frames[0], frames[-1])
     out = save_flight_picture(env, str(tmp_path / "flight.png"))
-    assert os.path.getsize(out) > 1000
+
+    def reddish(img):  # the path, after the figure's resampling
+        img = img.astype(int)
+        return int(((img[..., 0] > 170) & (img[..., 1] < 90) & (img[..., 2] < 90)).sum())
+
+    picture = np.asarray(Image.open(out).convert("RGB"))
+    assert picture.shape[0] >= 100 and picture.shape[1] >= 100
+    assert reddish(picture) > 0  # the flown path is in the picture
     out2 = save_flight_picture({"course": fixed_course(), "path": [(0, 0, 1.5), (1, 5, 2.0)]}, str(tmp_path / "b.png"))
-    assert os.path.exists(out2)
+    other = np.asarray(Image.open(out2).convert("RGB"))
+    assert reddish(other) > 0
+    assert other.shape != picture.shape or not np.array_equal(other, picture)  # a different flight, a different picture
 
 
 # ---------------------------------------------------------------- served vehicle
