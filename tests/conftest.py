@@ -1,7 +1,14 @@
-"""Shared fixtures: tiny-budget CLI runs as subprocesses."""
+"""Shared fixtures (tiny-budget CLI runs as subprocesses) and the skip policy.
+
+A skipped test checks nothing, and a run with skips still looks green. So a run with a skip whose
+reason is not on ``tests/allowed_skips.txt`` (each entry explained by a comment) fails, in CI and
+locally alike, and says which tests skipped and why. ``pip install -e ".[test]"`` installs every
+optional package the tests use (tests/test_packaging.py checks that).
+"""
 
 from __future__ import annotations
 
+import fnmatch
 import os
 import socket
 import subprocess
@@ -11,6 +18,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+ALLOWED_SKIPS = Path(__file__).with_name("allowed_skips.txt")
 
 # A tiny but complete run: 2 envs x 64 steps per iteration, 1 evaluation episode.
 TINY = ["--num-envs", "2", "--set", "rollout_steps=64", "--set", "minibatch_size=64", "--set", "update_epochs=2",
@@ -55,3 +63,69 @@ def tiny_demos(tmp_path_factory) -> Path:
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     return root / "mujoco" / "hopper"
+
+
+# ------------------------------------------------------------------------------------------ skip policy
+def read_allowed_skips(path: Path = ALLOWED_SKIPS) -> list[str]:
+    """The allow-list: one skip reason per line (``fnmatch`` wildcards allowed), each directly below
+    a ``#`` comment saying why that skip is acceptable. Blank lines separate entries."""
+    patterns, explained = [], False
+    for number, raw in enumerate(path.read_text().splitlines(), 1):
+        line = raw.strip()
+        if not line:
+            explained = False
+        elif line.startswith("#"):
+            explained = True
+        elif not explained:
+            raise pytest.UsageError(f"{path}:{number}: allow-listed skip without a comment saying why: {line}")
+        else:
+            patterns.append(line)
+    return patterns
+
+
+def skip_reason(report) -> tuple[str, str]:
+    """``(where, reason)`` of a skipped test or collection report."""
+    longrepr = report.longrepr
+    if isinstance(longrepr, tuple) and len(longrepr) == 3:
+        path, lineno, reason = longrepr
+        return f"{report.nodeid or path} ({path}:{lineno})", str(reason).removeprefix("Skipped: ")
+    return report.nodeid, str(longrepr)
+
+
+_SKIPS: list[tuple[str, str]] = []
+
+
+def _record_skip(report) -> None:
+    if report.skipped and not hasattr(report, "wasxfail"):
+        _SKIPS.append(skip_reason(report))
+
+
+def pytest_runtest_logreport(report):
+    _record_skip(report)
+
+
+def pytest_collectreport(report):
+    _record_skip(report)
+
+
+def _unexpected_skips(config) -> list[tuple[str, str]]:
+    allowed = read_allowed_skips()
+    return [(where, reason) for where, reason in _SKIPS
+            if not any(fnmatch.fnmatchcase(reason, pattern) for pattern in allowed)]
+
+
+def pytest_sessionfinish(session, exitstatus):
+    if _unexpected_skips(session.config) and exitstatus in (pytest.ExitCode.OK, pytest.ExitCode.NO_TESTS_COLLECTED):
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
+
+
+def pytest_terminal_summary(terminalreporter, exitstatus, config):
+    unexpected = _unexpected_skips(config)
+    if unexpected:
+        terminalreporter.section(f"skips not allowed by {ALLOWED_SKIPS.relative_to(ROOT)}", red=True, bold=True)
+        for where, reason in unexpected:
+            terminalreporter.line(f"SKIPPED {where}: {reason}", red=True)
+        terminalreporter.line(
+            f"{len(unexpected)} unexplained skip(s): the run fails. Install what the tests need "
+            '(pip install -e ".[test]"), fix the test, or add the reason with a comment to the allow-list.'
+        )

@@ -9,6 +9,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import sysconfig
 import time
 
 import pytest
@@ -142,8 +143,10 @@ def test_resume_of_a_non_run_and_of_a_corrupt_checkpoint(tmp_path):
 def test_list_and_console_script():
     proc = run_cli("--list")
     assert proc.returncode == 0 and "mujoco" in proc.stdout and "hopper" in proc.stdout and "ppo" in proc.stdout
-    exe = shutil.which("hypo-bench")
-    if exe is None:
-        pytest.skip("console script not on PATH (project not installed in this interpreter's scripts dir)")
+    # The console script lands next to this interpreter's other scripts when the project is installed
+    # (which the entry points the harness finds its domains through require anyway).
+    scripts = sysconfig.get_path("scripts")
+    exe = shutil.which("hypo-bench", path=scripts) or shutil.which("hypo-bench")
+    assert exe is not None, f"no hypo-bench console script in {scripts} or on PATH: is the project installed?"
     script = subprocess.run([exe, "run", "--list"], capture_output=True, text=True, timeout=120)
     assert script.returncode == 0 and "mujoco" in script.stdout
