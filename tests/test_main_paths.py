@@ -195,10 +195,10 @@ def test_demos_from_an_existing_expert_run(tmp_path_factory, domain, task, env_s
     snapshots = sorted(int(p.stem.split("_")[1]) for p in (run_dir / "checkpoints").glob("step_*.pt"))
     assert snapshots == [0, 128, 256, 384]
     out = tmp_path_factory.mktemp(f"{domain}-data")
-    quality, episodes, noise = 40.0, 3, 0.05
+    quality, episodes, noise, n_ref = 40.0, 3, 0.05, 4
     proc = run_cli("--domain", domain, "--task", task, "--expert-run", str(run_dir), "--out", str(out),
                    "--quality", str(quality), "--episodes", str(episodes), "--noise", str(noise),
-                   "--candidates", "3", "--candidate-episodes", "2", "--max-reference-episodes", "10", *env_set,
+                   "--candidates", "3", "--candidate-episodes", "2", "--reference-episodes", str(n_ref), *env_set,
                    module="hypo_bench.demos")
     assert proc.returncode == 0, proc.stderr[-3000:]
     variant = "backend=kinematic" if env_set else ""
@@ -207,28 +207,35 @@ def test_demos_from_an_existing_expert_run(tmp_path_factory, domain, task, env_s
     assert refs["source_run"] == str(run_dir)
     assert refs["env_config"] == ({"backend": "kinematic"} if env_set else {})
     assert "--reward dense" in refs["source_run_command"]
+    assert refs["random_episodes"] == refs["expert_episodes"] == refs["partial_expert_episodes"] == n_ref
 
-    # the expert: the best of the three best-logged snapshots, exported with its weights
+    # the expert: the best, in the selection round, of the three best-logged snapshots
     logged = {int(r["step"]): r["eval/dense_return"] for r in rows_of(run_dir)}
     top3 = sorted(logged, key=lambda s: logged[s], reverse=True)[:3]
-    assert refs["expert_step"] in top3
-    assert refs["random_episodes"] >= 10 and refs["expert_episodes"] >= 10
+    expert_round = {int(k): v for k, v in refs["selection"]["expert"]["dense_returns"].items()}
+    assert sorted(expert_round) == sorted(top3)
+    assert refs["expert_step"] == max(expert_round, key=lambda s: expert_round[s])
 
-    # the partial expert: the re-evaluated candidate nearest the requested quality
-    candidates = {int(s): float(v) for s, v in re.findall(r"candidate step (\d+): normalized (-?[\d.]+)", proc.stderr)}
-    assert len(candidates) == 3 and set(candidates) <= set(snapshots)
-    nearest = min(candidates.values(), key=lambda v: abs(v - quality))
-    assert candidates[refs["partial_expert_step"]] == nearest
-    assert refs["partial_expert_normalized"] == pytest.approx(candidates[refs["partial_expert_step"]], abs=0.05)
-    # hypo_bench.demos evaluates from reset seeds 10_000 + 101 * seed + 5000 + i (the expert reference) and
-    # + 9000 + i (the candidates); the exported policies, re-evaluated here from those, give the recorded numbers.
+    # the partial expert: the candidate nearest the requested quality, on the selection round's scale
+    provisional = {"random": refs["random"], "expert": expert_round[refs["expert_step"]]}
+    candidates = {int(k): normalize(provisional, v)
+                  for k, v in refs["selection"]["partial_expert"]["dense_returns"].items()}
+    printed = {int(s): float(v) for s, v in re.findall(r"candidate step (\d+): normalized (-?[\d.]+)", proc.stderr)}
+    assert len(candidates) == 3 and set(candidates) <= set(snapshots) and printed.keys() == candidates.keys()
+    assert all(printed[k] == pytest.approx(candidates[k], abs=0.05) for k in candidates)
+    assert refs["partial_expert_step"] == min(candidates, key=lambda k: (abs(candidates[k] - quality), k))
+
+    # The recorded scores are those of the exported policies, evaluated here from the recorded seeds
+    # (episode i from seed + i) on fresh episodes.
     env_config = refs["env_config"]
-    expert_seeds = range(15_000, 15_000 + refs["expert_episodes"])
-    assert refs["expert"] == pytest.approx(evaluate_here(task_dir / "expert.pt", domain, task, expert_seeds,
-                                                         env_config)[0], rel=1e-6)
-    # (evaluations run in batches of 10 episodes: --candidate-episodes 2 evaluates 10)
-    partial = evaluate_here(task_dir / "partial_expert.pt", domain, task, range(19_000, 19_010), env_config)[0]
-    assert refs["partial_expert_normalized"] == pytest.approx(normalize(refs, partial), rel=1e-6)
+    random_seed, expert_seed, partial_seed = refs["random_seed"], refs["expert_seed"], refs["partial_expert_seed"]
+    assert len({random_seed, expert_seed, partial_seed, refs["selection"]["expert"]["seed"],
+                refs["selection"]["partial_expert"]["seed"]}) == 5  # no score measured on its selection episodes
+    expert = evaluate_here(task_dir / "expert.pt", domain, task, range(expert_seed, expert_seed + n_ref), env_config)
+    assert refs["expert"] == pytest.approx(expert[0], rel=1e-6)
+    partial = evaluate_here(task_dir / "partial_expert.pt", domain, task, range(partial_seed, partial_seed + n_ref),
+                            env_config)
+    assert refs["partial_expert_normalized"] == pytest.approx(normalize(refs, partial[0]), rel=1e-6)
     for name, step in (("expert.pt", refs["expert_step"]), ("partial_expert.pt", refs["partial_expert_step"])):
         exported, snapshot = _actor(task_dir / name), _actor(run_dir / "checkpoints" / f"step_{step:09d}.pt")
         assert exported.keys() == snapshot.keys()
@@ -246,7 +253,7 @@ def test_demos_from_an_existing_expert_run(tmp_path_factory, domain, task, env_s
     ours = meta["hypo_bench"]
     assert ours["source_checkpoint"] == f"step_{refs['partial_expert_step']:09d}.pt"
     assert ours["quality_requested"] == quality and ours["collection_noise"] == noise and ours["episodes"] == episodes
-    assert ours["checkpoint_normalized_score"] == pytest.approx(refs["partial_expert_normalized"])
+    assert ours["partial_expert_normalized_score"] == pytest.approx(refs["partial_expert_normalized"])
     assert ours["demo_normalized_score"] == pytest.approx(refs["demo_normalized"])
     with h5py.File(task_dir / "demos" / "data" / "main_data.hdf5", "r") as fh:
         for key in fh:
