@@ -70,8 +70,10 @@ def check_run_numbers(run_dir, refs: dict, steps: int = STEPS, row_steps=ROW_STE
     assert summary["final_dense_return"] == pytest.approx(last["eval/dense_return"], rel=1e-12)
     assert summary["final_normalized_score"] == pytest.approx(last["eval/normalized_score"], rel=1e-12)
     assert summary["final_success_rate"] == pytest.approx(last["eval/success_rate"])
-    assert summary["best_dense_return"] == pytest.approx(max(r["eval/dense_return"] for r in rows), rel=1e-12)
-    assert summary["best_normalized_score"] == pytest.approx(max(r["eval/normalized_score"] for r in rows),
+    tail = rows[-10:]
+    assert summary["last_evaluations"] == len(tail) and "best_normalized_score" not in summary
+    assert summary["last_dense_return"] == pytest.approx(np.mean([r["eval/dense_return"] for r in tail]), rel=1e-12)
+    assert summary["last_normalized_score"] == pytest.approx(np.mean([r["eval/normalized_score"] for r in tail]),
                                                              rel=1e-12)
     assert summary["references"]["random"] == refs["random"] and summary["references"]["expert"] == refs["expert"]
     assert config["references"] == {"random": refs["random"], "expert": refs["expert"]}
@@ -297,15 +299,22 @@ def test_report_table_and_plot(tmp_path, mujoco_hypo):
     summaries = [json.loads(p.read_text()) for p in sorted(runs.glob("*/summary.json"))]
     assert sorted(s["seed"] for s in summaries) == [0, 1, 2]
     final = np.array([s["final_normalized_score"] for s in summaries])
+    last = [np.mean([r["eval/normalized_score"] for r in rows_of(p.parent)][-10:])
+            for p in sorted(runs.glob("*/summary.json"))]
     ppo = table["ppo"]
     assert ppo[2] == "3" and ppo[3] == f"{STEPS:,}"
-    assert ppo[4] == f"{final.mean():.1f} ± {final.std(ddof=1):.1f}"
-    assert ppo[5] == f"{final.min():.1f}..{final.max():.1f}"
-    assert ppo[6] == f"{np.mean([s['best_normalized_score'] for s in summaries]):.1f}"
-    assert ppo[7] == f"{np.mean([s['final_success_rate'] for s in summaries]):.2f}"
-    assert ppo[8] == f"{shipped_references('mujoco', 'hopper')['demo_normalized']:.1f}"
+    assert ppo[4] == ", ".join(f"{x:.1f}" for x in last)
+    assert ppo[6] == "n/a"  # PPO learns from no demos: no "passed the demos" count
+    assert ppo[7] == f"{final.mean():.1f} ({final.min():.1f}..{final.max():.1f})"
+    assert ppo[8] == f"{np.mean([s['final_success_rate'] for s in summaries]):.2f}"
+    assert ppo[9] == f"{shipped_references('mujoco', 'hopper')['demo_normalized']:.1f}"
     hypo = json.loads((hypo_dir / "summary.json").read_text())
-    assert table["hypo"][2] == "1" and table["hypo"][4] == f"{hypo['final_normalized_score']:.1f} ± nan"
+    hypo_last = np.mean([r["eval/normalized_score"] for r in rows_of(hypo_dir)][-10:])
+    assert table["hypo"][2] == "1" and table["hypo"][4] == f"{hypo_last:.1f}"
+    assert table["hypo"][5] == f"{hypo_last:.1f} [{hypo_last:.1f}, {hypo_last:.1f}]"  # one run: no spread
+    hypo_rows = rows_of(hypo_dir)
+    past = [r["step"] for r in hypo_rows if r["eval/normalized_score"] >= hypo["references"]["demo_normalized"] + 25]
+    assert table["hypo"][6] == (f"1 of 1 ({past[0] / 1000:,.0f}k)" if past else "0 of 1 (-)")
 
     from PIL import Image
 
