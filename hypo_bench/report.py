@@ -57,7 +57,7 @@ def _load(run: Path) -> dict[str, Any]:
         raise HarnessError(f"run folder {run} has no evaluations")
     demo = (summary.get("references") or {}).get("demo_normalized")
     passed = None
-    if demo is not None and summary.get("demos"):
+    if demo is not None:
         above = np.nonzero(scores >= float(demo) + DEMO_MARGIN)[0]
         passed = int(steps[above[0]]) if len(above) else None
     return {"summary": summary, "steps": steps, "scores": scores, "path": run,
@@ -115,7 +115,8 @@ def _table(groups: dict[tuple[str, str, str], list[dict[str, Any]]], markdown: b
         else:
             iqm = "n/a"
         passed = [r["passed_step"] for r in runs]
-        passed_text = "n/a" if not any(r["summary"].get("demos") for r in runs) else (
+        known = [(r["summary"].get("references") or {}).get("demo_normalized") is not None for r in runs]
+        passed_text = "n/a" if not all(known) else (
             f"{sum(p is not None for p in passed)} of {len(runs)} ("
             + ", ".join("-" if p is None else f"{p / 1000:,.0f}k" for p in passed) + ")")
         success = np.array([_num(r["summary"]["final_success_rate"]) for r in runs])

@@ -304,7 +304,11 @@ def test_report_table_and_plot(tmp_path, mujoco_hypo):
     ppo = table["ppo"]
     assert ppo[2] == "3" and ppo[3] == f"{STEPS:,}"
     assert ppo[4] == ", ".join(f"{x:.1f}" for x in last)
-    assert ppo[6] == "n/a"  # PPO learns from no demos: no "passed the demos" count
+    demo = shipped_references("mujoco", "hopper")["demo_normalized"]
+    passed = [next((int(r["step"]) for r in rows_of(p.parent) if r["eval/normalized_score"] >= demo + 25), None)
+              for p in sorted(runs.glob("*/summary.json"))]
+    assert ppo[6] == f"{sum(p is not None for p in passed)} of 3 (" + ", ".join(
+        "-" if p is None else f"{p / 1000:,.0f}k" for p in passed) + ")"
     assert ppo[7] == f"{final.mean():.1f} ({final.min():.1f}..{final.max():.1f})"
     assert ppo[8] == f"{np.mean([s['final_success_rate'] for s in summaries]):.2f}"
     assert ppo[9] == f"{shipped_references('mujoco', 'hopper')['demo_normalized']:.1f}"
