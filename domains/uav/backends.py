@@ -3,8 +3,10 @@
 A backend flies a velocity setpoint (NED, m/s) and reports its state in the course frame
 (x north, y east, h up; see ``course.py``):
 
-* ``reset(position)``: put the vehicle at rest at (x, y, h);
+* ``reset(position)``: put the vehicle at rest at (x, y, h): hovering if h > 0.05, else landed
+  with the motors stopped (``motors`` says which);
 * ``set_velocity(vn, ve, vd)``: the setpoint to track from now on;
+* ``set_motors(on)``: run or stop the motors (stopped: the vehicle falls, the setpoint is ignored);
 * ``advance(duration, samples)``: fly ``duration`` seconds, return ``samples`` positions evenly
   spaced in time (the last one at the end), for swept collision checks;
 * ``position``, ``velocity`` (vx, vy, vh), ``attitude`` (roll, pitch, yaw), ``rates``,
@@ -43,9 +45,19 @@ class KinematicBackend:
         self.vx = self.vy = self.vh = 0.0
         self.cx = self.cy = self.ch = 0.0
         self.ax = self.ay = self.ah = 0.0
+        self.motors = self.h > 0.05  # airborne: hovering; on the ground: motors stopped
 
     def set_velocity(self, vn: float, ve: float, vd: float) -> None:
-        self.cx, self.cy, self.ch = float(vn), float(ve), -float(vd)
+        if self.motors:
+            self.cx, self.cy, self.ch = float(vn), float(ve), -float(vd)
+        else:  # motors stopped: no horizontal drive; it drops (g at first, then the lag's limit)
+            self.cx, self.cy, self.ch = 0.0, 0.0, -G * self.tau
+
+    def set_motors(self, on: bool) -> None:
+        """Run the motors (track the setpoint) or stop them (fall; the setpoint is ignored)."""
+        self.motors = bool(on)
+        if not self.motors:
+            self.set_velocity(0.0, 0.0, 0.0)
 
     def _coeffs(self, duration: float, samples: int):
         key = (duration, samples)

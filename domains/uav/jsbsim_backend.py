@@ -25,6 +25,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import re
 import shutil
 import sys
 import tempfile
@@ -121,6 +122,16 @@ _CASCADE = """<?xml version="1.0"?>
 """
 
 
+def _soften_gear(text: str, spring: float, damping: float) -> str:
+    """The F450's Gear.xml with every contact's spring (N/m) and damping (N/(m/s)) replaced."""
+    text, n_spring = re.subn(r'(<spring_coeff unit="N/M">)[^<]*(</spring_coeff>)', rf"\g<1> {spring:g} \g<2>", text)
+    text, n_damping = re.subn(r'(<damping_coeff unit="N/M/SEC">)[^<]*(</damping_coeff>)',
+                              rf"\g<1> {damping:g} \g<2>", text)
+    if n_spring != 3 or n_damping != 3:  # the wheel's Gear.xml has three contacts
+        raise DomainError("JSBSim's F450 Gear.xml is not the expected one (three contacts)")
+    return text
+
+
 @contextlib.contextmanager
 def _quiet_stdout():
     """Silence C-level stdout (JSBSim prints while loading)."""
@@ -140,10 +151,14 @@ class JSBSimBackend:
     """JSBSim's F450 quadrotor at ``dt`` physics steps with the velocity cascade (see module doc)."""
 
     name = "jsbsim"
+    GEAR_HEIGHT = 0.1524
+    """Height (m) of the CG above the ground when resting on the gear (the contacts of Gear.xml)."""
+    GROUND_SETTLE = 0.5
+    """Seconds simulated after a reset on the ground, motors stopped, so the gear finds its rest."""
 
     def __init__(self, dt: float = 0.01, hover_throttle: float = 0.412, kv: float = 2.0, amax: float = 3.5,
                  ka: float = 4.0, kpsi: float = 1.0, kz: float = 0.4, kzi: float = 0.4,
-                 settle_time: float = 0.6) -> None:
+                 settle_time: float = 0.6, gear_spring: float = 1000.0, gear_damping: float = 35.0) -> None:
         try:
             import jsbsim
         except ImportError as exc:  # pragma: no cover - depends on the install
@@ -161,8 +176,12 @@ class JSBSimBackend:
             os.makedirs(systems)
             src = os.path.join(root, "aircraft", "F450")
             for fname in os.listdir(src):
-                if fname != "F450.xml":
+                if fname not in ("F450.xml", "Gear.xml"):
                     shutil.copy(os.path.join(src, fname), aircraft)
+            with open(os.path.join(src, "Gear.xml")) as fh:
+                gear = fh.read()
+            with open(os.path.join(aircraft, "Gear.xml"), "w") as fh:
+                fh.write(_soften_gear(gear, gear_spring, gear_damping))
             with open(os.path.join(src, "F450.xml")) as fh:
                 text = fh.read()
             text = text.replace('name="F450"', 'name="F450hb"').replace(
@@ -197,6 +216,7 @@ class JSBSimBackend:
         self._set = fdm.__setitem__
         self._offset = (0.0, 0.0, 0.0)
         self._engines_started = False
+        self.motors = True
         self.reset((0.0, 0.0, 1.5))
 
     # ------------------------------------------------------------------ control
@@ -204,13 +224,17 @@ class JSBSimBackend:
         """At rest at (x, y, h), armed and hovering (a short settle lets the rotors spin up)."""
         x, y, h = (float(v) for v in position)
         fdm = self.fdm
+        if h <= 0.05:  # on the ground: the CG rests GEAR_HEIGHT above it, not at it
+            h_ic = self.GEAR_HEIGHT
+        else:
+            h_ic = h
         # JSBSim converts between these as they are set, so the result can depend on the previous
         # values by rounding; setting them twice makes the initial state a function of (x, y, h) only.
         for _ in range(2):
             fdm["ic/terrain-elevation-ft"] = _ELEVATION_M / FT
             fdm["ic/lat-geod-rad"] = self._lat0
             fdm["ic/long-gc-rad"] = self._lon0
-            fdm["ic/h-agl-ft"] = max(h, 0.0) / FT
+            fdm["ic/h-agl-ft"] = h_ic / FT
         fdm["ic/psi-true-deg"] = 90.0
         for prop in ("ic/u-fps", "ic/v-fps", "ic/w-fps", "ic/p-rad_sec", "ic/q-rad_sec", "ic/r-rad_sec"):
             fdm[prop] = 0.0
@@ -221,14 +245,29 @@ class JSBSimBackend:
             # reset_to_initial_conditions, so once is enough (tested: same trajectories either way).
             fdm["propulsion/set-running"] = -1
             self._engines_started = True
-        fdm["fcs/ScasEngage"] = 1.0
         self.set_velocity(0.0, 0.0, 0.0)
-        if h > 0.05 and self.settle_time > 0:
-            for _ in range(round(self.settle_time / self.dt)):
+        if h > 0.05:  # airborne: hovering, the rate loop on (the env's episodes start here)
+            self.set_motors(True)
+            if self.settle_time > 0:
+                for _ in range(round(self.settle_time / self.dt)):
+                    self._run()
+        else:  # landed: motors stopped, resting on the gear
+            self.set_motors(False)
+            for _ in range(round(self.GROUND_SETTLE / self.dt)):
                 self._run()
         # report positions relative to where the vehicle settled, offset to the requested point
+        # (on the ground: altitude 0 at rest on the gear)
         nx, ny, nh = self._raw_position()
-        self._offset = (x - nx, y - ny, h - nh if h > 0.05 else 0.0)
+        self._offset = (x - nx, y - ny, h - nh if h > 0.05 else -nh)
+
+    def set_motors(self, on: bool) -> None:
+        """Run the motors (the cascade flies) or stop them (every ESC at 0, the rate loop off)."""
+        on = bool(on)
+        ext = 0.0 if on else -1.0  # the F450's external ESC inputs: -1 clips every motor to 0
+        for esc in ("FR", "AL", "FL", "AR"):
+            self._set(f"fcs/cmd{esc}_ext_nd", ext)
+        self._set("fcs/ScasEngage", 1.0 if on else 0.0)
+        self.motors = on
 
     def set_velocity(self, vn: float, ve: float, vd: float) -> None:
         self._set("ap/vn-cmd-mps", vn)

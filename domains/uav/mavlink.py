@@ -64,6 +64,12 @@ MODE_NAMES = {v: k for k, v in COPTER_MODES.items()}
 GUIDED = COPTER_MODES["GUIDED"]
 LAND = COPTER_MODES["LAND"]
 
+GROUND_ALTITUDE = 0.05
+"""Altitude (m) at or below which the vehicle is on the ground (touching it)."""
+AIRBORNE_ALTITUDE = 0.3
+"""Altitude (m) above which a vehicle that took off counts as flying (its next ground contact
+ends the flight: a landing in LAND mode, else a crash into the floor)."""
+
 _LOCAL_FRAMES = (mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_LOCAL_OFFSET_NED)
 _BODY_FRAMES = (mavlink2.MAV_FRAME_BODY_NED, mavlink2.MAV_FRAME_BODY_OFFSET_NED)
 
@@ -167,6 +173,13 @@ class MiniAutopilot:
     ``limits`` are ``(vn_max, ve_min, ve_max, vd_max)``: setpoints outside are clamped and NaN
     setpoints ignored, each counted in ``clamped`` / ``rejected``. ``setpoint_timeout`` (s) makes
     the vehicle hold still when setpoints stop arriving (None: keep the last one).
+
+    Ground states (the served vehicle starts landed; the env starts flying): ``landed`` (on the
+    ground, motors stopped, setpoints ignored) ends with MAV_CMD_NAV_TAKEOFF or a climbing
+    setpoint while armed in GUIDED; ``airborne`` becomes true once above
+    :data:`AIRBORNE_ALTITUDE`. A touchdown in LAND mode, or a disarmed vehicle that reaches the
+    ground, is ``landed`` again (LAND also disarms). Disarming stops the motors (in the air the
+    vehicle falls). ``events`` collects STATUSTEXT lines ``(severity, text)`` for a real link.
     """
 
     def __init__(self, backend, limits: tuple[float, float, float, float] = (1.5, -1.0, 2.0, 1.5),
@@ -191,10 +204,13 @@ class MiniAutopilot:
         self.rejected = 0
         self.received = 0
         self.time = 0.0
+        self.landed = False
+        self.airborne = True
+        self.events: list[tuple[int, str]] = []
 
     # ------------------------------------------------------------------ state
-    def reset(self, armed: bool = True, mode: str = "GUIDED") -> None:
-        """Clear setpoints and counters; ``armed`` in ``mode`` (the env starts flying)."""
+    def reset(self, armed: bool = True, mode: str = "GUIDED", landed: bool = False) -> None:
+        """Clear setpoints and counters; ``armed`` in ``mode``, flying (the env) or ``landed``."""
         self.armed = armed
         self.custom_mode = COPTER_MODES[mode]
         self.setpoint = (0.0, 0.0, 0.0)
@@ -202,6 +218,15 @@ class MiniAutopilot:
         self.takeoff_altitude = None
         self.clamped = self.rejected = self.received = 0
         self.time = 0.0
+        self.landed = landed
+        self.airborne = not landed
+        self.events = []
+
+    def _lift_off(self) -> None:
+        """Leave the landed state (a take-off begins); airborne once above AIRBORNE_ALTITUDE."""
+        if self.landed:
+            self.landed = False
+            self.airborne = False
 
     @property
     def mode_name(self) -> str:
@@ -320,6 +345,8 @@ class MiniAutopilot:
         self.setpoint_time = self.time
         self.received += 1
         self.takeoff_altitude = None
+        if self.landed and c_vd < 0 and self.armed and self.custom_mode == GUIDED:
+            self._lift_off()  # a climbing setpoint takes off, as ArduCopter's GUIDED does
         return True
 
     def _command(self, msg) -> int:
@@ -328,8 +355,13 @@ class MiniAutopilot:
             if msg.param1 >= 0.5:
                 self.armed = True
             else:
+                if self.armed and not self.landed and self.backend.altitude > GROUND_ALTITUDE:
+                    self.events.append((mavlink2.MAV_SEVERITY_WARNING, "disarmed in flight: motors stopped"))
                 self.armed = False
                 self.setpoint = (0.0, 0.0, 0.0)
+                self.takeoff_altitude = None
+                if self.backend.altitude <= GROUND_ALTITUDE:
+                    self.landed = True
             return mavlink2.MAV_RESULT_ACCEPTED
         if cmd == mavlink2.MAV_CMD_NAV_TAKEOFF:
             if not self.armed or self.custom_mode != GUIDED:
@@ -338,9 +370,12 @@ class MiniAutopilot:
             if not (math.isfinite(altitude) and altitude > 0):
                 return mavlink2.MAV_RESULT_DENIED
             self.takeoff_altitude = altitude
+            self._lift_off()
             return mavlink2.MAV_RESULT_ACCEPTED
         if cmd == mavlink2.MAV_CMD_NAV_LAND:
             self.custom_mode = LAND
+            if self.landed:
+                self.armed = False  # already down: LAND disarms at once
             return mavlink2.MAV_RESULT_ACCEPTED
         if cmd == mavlink2.MAV_CMD_DO_SET_MODE:
             mode = int(msg.param2)
@@ -355,7 +390,7 @@ class MiniAutopilot:
     # ------------------------------------------------------------------ flight
     def command_velocity(self) -> tuple[float, float, float]:
         """The NED velocity the backend is told to fly now (mode logic applied)."""
-        if not self.armed:
+        if not self.armed or self.landed:
             return (0.0, 0.0, 0.0)
         if self.custom_mode == LAND:
             return (0.0, 0.0, 0.5)
@@ -371,13 +406,42 @@ class MiniAutopilot:
 
     def advance(self, duration: float, samples: int = 1):
         """Fly ``duration`` seconds; return ``samples`` positions (x, y, h) evenly spaced in time."""
+        backend = self.backend
+        motors = self.armed and not self.landed
+        if backend.motors != motors:
+            backend.set_motors(motors)
         vn, ve, vd = self.command_velocity()
-        self.backend.set_velocity(vn, ve, vd)
-        out = self.backend.advance(duration, samples)
+        backend.set_velocity(vn, ve, vd)
+        out = backend.advance(duration, samples)
         self.time += duration
-        if self.custom_mode == LAND and self.backend.altitude <= 0.05:
-            self.armed = False
+        if not self.landed:
+            h = backend.altitude
+            if h > AIRBORNE_ALTITUDE:
+                self.airborne = True
+            elif h <= GROUND_ALTITUDE:
+                if self.custom_mode == LAND and (self.armed or self.airborne):
+                    if self.armed:
+                        self.events.append((mavlink2.MAV_SEVERITY_INFO, "landed"))
+                    self.armed = False
+                    self.landed = True
+                elif not self.armed and not self.airborne:
+                    self.landed = True  # disarmed at the ground
         return out
+
+    @property
+    def landed_state(self) -> int:
+        """MAV_LANDED_STATE: on the ground, taking off, landing, or in the air."""
+        if self.landed:
+            return mavlink2.MAV_LANDED_STATE_ON_GROUND
+        if self.custom_mode == LAND and self.armed:
+            return mavlink2.MAV_LANDED_STATE_LANDING
+        if not self.airborne:
+            return mavlink2.MAV_LANDED_STATE_TAKEOFF
+        return mavlink2.MAV_LANDED_STATE_IN_AIR
+
+    def extended_sys_state(self):
+        """The EXTENDED_SYS_STATE message object (its ``landed_state``)."""
+        return mavlink2.MAVLink_extended_sys_state_message(mavlink2.MAV_VTOL_STATE_MC, self.landed_state)
 
     # ------------------------------------------------------------------ telemetry
     def heartbeat(self):

@@ -24,12 +24,17 @@ from __future__ import annotations
 import argparse
 import errno
 import ipaddress
+import math
 import select
 import socket
+import struct
 import sys
 import time
 
 TICK = 0.02  # simulated seconds per autopilot tick
+MAX_DISTANCE = 1e4  # m from the origin: beyond, the state has diverged
+MAX_SPEED = 50.0  # m/s: beyond, the state has diverged
+MAX_TILT_COS = math.cos(math.radians(70.0))  # tilted further under power: flipped
 
 
 class ServeError(Exception):
@@ -67,13 +72,15 @@ class VehicleServer:
         from domains.base import DomainError
         from domains.uav.backends import make_backend
         from domains.uav.config import make_config
-        from domains.uav.mavlink import MiniAutopilot, mavlink2
+        from domains.uav.mavlink import GROUND_ALTITUDE, MODE_NAMES, MiniAutopilot, mavlink2
 
         if not (speedup > 0):
             raise ServeError(f"--speedup must be positive, got {speedup}")
         if not (telemetry_hz >= 10):
             raise ServeError(f"--telemetry-hz must be >= 10, got {telemetry_hz}")
         self.mavlink2 = mavlink2
+        self.ground_altitude = GROUND_ALTITUDE
+        self.mode_names = MODE_NAMES
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self.sock.bind((host, port))
@@ -93,24 +100,39 @@ class VehicleServer:
         options = {"dt": cfg.jsbsim_dt} if backend == "jsbsim" else {}
         self.backend = make_backend(backend, **options)
         start = self.course.start if self.course is not None else (0.0, 0.0, 0.0)
-        self.backend.reset((start[0], start[1], 0.0))
+        self.pad = (start[0], start[1], 0.0)
+        self.backend.reset(self.pad)
         self.autopilot = MiniAutopilot(self.backend, limits=cfg.velocity_limits, system_id=system_id,
                                        setpoint_timeout=setpoint_timeout)
-        self.autopilot.reset(armed=False, mode="STABILIZE")
+        self.autopilot.reset(armed=False, mode="STABILIZE", landed=True)
         self.speedup = float(speedup)
         self.telemetry_period = 1.0 / telemetry_hz
         self.peer: tuple[str, int] | None = None
         self.crashed: str | None = None
         self.datagrams = 0
         self.ignored = 0
+        self.crashes = 0
 
     def _send(self, msg) -> None:
         if self.peer is None:
             return
         try:
-            self.sock.sendto(self.autopilot.pack(msg), self.peer)
+            data = self.autopilot.pack(msg)
+        except (OverflowError, struct.error, ValueError) as exc:  # never expected: the state is checked
+            print(f"serve: could not pack {msg.get_type()}: {exc}", file=sys.stderr, flush=True)
+            return
+        try:
+            self.sock.sendto(data, self.peer)
         except OSError:
             pass  # the peer went away; keep serving
+
+    def _status(self, severity: int, text: str) -> None:
+        self._send(self.mavlink2.MAVLink_statustext_message(severity, text.encode()[:50]))
+
+    def _flush_events(self) -> None:
+        events = self.autopilot.events
+        while events:
+            self._status(*events.pop(0))
 
     def _receive(self) -> None:
         while True:
@@ -129,9 +151,12 @@ class VehicleServer:
             else:
                 self.ignored += 1
             if self.crashed and self.autopilot.armed and not armed_before:
-                self.crashed = None  # re-armed after a crash: fly again from where it is
+                self.crashed = None  # re-armed after a crash: fly again (from the start pad)
             for reply in replies:
                 self._send(reply)
+            self._flush_events()
+            if self.autopilot.armed != armed_before:
+                self._send(self.autopilot.heartbeat())  # the new armed state at once, not within 1 s
 
     def _looks_like_mavlink(self, data: bytes) -> bool:
         mav = self.mavlink2.MAVLink(None)
@@ -144,18 +169,55 @@ class VehicleServer:
 
     def _tick(self) -> None:
         ap = self.autopilot
-        if not ap.armed or self.crashed:
+        if ap.landed:  # at rest on the ground, motors stopped: nothing moves
             ap.time += TICK
             return
-        points = ap.advance(TICK, 1)
+        try:
+            points = ap.advance(TICK, 1)
+        except Exception as exc:  # the simulator failed: report it, recover, keep serving
+            print(f"serve: the {self.backend.name} backend failed: {exc!r}", file=sys.stderr, flush=True)
+            self._crash("simulator error")
+            return
+        self._flush_events()
+        problem = self._state_problem()
+        if problem is not None:
+            self._crash(problem)
+            return
         if self.course is not None:
             hit = self.course.collision(points, self.radius)
             if hit is not None and hit[1] != "floor":
-                self.crashed = hit[1]
-                ap.armed = False
-                self.backend.set_velocity(0.0, 0.0, 0.0)
-                text = f"crashed: {hit[1]}".encode()
-                self._send(self.mavlink2.MAVLink_statustext_message(self.mavlink2.MAV_SEVERITY_CRITICAL, text))
+                self._crash(hit[1])
+                return
+        if ap.airborne and not ap.landed and self.backend.altitude <= self.ground_altitude:
+            self._crash("floor")  # flew (or fell) into the ground; a LAND touchdown is a landing
+
+    def _state_problem(self) -> str | None:
+        """``diverged`` (non-finite or absurd state), ``flipped`` (tilted past 70 deg under power), or None."""
+        b = self.backend
+        values = (*b.position, *b.velocity, *b.attitude)
+        if not all(math.isfinite(v) for v in values):
+            return "diverged"
+        x, y, h = values[:3]
+        if max(abs(x), abs(y), abs(h)) > MAX_DISTANCE or math.hypot(*values[3:6]) > MAX_SPEED:
+            return "diverged"
+        if b.motors and math.cos(values[6]) * math.cos(values[7]) < MAX_TILT_COS:
+            return "flipped"
+        return None
+
+    def _crash(self, what: str) -> None:
+        """Report a crash (STATUSTEXT), then put the vehicle back on its start pad: landed, disarmed."""
+        ap = self.autopilot
+        self.crashed = what
+        self.crashes += 1
+        self._status(self.mavlink2.MAV_SEVERITY_CRITICAL, f"crashed: {what}")
+        self.backend.reset(self.pad)
+        mode = ap.mode_name if ap.custom_mode in self.mode_names else "GUIDED"
+        time_now = ap.time
+        ap.reset(armed=False, mode=mode, landed=True)
+        ap.time = time_now
+        self._status(self.mavlink2.MAV_SEVERITY_INFO, "reset to the start pad: landed, disarmed")
+        self._send(ap.heartbeat())
+        self._send(ap.extended_sys_state())
 
     def run(self, duration: float | None = None) -> None:
         start = time.monotonic()
@@ -181,6 +243,7 @@ class VehicleServer:
                 lp, att = self.autopilot.telemetry_messages()
                 self._send(lp)
                 self._send(att)
+                self._send(self.autopilot.extended_sys_state())
                 next_tel += self.telemetry_period
                 if next_tel < now:
                     next_tel = now + self.telemetry_period
