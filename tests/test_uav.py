@@ -473,7 +473,9 @@ def test_loopback_pymavlink_client_flies_served_vehicle():
         assert n >= 10
         start = position()
         t0 = time.monotonic()
-        while time.monotonic() - t0 < 2.0:  # climb and go north-east: 8 sim seconds at speedup 4
+        # climb and go north-east: 5 sim seconds at speedup 4 (8 s reached the 5 m ceiling: a crash, which
+        # puts the vehicle back on its start pad)
+        while time.monotonic() - t0 < 1.25:
             conn.mav.set_position_target_local_ned_send(0, 1, 1, mavutil.mavlink.MAV_FRAME_LOCAL_NED,
                                                         VELOCITY_TYPE_MASK, 0, 0, 0, 0.3, 0.3, -0.8, 0, 0, 0, 0, 0)
             time.sleep(0.05)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 import time
@@ -13,6 +14,8 @@ import pytest
 pytest.importorskip("pymavlink")
 
 from conftest import ROOT, TINY, free_port, only_run_dir, run_cli  # noqa: E402
+
+EXPERT = ROOT / "hypo_bench" / "data" / "uav" / "corridor" / "expert.pt"
 
 
 @pytest.fixture(scope="module")
@@ -77,3 +80,46 @@ def test_fly_bad_run_folders_exit_2(tmp_path, capsys):
     assert fly.main(["--run", str(tmp_path), "--connect", "udpout:127.0.0.1:9"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no policy" in err[0]
+
+
+def env_gates(policy_path: Path, seed: int = 0) -> int:
+    """Gates the policy passes in one of the env's own (JSBSim) episodes."""
+    from domains.uav.env import make_env
+    from hypo_bench.demos import load_policy
+
+    policy = load_policy(policy_path)
+    env = make_env(reward="dense", backend="jsbsim")
+    obs, _ = env.reset(seed=seed)
+    while True:
+        action = policy.act(obs[None], deterministic=True)[0]
+        obs, _, terminated, truncated, info = env.step(action)
+        if terminated or truncated:
+            env.close()
+            return info["gates_passed"]
+
+
+def test_fly_shipped_expert_through_the_served_jsbsim_course(tmp_path):
+    """The shipped expert passes as many gates on the served JSBSim vehicle (taking off from the
+    ground) as in the env's own JSBSim episodes (which start hovering): the whole course."""
+    pytest.importorskip("jsbsim")
+    assert env_gates(EXPERT) == 5
+    (tmp_path / "config.json").write_text(json.dumps({"domain": "uav", "task": "corridor",
+                                                      "train": {"env_config": {}}}))
+    port = free_port()
+    server = subprocess.Popen(
+        [sys.executable, "-m", "domains.uav.serve", "--listen", f"udpin:127.0.0.1:{port}", "--speedup", "4",
+         "--duration", "120"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    try:
+        assert "serving the jsbsim vehicle" in server.stdout.readline()
+        proc = run_cli("--run", str(tmp_path), "--checkpoint", str(EXPERT), "--connect", f"udpout:127.0.0.1:{port}",
+                       "--speedup", "4", "--timeout", "10", module="hypo_bench.fly", timeout=110)
+        assert proc.returncode == 0, proc.stderr
+        report = proc.stdout.strip().splitlines()[-1]
+        gates = re.fullmatch(r"flight: (\S+) after \d+ steps \(.*\); gates passed (\d)/5", report)
+        assert gates is not None, report
+        assert (gates.group(1), int(gates.group(2))) == ("goal", 5), proc.stdout
+        assert server.poll() is None
+    finally:
+        server.kill()
+        _, err = server.communicate(timeout=10)
+    assert "Traceback" not in err, err

@@ -212,3 +212,83 @@ def test_served_vehicle_takes_off_holds_follows_setpoints_crashes_and_resets(bac
             assert proc.poll() is None  # still serving
         finally:
             gcs.close()
+
+
+def _poison(backend) -> None:
+    """Make the backend's state non-finite, as a diverged integration does."""
+    if backend.name == "jsbsim":
+        backend.fdm["position/h-agl-ft"] = float("nan")
+    else:
+        backend.h = backend.vh = float("nan")
+
+
+@pytest.mark.parametrize("backend", ["jsbsim", "kinematic"])
+def test_divergence_and_simulator_errors_are_reported_and_recovered(backend, monkeypatch):
+    """In-process: a non-finite state or a failing simulator gives a STATUSTEXT, the vehicle is back on
+    its start pad (landed, disarmed, finite telemetry) and flies again; nothing raises."""
+    if backend == "jsbsim":
+        pytest.importorskip("jsbsim")
+    import socket
+
+    from domains.uav.mavlink import SetpointCodec, mavlink2
+    from domains.uav.serve import VehicleServer
+
+    server = VehicleServer("127.0.0.1", free_port(), backend=backend)
+    client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    client.bind(("127.0.0.1", 0))
+    client.settimeout(1.0)
+    server.peer = client.getsockname()
+    codec = SetpointCodec()
+    ap = server.autopilot
+
+    def take_off() -> None:
+        for frame in (codec.encode_command(M.MAV_CMD_DO_SET_MODE, 1, GUIDED),
+                      codec.encode_command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1),
+                      codec.encode_command(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 2.0)):
+            assert [r.result for r in ap.receive_bytes(frame)] == [0]
+        crashes = server.crashes
+        for _ in range(150):  # 3 s
+            server._tick()
+        assert server.crashes == crashes and 1.7 < server.backend.altitude < 2.3
+
+    def statustexts() -> list[str]:
+        mav, texts = mavlink2.MAVLink(None), []
+        client.settimeout(0.2)
+        try:
+            while True:
+                for msg in mav.parse_buffer(client.recv(65535)) or []:
+                    if msg.get_type() == "STATUSTEXT":
+                        texts.append(msg.text)
+        except TimeoutError:
+            return texts
+
+    def assert_on_pad() -> None:
+        assert ap.landed and not ap.armed and ap.landed_state == M.MAV_LANDED_STATE_ON_GROUND
+        lp, att = ap.telemetry_messages()
+        values = [lp.x, lp.y, lp.z, lp.vx, lp.vy, lp.vz, att.roll, att.pitch, att.yaw]
+        assert all(math.isfinite(v) for v in values)
+        assert abs(lp.x) < 0.05 and abs(lp.y) < 0.05 and abs(lp.z) < 0.05
+        server._send(lp)  # packs
+        assert not ap.heartbeat().base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED
+
+    try:
+        take_off()
+        _poison(server.backend)
+        server._tick()
+        assert server.crashed == "diverged"
+        assert "crashed: diverged" in statustexts()
+        assert_on_pad()
+        take_off()  # flies again
+
+        def broken(duration, samples=1):
+            raise RuntimeError("simulator failure")
+
+        monkeypatch.setattr(server.backend, "advance", broken)
+        server._tick()
+        monkeypatch.undo()
+        assert server.crashed == "simulator error" and "crashed: simulator error" in statustexts()
+        assert_on_pad()
+        take_off()
+    finally:
+        client.close()
+        server.close()

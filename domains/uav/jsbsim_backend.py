@@ -14,6 +14,16 @@ system (XML, below) so that the whole cascade runs inside JSBSim's C++ loop:
 Python only writes the three setpoint properties once per ``advance`` and calls ``run()``; the
 hot loop reads three properties per position sample.
 
+Ground: ``reset`` at h <= 0.05 puts the vehicle at rest on its gear (CG ``GEAR_HEIGHT`` above the
+ground, motors stopped); altitude 0 is that rest. The wheel's gear contacts (3000 N/m, 100 N/(m/s)
+each) are unstable at a 0.01 s step: the damping term alone is 2.1 x the explicit limit, and a
+vehicle put on the ground with them bounces, flips and falls through the terrain within a second.
+The model's copy uses 1000 N/m and 35 N/(m/s) (stable at dt 0.01 from about 25 to 45 N/(m/s); a
+2 m drop with the motors stopped lands upright). The env's episodes start in the air and end at
+the floor (0.3 m) before the gear can touch, so they fly as with the wheel's gear.
+``set_motors(False)`` stops the motors through the F450's external ESC inputs (-1 clips every ESC
+to 0) and disengages its rate loop.
+
 Files: the model is assembled at construction in a private temporary folder (a copy of the
 wheel's F450 plus the cascade system), loaded, and the folder is deleted at once. JSBSim's
 output is pointed at a folder that does not exist and disabled, so nothing is written into the

@@ -4,13 +4,21 @@
                                 [--duration S] [--task corridor|none]
 
 The vehicle (a :class:`~domains.uav.mavlink.MiniAutopilot` over a backend) starts landed and
-disarmed at the course start. It sends HEARTBEAT at 1 Hz and LOCAL_POSITION_NED and ATTITUDE at
-``--telemetry-hz`` (20 Hz by default; wall-clock rates), answers COMMAND_LONG (arm/disarm,
-takeoff, land, set mode) with COMMAND_ACK, takes SET_MODE, and in GUIDED mode follows
-SET_POSITION_TARGET_LOCAL_NED velocity setpoints (it holds still ``--setpoint-timeout`` seconds
-of sim time after the last one). Simulated time runs ``--speedup`` times faster than the wall
-clock. With a course (``--task``), touching an obstacle, a wall or the ceiling crashes the
-vehicle: it disarms, stops, and says so in a STATUSTEXT.
+disarmed on its start pad (the course start, on the ground; the JSBSim F450 rests on its gear,
+motors stopped). It sends HEARTBEAT at 1 Hz (and at once when the armed state changes), and
+LOCAL_POSITION_NED, ATTITUDE and EXTENDED_SYS_STATE (``landed_state``) at ``--telemetry-hz`` (20 Hz
+by default; wall-clock rates), answers COMMAND_LONG (arm/disarm, takeoff, land, set mode) with
+COMMAND_ACK, takes SET_MODE, and in GUIDED mode takes off (MAV_CMD_NAV_TAKEOFF, or a climbing
+setpoint) and follows SET_POSITION_TARGET_LOCAL_NED velocity setpoints (it holds still
+``--setpoint-timeout`` seconds of sim time after the last one). Simulated time runs ``--speedup``
+times faster than the wall clock.
+
+Crashes: touching an obstacle, a wall or the ceiling (with a course, ``--task``), flying or
+falling into the ground (a touchdown in LAND mode is a landing), tilting past 70 degrees under
+power (``flipped``), a non-finite or absurd state (``diverged``) or a simulator exception. Each is
+reported in a STATUSTEXT (``crashed: <what>``); the vehicle is then put back on its start pad,
+landed and disarmed (HEARTBEAT without the armed flag, ``landed_state`` ON_GROUND), and the server
+keeps serving: arm and take off again to fly another flight. Telemetry is always finite.
 
 The ``udpin`` endpoint learns its peer from the first datagram holding a valid MAVLink message
 and then replies to the latest such sender, as pymavlink's ``udpin`` does. Malformed and foreign
@@ -98,7 +106,8 @@ class VehicleServer:
         self.course = cfg.fixed_course() if task == "corridor" else None
         self.radius = cfg.drone_radius
         options = {"dt": cfg.jsbsim_dt} if backend == "jsbsim" else {}
-        self.backend = make_backend(backend, **options)
+        self._new_backend = lambda: make_backend(backend, **options)
+        self.backend = self._new_backend()
         start = self.course.start if self.course is not None else (0.0, 0.0, 0.0)
         self.pad = (start[0], start[1], 0.0)
         self.backend.reset(self.pad)
@@ -210,7 +219,16 @@ class VehicleServer:
         self.crashed = what
         self.crashes += 1
         self._status(self.mavlink2.MAV_SEVERITY_CRITICAL, f"crashed: {what}")
-        self.backend.reset(self.pad)
+        try:
+            self.backend.reset(self.pad)
+            broken = self._state_problem() is not None
+        except Exception:
+            broken = True
+        if broken:  # a JSBSim state gone NaN survives its own reset: build a fresh simulator
+            self.backend.close()
+            self.backend = self._new_backend()
+            self.backend.reset(self.pad)
+            ap.backend = self.backend
         mode = ap.mode_name if ap.custom_mode in self.mode_names else "GUIDED"
         time_now = ap.time
         ap.reset(armed=False, mode=mode, landed=True)
