@@ -18,9 +18,10 @@ Ground: ``reset`` at h <= 0.05 puts the vehicle at rest on its gear (CG ``GEAR_H
 ground, motors stopped); altitude 0 is that rest. The wheel's gear contacts (3000 N/m, 100 N/(m/s)
 each) are unstable at a 0.01 s step: the damping term alone is 2.1 x the explicit limit, and a
 vehicle put on the ground with them bounces, flips and falls through the terrain within a second.
-The model's copy uses 1000 N/m and 35 N/(m/s) (stable at dt 0.01 from about 25 to 45 N/(m/s); a
-2 m drop with the motors stopped lands upright). The env's episodes start in the air and end at
-the floor (0.3 m) before the gear can touch, so they fly as with the wheel's gear.
+The model's copy uses 1000 N/m and 35 N/(m/s) (stable at dt 0.01 with 25, 35 and 45 N/(m/s),
+not with 15; a 2 m drop with the motors stopped lands upright). The env's episodes start in the
+air and end at the floor (0.3 m), so the gear can touch only within an episode's last step: the
+shipped expert and partial expert re-evaluate to the same digits as with the wheel's gear.
 ``set_motors(False)`` stops the motors through the F450's external ESC inputs (-1 clips every ESC
 to 0) and disengages its rate loop.
 

@@ -125,7 +125,8 @@ class MavlinkVehicleClient:
             text = msg.text if isinstance(msg.text, str) else msg.text.decode(errors="replace")
             self.status.append(text)
             if text.startswith("crashed") and self.end_reason is None:
-                self.end_reason = "crash:" + text.split(":", 1)[-1].strip()
+                what = text.split(":", 1)[-1].strip()
+                self.end_reason = "floor" if what == "floor" else "crash:" + what  # as the env names it
 
     def poll(self, wait: float = 0.0) -> None:
         """Read every pending message (waiting up to ``wait`` s for the first)."""
