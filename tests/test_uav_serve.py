@@ -55,6 +55,7 @@ class GroundStation:
         self.landed_state = None
         self.status: list[str] = []
         self.non_finite: list[str] = []
+        self.positions = 0
 
     def close(self) -> None:
         self.conn.close()
@@ -67,6 +68,7 @@ class GroundStation:
                 self.non_finite.append(str(msg))
             if kind == "LOCAL_POSITION_NED":
                 self.lp = msg
+                self.positions += 1
         elif kind == "HEARTBEAT" and msg.get_srcComponent() != 190:
             self.heartbeat = msg
         elif kind == "EXTENDED_SYS_STATE":
@@ -176,7 +178,9 @@ def test_served_vehicle_takes_off_holds_follows_setpoints_crashes_and_resets(bac
             assert gcs.armed
             # ... and holds it (+-0.3 m) with no sideways drift
             heights: list[float] = []
+            count = gcs.positions
             gcs.wait(4.0, every=lambda: (heights.append(gcs.altitude()), track()))
+            assert gcs.positions - count >= 0.75 * 20 * 4  # 20 Hz of simulated time, whatever the speedup
             assert max(abs(h - 2.0) for h in heights) < 0.3, (min(heights), max(heights))
             assert max(drift) < 0.25, max(drift)
             assert gcs.landed_state == M.MAV_LANDED_STATE_IN_AIR

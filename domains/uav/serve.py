@@ -7,11 +7,12 @@ The vehicle (a :class:`~domains.uav.mavlink.MiniAutopilot` over a backend) start
 disarmed on its start pad (the course start, on the ground; the JSBSim F450 rests on its gear,
 motors stopped). It sends HEARTBEAT at 1 Hz (and at once when the armed state changes), and
 LOCAL_POSITION_NED, ATTITUDE and EXTENDED_SYS_STATE (``landed_state``) at ``--telemetry-hz`` (20 Hz
-by default; wall-clock rates), answers COMMAND_LONG (arm/disarm, takeoff, land, set mode) with
-COMMAND_ACK, takes SET_MODE, and in GUIDED mode takes off (MAV_CMD_NAV_TAKEOFF, or a climbing
-setpoint) and follows SET_POSITION_TARGET_LOCAL_NED velocity setpoints (it holds still
-``--setpoint-timeout`` seconds of sim time after the last one). Simulated time runs ``--speedup``
-times faster than the wall clock.
+by default) of simulated time (so ``--speedup`` times that on the wall clock, at most 400 Hz: a
+sped-up vehicle's telemetry is as fresh in sim seconds as at real time), answers COMMAND_LONG
+(arm/disarm, takeoff, land, set mode) with COMMAND_ACK, takes SET_MODE, and in GUIDED mode takes
+off (MAV_CMD_NAV_TAKEOFF, or a climbing setpoint) and follows SET_POSITION_TARGET_LOCAL_NED
+velocity setpoints (it holds still ``--setpoint-timeout`` seconds of sim time after the last one).
+Simulated time runs ``--speedup`` times faster than the wall clock.
 
 Crashes: touching an obstacle, a wall or the ceiling (with a course, ``--task``), flying or
 falling into the ground (a touchdown in LAND mode is a landing), tilting past 70 degrees under
@@ -43,6 +44,7 @@ TICK = 0.02  # simulated seconds per autopilot tick
 MAX_DISTANCE = 1e4  # m from the origin: beyond, the state has diverged
 MAX_SPEED = 50.0  # m/s: beyond, the state has diverged
 MAX_TILT_COS = math.cos(math.radians(70.0))  # tilted further under power: flipped
+MAX_TELEMETRY_WALL_HZ = 400.0  # telemetry sets per wall second at the most, whatever the speedup
 
 
 class ServeError(Exception):
@@ -115,7 +117,9 @@ class VehicleServer:
                                        setpoint_timeout=setpoint_timeout)
         self.autopilot.reset(armed=False, mode="STABILIZE", landed=True)
         self.speedup = float(speedup)
-        self.telemetry_period = 1.0 / telemetry_hz
+        # telemetry at telemetry_hz of simulated time, so that a sped-up vehicle's state is as fresh
+        # (in sim seconds) as at real time; at most MAX_TELEMETRY_WALL_HZ on the wall clock
+        self.telemetry_period = 1.0 / min(telemetry_hz * self.speedup, MAX_TELEMETRY_WALL_HZ)
         self.peer: tuple[str, int] | None = None
         self.crashed: str | None = None
         self.datagrams = 0
@@ -286,7 +290,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--task", default="corridor", help="course for crash detection: corridor or none")
     parser.add_argument("--layout", default=None,
                         help="corridor obstacle order: window-column, original or window-first (default: the env's)")
-    parser.add_argument("--telemetry-hz", type=float, default=20.0, help="LOCAL_POSITION_NED/ATTITUDE rate (>= 10)")
+    parser.add_argument("--telemetry-hz", type=float, default=20.0, help="telemetry rate per simulated second (>= 10)")
     parser.add_argument("--setpoint-timeout", type=float, default=1.0, help="sim seconds a setpoint is held")
     parser.add_argument("--system-id", type=int, default=1, help="MAVLink system id of the vehicle")
     try:
