@@ -11,6 +11,7 @@ import ast
 import re
 import sys
 from importlib import metadata
+from pathlib import Path
 
 from conftest import ROOT
 
@@ -93,3 +94,53 @@ def test_the_scan_sees_the_optional_imports():
     modules = _imported_modules()
     for name in ("pettingzoo", "pymavlink", "jsbsim", "pytest", "numpy"):
         assert name in modules, name
+
+
+# ------------------------------------------------------------------------------------------ the image
+DOCKERFILE = ROOT / "docker" / "Dockerfile"
+
+
+def _readme_main_job() -> list[str]:
+    """The README's first command: `pip install torch==X && pip install -e ".[all]" && python -m ...`."""
+    text = (ROOT / "README.md").read_text()
+    line = next(x for x in text.splitlines() if x.startswith("pip install torch==") and "[all]" in x)
+    return [part.strip() for part in line.split("&&")]
+
+
+def test_dockerfile_passes_hadolint():
+    import shutil
+    import subprocess
+
+    hadolint = shutil.which("hadolint") or str(Path(sys.executable).parent / "hadolint")
+    proc = subprocess.run([hadolint, str(DOCKERFILE)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+
+
+def test_dockerfile_installs_as_the_readme_does_and_runs_the_main_job():
+    torch_line, project_line, main_job = _readme_main_job()
+    runs = [" ".join(x.split()) for x in re.findall(r"^RUN (.*?)(?<!\\)$", DOCKERFILE.read_text().replace("\\\n", " "),
+                                                    re.M)]
+    pip_runs = [r for r in runs if "pip install" in r]
+    torch_pin = re.search(r"torch==\S+", torch_line).group(0)
+    # torch first, the same pin, from PyTorch's CPU index (PyPI's Linux wheel is the CUDA build) ...
+    assert torch_pin in pip_runs[0] and "download.pytorch.org/whl/cpu" in pip_runs[0], pip_runs
+    # ... then the project with the README's extras.
+    assert project_line.removeprefix("pip install ") in pip_runs[1], (project_line, pip_runs)
+    cmd = re.search(r"^CMD (\[.*\])$", DOCKERFILE.read_text(), re.M).group(1)
+    import json
+
+    assert " ".join(json.loads(cmd)) == main_job
+
+
+def test_the_build_context_ignore_file_is_the_one_docker_reads():
+    # `docker build -f docker/Dockerfile .` reads the context root's .dockerignore (or
+    # docker/Dockerfile.dockerignore), never docker/.dockerignore.
+    assert not (ROOT / "docker" / ".dockerignore").exists()
+    ignored = (ROOT / ".dockerignore").read_text().split()
+    assert {"runs/", ".git/", ".venv/"} <= set(ignored)
+
+
+def test_license_is_an_spdx_expression_and_rliable_imports():
+    text = (ROOT / "pyproject.toml").read_text()
+    assert re.search(r'^license = "MIT"$', text, re.M)
+    from rliable import library, metrics  # noqa: F401  (arch 7 with pandas 3 broke this import)
