@@ -467,6 +467,13 @@ def pipeline(args: argparse.Namespace) -> dict[str, Any]:
         # The command that chose these two policies from the expert run's snapshots.
         selection["chosen_by"] = previous.get("selection", {}).get("chosen_by") if previous.get("selection") else \
             previous.get("command")
+        # Remaking data under other versions is what --policies is for: say which, and keep the old record.
+        changed = provenance.mismatches(previous.get("versions"), provenance.versions(),
+                                        tuple(domain.simulator_packages) or provenance.SIMULATOR_PACKAGES)
+        if previous and changed:
+            print(f"hypo_bench.demos: note: {provenance.mismatch_line(f'the data in {pdir}', changed)}; remade here",
+                  file=sys.stderr)
+        selection["remade_from_versions"] = previous.get("versions") if previous else None
         expert_step = (expert_checkpoint.get("info") or {}).get("step")
         partial_step = (partial_checkpoint.get("info") or {}).get("step")
         rand = evaluate_fixed(task, random_policy(space, seeds["random"]), seeds["random"], n_ref, env_config)

@@ -112,3 +112,25 @@ def test_the_demo_pipeline_records_versions(tiny_demos):
     assert len({refs["random_seed"], refs["expert_seed"], refs["partial_expert_seed"],
                 refs["selection"]["expert"]["seed"], refs["selection"]["partial_expert"]["seed"]}) == 5
     assert str(refs["partial_expert_step"]) in refs["selection"]["partial_expert"]["dense_returns"]
+
+
+def test_remaking_data_from_policies_says_what_it_was_made_with(tmp_path):
+    from conftest import run_cli
+
+    policies = tmp_path / "policies"
+    shutil.copytree(reg.DATA_DIR / "mujoco" / "hopper", policies)
+    refs = json.loads((policies / "references.json").read_text())
+    refs["versions"]["mujoco"] = "3.3.7"
+    (policies / "references.json").write_text(json.dumps(refs))
+    proc = run_cli("--domain", "mujoco", "--task", "hopper", "--policies", str(policies), "--out", str(tmp_path / "out"),
+                   "--reference-episodes", "2", "--episodes", "1", module="hypo_bench.demos")
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    installed = metadata.version("mujoco")
+    assert (f"hypo_bench.demos: note: the data in {policies} was made with mujoco 3.3.7 (installed {installed})"
+            in proc.stderr)
+    remade = json.loads((tmp_path / "out" / "mujoco" / "hopper" / "references.json").read_text())
+    assert remade["selection"]["remade_from_versions"]["mujoco"] == "3.3.7"
+    assert remade["versions"]["mujoco"] == installed
+    # The same policies: the copies are the given files, byte for byte.
+    for name in ("expert.pt", "partial_expert.pt"):
+        assert (tmp_path / "out" / "mujoco" / "hopper" / name).read_bytes() == (policies / name).read_bytes()
