@@ -122,8 +122,9 @@ def test_remaking_data_from_policies_says_what_it_was_made_with(tmp_path):
     refs = json.loads((policies / "references.json").read_text())
     refs["versions"]["mujoco"] = "3.3.7"
     (policies / "references.json").write_text(json.dumps(refs))
-    proc = run_cli("--domain", "mujoco", "--task", "hopper", "--policies", str(policies), "--out", str(tmp_path / "out"),
-                   "--reference-episodes", "2", "--episodes", "1", module="hypo_bench.demos")
+    proc = run_cli("--domain", "mujoco", "--task", "hopper", "--policies", str(policies),
+                   "--out", str(tmp_path / "out"), "--reference-episodes", "2", "--episodes", "1",
+                   module="hypo_bench.demos")
     assert proc.returncode == 0, proc.stderr[-2000:]
     installed = metadata.version("mujoco")
     assert (f"hypo_bench.demos: note: the data in {policies} was made with mujoco 3.3.7 (installed {installed})"
