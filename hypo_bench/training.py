@@ -40,6 +40,12 @@ from hypo_bench.evaluation import EvalResult, clip_actions, normalized, run_epis
 from hypo_bench.registry import HarnessError
 
 CHECKPOINT_FORMAT = 1
+def evaluation_seed(seed: int) -> int:
+    """The first start-state seed of a run's evaluations (episode i starts from it + i), apart from
+    the training envs' seeds."""
+    return 1_000_003 + 7919 * seed
+
+
 LAST_EVALUATIONS = 10
 """summary.json's ``last_*`` figures average this many final evaluations."""
 
@@ -168,7 +174,7 @@ class Trainer:
         )
         rollout_total = self.algo.rollout_steps * config.num_envs if ctx.algo_class.online else 1
         self.eval_every = config.eval_every or max(rollout_total, config.total_steps // 50)
-        self.eval_seed = 1_000_003 + 7919 * config.seed
+        self.eval_seed = evaluation_seed(config.seed)
         self.eval_envs: list[gym.Env] | None = None
         self.columns = list(BASE_COLUMNS) + [m for m in ctx.algo_class.metric_names if m not in BASE_COLUMNS]
         self.rows: list[dict[str, Any]] = []

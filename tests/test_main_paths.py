@@ -25,6 +25,8 @@ import pytest
 import torch
 from conftest import ROOT, TINY, only_run_dir, run_cli
 
+from hypo_bench.training import evaluation_seed
+
 DATA = ROOT / "hypo_bench" / "data"
 # 2 envs x 64 steps per iteration; an evaluation (2 episodes) every 128 steps: rows at 0, 128, 256.
 STEPS = 256
@@ -158,7 +160,7 @@ def evaluate_here(policy_path, domain: str, task: str, seeds, env_config: dict |
     return float(np.mean(dense)), float(np.mean(sparse))
 
 
-EVAL_SEED = 1_000_003  # hypo_bench.training.Trainer: evaluation seed of seed 0; episode i starts from EVAL_SEED + i
+EVAL_SEED = evaluation_seed(0)  # episode i of every evaluation of seed 0 starts from EVAL_SEED + i
 
 
 def test_final_dense_return_is_that_of_the_saved_policy(mujoco_hypo):
