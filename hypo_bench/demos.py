@@ -450,6 +450,7 @@ def pipeline(args: argparse.Namespace) -> dict[str, Any]:
     n_ref = args.reference_episodes
     command = "python -m hypo_bench.demos " + shlex.join(sys.argv[1:]) if sys.argv[1:] else None
     selection: dict[str, Any] = {}
+    made_with = provenance.versions()
     # 1. the expert and the partial expert: chosen from a dense run's snapshots, or given
     if args.policies:
         pdir = Path(args.policies)
@@ -468,8 +469,8 @@ def pipeline(args: argparse.Namespace) -> dict[str, Any]:
         selection["chosen_by"] = previous.get("selection", {}).get("chosen_by") if previous.get("selection") else \
             previous.get("command")
         # Remaking data under other versions is what --policies is for: say which, and keep the old record.
-        changed = provenance.mismatches(previous.get("versions"), provenance.versions(),
-                                        tuple(domain.simulator_packages) or provenance.SIMULATOR_PACKAGES)
+        changed = provenance.mismatches(previous.get("versions"), made_with,
+                                        provenance.simulators(domain.simulator_packages))
         if previous and changed:
             print(f"hypo_bench.demos: note: {provenance.mismatch_line(f'the data in {pdir}', changed)}; remade here",
                   file=sys.stderr)
@@ -535,7 +536,6 @@ def pipeline(args: argparse.Namespace) -> dict[str, Any]:
                        seeds["demos"], env_config)
     demo_return = float(np.mean([ep["rewards"].sum() for ep in episodes]))
     demo_norm = refs.normalize(demo_return)
-    made_with = provenance.versions()
     # 4. write everything (the dataset atomically, then the small files)
     task_dir.mkdir(parents=True, exist_ok=True)
     meta = {

@@ -60,6 +60,11 @@ def versions() -> dict[str, Any]:
     return record
 
 
+def simulators(declared: tuple[str, ...]) -> tuple[str, ...]:
+    """The packages to check for a domain: the ones it declares, or every simulator if it declares none."""
+    return tuple(declared) or SIMULATOR_PACKAGES
+
+
 def mismatches(recorded: dict[str, Any] | None, installed: dict[str, Any] | None = None,
                packages: tuple[str, ...] = SIMULATOR_PACKAGES) -> dict[str, tuple[str, str]]:
     """``{package: (recorded, installed)}`` for the simulators whose versions differ.

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from hypo_bench.registry import HarnessError
+from hypo_bench.training import LAST_EVALUATIONS
 
 
 def find_runs(paths: list[Path]) -> list[Path]:
@@ -64,8 +65,6 @@ def _load(run: Path) -> dict[str, Any]:
             "last": float(np.mean(scores[-LAST_EVALUATIONS:])), "passed_step": passed}
 
 
-LAST_EVALUATIONS = 10
-"""A run's score is the mean of its last this-many evaluations (a single final one swings)."""
 DEMO_MARGIN = 25.0
 """A run "passes the demos" at its first evaluation this many normalized points above them."""
 

@@ -132,16 +132,17 @@ class Plan:
     ctx: RunContext
     train: TrainConfig
     demos_path: str | None
+    versions: dict[str, Any] = dataclasses.field(default_factory=provenance.versions)
+    """What the run is made with (library versions, the project's commit), read once."""
     version_mismatch: dict[str, dict[str, list[str]]] = dataclasses.field(default_factory=dict)
     """Shipped data (``demos``, ``references``) made with other simulator versions than installed."""
 
 
 def check_data_versions(domain, task, env_config: dict[str, Any], demo_info: dict[str, Any],
-                        demos_shipped: bool) -> dict[str, dict[str, list[str]]]:
+                        demos_shipped: bool, installed: dict[str, Any]) -> dict[str, dict[str, list[str]]]:
     """Compare the simulator versions the shipped references and demos were made with to the
-    installed ones; print one line if any differ, and return what differs (for config.json)."""
-    packages = tuple(domain.simulator_packages) or provenance.SIMULATOR_PACKAGES
-    installed = provenance.versions()
+    ``installed`` ones; print one line if any differ, and return what differs (for config.json)."""
+    packages = provenance.simulators(domain.simulator_packages)
     found: dict[str, dict[str, list[str]]] = {}
     shipped = reg.reference_info(domain.name, task, env_config)
     if shipped:
@@ -214,10 +215,11 @@ def resolve(args: argparse.Namespace) -> Plan:
         shipped = reg.reference_info(domain.name, task, train.env_config)
         if "demo" in shipped and refs is not None:
             demo_info = {"normalized_score": refs.normalize(float(shipped["demo"])), "source": "shipped references"}
+    versions = provenance.versions()
     mismatch = check_data_versions(domain, task, train.env_config, demo_info,
-                                   demos_shipped=demos is not None and not args.demos)
+                                   demos_shipped=demos is not None and not args.demos, installed=versions)
     ctx = RunContext(domain, task, algo_name, algo_class, algo_config, refs, demos, demo_info)
-    return Plan(ctx, train, demos_path, mismatch)
+    return Plan(ctx, train, demos_path, versions, mismatch)
 
 
 def write_config(run_dir: Path, plan: Plan, argv: list[str]) -> None:
@@ -233,7 +235,7 @@ def write_config(run_dir: Path, plan: Plan, argv: list[str]) -> None:
         "references": {"random": refs.random, "expert": refs.expert} if refs else None,
         "demos": {**ctx.demo_info, "path": plan.demos_path} if plan.demos_path or ctx.demo_info else None,
         "command": ["python", "-m", "hypo_bench.run", *argv],
-        "versions": provenance.versions(),
+        "versions": plan.versions,
         "version_mismatch": plan.version_mismatch,
     }
     atomic_write_text(run_dir / "config.json", json.dumps(record, indent=2) + "\n")

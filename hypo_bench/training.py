@@ -179,7 +179,6 @@ class Trainer:
         self.columns = list(BASE_COLUMNS) + [m for m in ctx.algo_class.metric_names if m not in BASE_COLUMNS]
         self.rows: list[dict[str, Any]] = []
         self.global_step = 0
-        self.eval_index = 0
         self.elapsed_before = 0.0
         self.latest_metrics: dict[str, float] = {}
         self.episode_returns: deque[float] = deque(maxlen=100)
@@ -245,7 +244,6 @@ class Trainer:
         if self.writer is not None:
             for key in BASE_COLUMNS[2:7]:
                 self.writer.add_scalar(key, row[key], self.global_step)
-        self.eval_index += 1
         return row
 
     # ------------------------------------------------------------------ checkpoints
@@ -255,7 +253,6 @@ class Trainer:
             "algorithm": self.algo.state_dict(),
             "algo_name": self.ctx.algo_name,
             "global_step": self.global_step,
-            "eval_index": self.eval_index,
             "rows": len(self.rows),
             "elapsed": self.elapsed_before + (time.perf_counter() - self.start_time),
             "episode_returns": list(self.episode_returns),
@@ -278,7 +275,6 @@ class Trainer:
     def _restore(self, state: dict[str, Any]) -> None:
         self.algo.load_state_dict(state["algorithm"])
         self.global_step = int(state["global_step"])
-        self.eval_index = int(state["eval_index"])
         self.elapsed_before = float(state["elapsed"])
         self.episode_returns.extend(state.get("episode_returns", []))
         self.episode_lengths.extend(state.get("episode_lengths", []))
