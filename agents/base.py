@@ -1,35 +1,92 @@
-"""What the training loop expects of an algorithm.
+"""The algorithm contract: everything the harness expects of an algorithm, and nothing more.
 
-An algorithm sees Gymnasium spaces and arrays only. It acts (``act``), values states
-(``value``), learns from a filled :class:`~agents.rollout.Rollout` (``update``) and can be saved
-(``state_dict``). It never touches files, environments or the clock.
+An algorithm sees Gymnasium spaces and arrays only; it never touches files, environments or the
+clock. A new algorithm is one module with one :class:`Algorithm` subclass, registered through the
+``hypo_bench.algorithms`` entry point (README, "Adding an algorithm").
+
+What it receives (``__init__``)
+    the single-env observation and action spaces (Box or Discrete actions), its config (an
+    instance of ``config_class``, a dataclass with one doc line per field), the demonstrations
+    (:class:`~agents.rollout.Demonstrations`: observations and actions, no rewards) if
+    ``uses_demos`` is True, else None; the step budget ``total_steps`` (schedules scale with it)
+    and the run's seed.
+
+What the loop calls
+    * online algorithms (``online = True``): per step ``act(obs)`` on raw observations of all
+      envs, which returns a :class:`PolicyStep` (actions, their log-probs, ``V(s)``, and named
+      per-step ``extras``); ``value(obs)`` for the bootstrap at truncations and rollout ends;
+      after ``rollout_steps`` steps per env, ``update(rollout)``, where ``rollout.extras[name]``
+      holds each extra ``act`` returned (``[T, N, ...]``), then ``update_obs_normalizer``;
+    * offline algorithms (``online = False``, e.g. BC): ``update(None)`` once per training step,
+      no environment interaction; the budget counts gradient steps;
+    * ``act(obs, deterministic=True)`` during evaluation (log-probs and values may be None);
+    * ``state_dict()`` / ``load_state_dict()`` for checkpoints and resume (everything, optimizers
+      and RNGs included: a resumed run continues as if never stopped);
+    * ``export_policy()`` for a small acting-only policy (evaluation, demo collection, ``fly``);
+      the harness stores it as it is and rebuilds it with the class's ``load_policy``; it never
+      reads an algorithm's own keys.
+
+What it must declare
+    ``metric_names``: every metric ``update`` returns, in ``metrics.csv`` order. The loop raises
+    :class:`AlgorithmError` on a metric not declared (nothing is dropped silently).
+
+The on-policy core (``agents.ppo.PPO``) calls the hooks below in its update; an algorithm built on
+it overrides only these: ``update_rewards`` (the reward the update sees), ``extra_updates``
+(discriminators, guiders: run before the policy update), ``extra_loss`` (added to the policy loss
+of each minibatch), the per-step ``extras`` of ``act``, and ``acting_copies`` (the fast copies of
+the nets acting uses, rebuilt after ``refresh_acting()``).
 """
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple, Protocol
 
 import gymnasium as gym
 import numpy as np
 
 from agents.rollout import Demonstrations, Rollout
 
+if TYPE_CHECKING:
+    import torch
+
+    from agents.nets import Distribution
+
 
 class AlgorithmError(ValueError):
     """Bad input to an algorithm (e.g. demonstrations that do not fit its spaces)."""
 
 
+class PolicyStep(NamedTuple):
+    """What ``act`` returns for a batch of ``N`` observations."""
+
+    actions: np.ndarray
+    """``[N, *action_shape]`` as sampled (the loop clips them to the action bounds to execute them)."""
+    log_probs: np.ndarray | None
+    """``log pi(a|s)`` of the sampled actions, ``[N]`` (None allowed when deterministic)."""
+    values: np.ndarray | None
+    """``V(s)``, ``[N]`` (None allowed when deterministic)."""
+    extras: dict[str, np.ndarray]
+    """Named per-step arrays ``[N, ...]`` the rollout stores for the algorithm's own update."""
+
+
+class ActingPolicy(Protocol):
+    """What ``Algorithm.load_policy`` returns: something that acts on raw observations."""
+
+    def act(self, obs: np.ndarray, deterministic: bool = True) -> PolicyStep: ...
+
+
 class Algorithm:
-    """Base class of every registered algorithm."""
+    """Base class of every registered algorithm (see the module docstring for the contract)."""
 
     name: ClassVar[str] = "algorithm"
     config_class: ClassVar[type]
+    """The config dataclass (typed fields, one doc line each); the harness fills it from its layers."""
     uses_demos: ClassVar[bool] = False
     """True if the algorithm needs demonstrations (the harness loads the task's default set)."""
     online: ClassVar[bool] = True
     """False for offline learners (BC): the loop then calls ``update(None)`` without collecting."""
     metric_names: ClassVar[tuple[str, ...]] = ()
-    """The metrics ``update`` returns, in the order they appear as ``metrics.csv`` columns."""
+    """Every metric ``update`` returns, in the order they appear as ``metrics.csv`` columns."""
 
     def __init__(
         self,
@@ -49,11 +106,12 @@ class Algorithm:
 
     @property
     def rollout_steps(self) -> int:
-        """Steps per env between updates."""
+        """Steps per env between updates (online algorithms)."""
         return int(self.config.rollout_steps)
 
-    def act(self, obs: np.ndarray, deterministic: bool = False) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """Actions for a batch of raw observations, plus what the rollout should store."""
+    # ------------------------------------------------------------------ what the loop calls
+    def act(self, obs: np.ndarray, deterministic: bool = False) -> PolicyStep:
+        """Actions for a batch of raw observations, with log-probs, values and per-step extras."""
         raise NotImplementedError
 
     def value(self, obs: np.ndarray) -> np.ndarray:
@@ -61,14 +119,52 @@ class Algorithm:
         raise NotImplementedError
 
     def update(self, rollout: Rollout | None) -> dict[str, float]:
-        """Learn from one rollout (``None`` for offline learners); return metrics."""
+        """Learn from one rollout (``None`` for offline learners); return the declared metrics."""
         raise NotImplementedError
 
     def update_obs_normalizer(self, obs: np.ndarray) -> None:
-        """Fold a rollout's raw observations into the normalization statistics."""
+        """Fold a rollout's raw observations into the normalization statistics (saved with the model)."""
 
     def state_dict(self) -> dict[str, Any]:
+        """Everything needed to continue training exactly (nets, optimizers, RNGs, buffers)."""
         raise NotImplementedError
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         raise NotImplementedError
+
+    def export_policy(self) -> dict[str, Any]:
+        """The acting part only (weights, normalization statistics, the config they need): what
+        ``load_policy`` rebuilds. Tensors, numbers, strings, lists and dicts only."""
+        raise NotImplementedError
+
+    @classmethod
+    def load_policy(cls, exported: dict[str, Any], observation_space: gym.Space,
+                    action_space: gym.Space) -> ActingPolicy:
+        """A deterministic-capable acting policy from what ``export_policy`` returned (no demos
+        needed: an algorithm that learns from demos still acts with its policy alone)."""
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------ on-policy core hooks
+    def update_rewards(self, rollout: Rollout) -> torch.Tensor:
+        """The reward the update sees, ``[T, N]``. Default: the environment's."""
+        return rollout.rewards
+
+    def extra_updates(self, rollout: Rollout) -> dict[str, float]:
+        """Updates run before the policy update (discriminators, guiders); returns metrics. Default: none."""
+        return {}
+
+    def extra_loss(self, batch: dict[str, torch.Tensor], dist: Distribution) -> tuple[torch.Tensor, dict]:
+        """A term added to one minibatch's policy loss, and its metrics. ``batch`` holds the rollout's
+        standard fields and its extras by name. Default: none."""
+        import torch
+
+        return torch.zeros(()), {}
+
+    def acting_copies(self) -> dict[str, Any]:
+        """The fast copies of the nets ``act`` uses (the core builds them lazily; a subclass that acts
+        with more nets adds its own)."""
+        return {}
+
+    def refresh_acting(self) -> None:
+        """Drop the acting copies: call after changing a net or the normalizer outside ``update`` /
+        ``load_state_dict`` / ``update_obs_normalizer``."""

@@ -76,7 +76,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from agents.base import AlgorithmError
+from agents.base import AlgorithmError, PolicyStep
 from agents.nets import (
     DiagGaussian,
     Distribution,
@@ -316,7 +316,7 @@ class HYPO(PPO):
         # The actor was replaced: the agent's optimizer must track the new parameter values.
         self.optimizer = FlatAdam(list(self.actor.parameters()) + list(self.critic.parameters()),
                                    c.learning_rate, c.adam_eps)
-        self.invalidate_frozen()
+        self.refresh_acting()
 
     # ---------------------------------------------------------------- data
     def _demo_batch(self, n: int) -> tuple[torch.Tensor, torch.Tensor]:
@@ -364,17 +364,18 @@ class HYPO(PPO):
         return float(loss.detach())
 
     # ---------------------------------------------------------------- acting
-    def freeze(self) -> dict[str, Any]:
-        return {**super().freeze(), "guider": NumpyActor(self.guider)}
+    def acting_copies(self) -> dict[str, Any]:
+        return {**super().acting_copies(), "guider": NumpyActor(self.guider)}
 
-    def act(self, obs: np.ndarray, deterministic: bool = False) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    def act(self, obs: np.ndarray, deterministic: bool = False) -> PolicyStep:
         x = self._np_obs(obs)  # normalized once for the agent and the guider
-        action, extras = self._act_normalized(x, deterministic)
+        step = self._act_normalized(x, deterministic)
         if not deterministic and self.config.kl_target == "collection":
-            # The KL target is the guider as it was when the state was visited.
+            # The KL target is the guider as it was when the state was visited: a per-step extra the
+            # rollout stores and extra_loss reads back from the minibatch.
             for key, value in self.frozen()["guider"].params(x).items():
-                extras[f"guider_{key}"] = np.ascontiguousarray(value, dtype=np.float32)
-        return action, extras
+                step.extras[f"guider_{key}"] = np.ascontiguousarray(value, dtype=np.float32)
+        return step
 
     # ---------------------------------------------------------------- extension points
     def extra_updates(self, rollout: Rollout) -> dict[str, float]:

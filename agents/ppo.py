@@ -1,11 +1,16 @@
 """PPO with a clipped surrogate: the shared on-policy core.
 
-Every online algorithm of hypo-bench is this class plus some of three extension points:
+Every online algorithm of hypo-bench is this class plus some of the hooks ``agents.base`` declares:
 
-* :meth:`PPO.update_rewards`: the reward the update sees (GAIL's discriminator reward, POfD's mix);
-* :meth:`PPO.extra_updates`: extra updates per iteration, run before the policy update
+* ``update_rewards``: the reward the update sees (GAIL's discriminator reward, POfD's mix);
+* ``extra_updates``: extra updates per iteration, run before the policy update
   (a discriminator, HYPO's guider);
-* :meth:`PPO.extra_loss`: extra terms in the policy loss (HYPO's KL to the guider).
+* ``extra_loss``: extra terms in the policy loss (HYPO's KL to the guider);
+* per-step ``extras`` from ``act`` (HYPO: the guider's action distribution at collection) and
+  ``acting_copies`` (the numpy copies of the nets acting uses).
+
+One update is three named steps, as SB3 separates collecting from training: ``prepare_batch``
+(rewards, GAE, the flat batch), ``minibatch_step`` (one gradient step), ``explained_variance``.
 
 ``ppo`` itself trains on the environment's reward alone: the sparse reward as a baseline, the
 dense reward as the expert.
@@ -14,13 +19,14 @@ dense reward as the expert.
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from dataclasses import fields as dataclass_fields
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 import torch
 
-from agents.base import Algorithm
+from agents.base import Algorithm, PolicyStep
 from agents.nets import (
     Actor,
     Critic,
@@ -145,7 +151,7 @@ class PPO(Algorithm):
         x = torch.as_tensor(obs, dtype=torch.float32).reshape(-1, self.obs_dim)
         return self.obs_normalizer(x)
 
-    def freeze(self) -> dict[str, Any]:
+    def acting_copies(self) -> dict[str, Any]:
         """Numpy copies of what acting needs. Subclasses add their own nets (HYPO: the guider)."""
         return {
             "normalizer": NumpyNormalizer(self.obs_normalizer),
@@ -154,49 +160,33 @@ class PPO(Algorithm):
         }
 
     def frozen(self) -> dict[str, Any]:
-        """The numpy copies, rebuilt on first use after :meth:`invalidate_frozen`."""
+        """The acting copies, rebuilt on first use after :meth:`refresh_acting`."""
         if self._frozen is None:
-            self._frozen = self.freeze()
+            self._frozen = self.acting_copies()
         return self._frozen
 
-    def invalidate_frozen(self) -> None:
-        """Call after changing any net or the normalizer outside ``update``/``load_state_dict``."""
+    def refresh_acting(self) -> None:
         self._frozen = None
 
     def _np_obs(self, obs: np.ndarray) -> np.ndarray:
         return self.frozen()["normalizer"](np.asarray(obs, dtype=np.float32).reshape(-1, self.obs_dim))
 
-    def act(self, obs: np.ndarray, deterministic: bool = False) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    def act(self, obs: np.ndarray, deterministic: bool = False) -> PolicyStep:
         return self._act_normalized(self._np_obs(obs), deterministic)
 
-    def _act_normalized(self, x: np.ndarray, deterministic: bool) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    def _act_normalized(self, x: np.ndarray, deterministic: bool) -> PolicyStep:
         """``act`` on already-normalized observations (subclasses reuse ``x`` for their own nets)."""
         frozen = self.frozen()
         action, log_prob = frozen["actor"].act(x, self.act_rng, deterministic)
-        extras = {"log_prob": log_prob}
-        if not deterministic:
-            extras["value"] = frozen["critic"](x)[:, 0]
-        return action, extras
+        value = None if deterministic else frozen["critic"](x)[:, 0]
+        return PolicyStep(action, log_prob, value, {})
 
     def value(self, obs: np.ndarray) -> np.ndarray:
         return self.frozen()["critic"](self._np_obs(obs))[:, 0]
 
     def update_obs_normalizer(self, obs: np.ndarray) -> None:
         self.obs_normalizer.update(obs)
-        self.invalidate_frozen()
-
-    # ---------------------------------------------------------------- extension points
-    def update_rewards(self, rollout: Rollout) -> torch.Tensor:
-        """The reward the update sees, ``[T, N]``. PPO: the environment's."""
-        return rollout.rewards
-
-    def extra_updates(self, rollout: Rollout) -> dict[str, float]:
-        """Updates run before the policy update (discriminators, guiders). PPO: none."""
-        return {}
-
-    def extra_loss(self, batch: dict[str, torch.Tensor], dist: Distribution) -> tuple[torch.Tensor, dict]:
-        """Extra policy-loss terms for one minibatch. PPO: none."""
-        return torch.zeros(()), {}
+        self.refresh_acting()
 
     # ---------------------------------------------------------------- learning
     def learning_rate_now(self, global_step: int) -> float:
@@ -239,14 +229,38 @@ class PPO(Algorithm):
         metrics: dict[str, float] = dict(self.extra_updates(rollout))
         lr = self.learning_rate_now(rollout.global_step)
         self.optimizer.lr = lr
+        batch = self.prepare_batch(rollout)
+        size = batch["obs"].shape[0]
+        mb = min(c.minibatch_size, size)
+        sums: dict[str, float] = {}
+        count = 0
+        for _ in range(c.update_epochs):
+            order = torch.randperm(size)
+            shuffled = {key: value[order] for key, value in batch.items()}  # one gather per epoch, then views
+            for start in range(0, size - mb + 1, mb):
+                step_metrics = self.minibatch_step({key: value[start : start + mb] for key, value in shuffled.items()})
+                for key, value in step_metrics.items():
+                    sums[key] = sums.get(key, 0.0) + value
+                count += 1
+            if c.target_kl is not None and step_metrics["losses/approx_kl"] > c.target_kl:
+                break
+        metrics.update({key: value / max(count, 1) for key, value in sums.items()})
+        metrics["losses/explained_variance"] = self.explained_variance(batch)
+        metrics["charts/learning_rate"] = lr
+        self.num_updates += 1
+        self.refresh_acting()
+        return metrics
 
+    def prepare_batch(self, rollout: Rollout) -> dict[str, torch.Tensor]:
+        """The flat training batch: the update's rewards, GAE advantages and returns, normalized
+        observations (the normalizer is frozen during the update), and the rollout's extras."""
+        c = self.config
         with torch.no_grad():
             rewards = self.update_rewards(rollout)
             advantages, returns = compute_gae(
                 rewards, rollout.values, rollout.next_values, rollout.terminated, rollout.ended,
                 c.gamma, c.gae_lambda,
             )
-            # The normalizer is frozen during the update, so normalize the batch once.
             obs = self.obs_normalizer(rollout.flat("obs"))
             if c.per_dim_ratio and not self.discrete:
                 old_log_probs = self.actor(obs).log_prob_per_dim(rollout.flat("actions"))
@@ -264,64 +278,51 @@ class PPO(Algorithm):
         }
         if self.discrete:
             batch["actions"] = batch["actions"].reshape(-1)
-        size = batch["obs"].shape[0]
-        mb = min(c.minibatch_size, size)
-        sums: dict[str, float] = {}
-        count = 0
-        approx_kl = torch.zeros(())
-        for _ in range(c.update_epochs):
-            order = torch.randperm(size)
-            shuffled = {key: value[order] for key, value in batch.items()}  # one gather per epoch, then views
-            for start in range(0, size - mb + 1, mb):
-                minibatch = {key: value[start : start + mb] for key, value in shuffled.items()}
-                dist = self.actor(minibatch["obs"])
-                adv = minibatch["advantages"]
-                if c.norm_adv and adv.numel() > 1:
-                    adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-                new_values = self.critic(minibatch["obs"])
-                if self.fused_loss:
-                    loss, pg_loss, v_loss, entropy, log_ratio, clipfrac = GaussianPPOLoss.apply(
-                        dist.mean, dist.log_std, new_values, minibatch["actions"], minibatch["old_log_probs"], adv,
-                        minibatch["returns"], minibatch["old_values"], c.clip_coef, c.ent_coef, c.vf_coef,
-                        c.clip_vloss, c.per_dim_ratio, self.action_dims,
-                    )
-                else:
-                    pg_loss, log_ratio, clipfrac = self.policy_loss(
-                        dist, minibatch["actions"], minibatch["old_log_probs"], adv
-                    )
-                    entropy = dist.entropy().mean() / self.action_dims
-                    v_loss = self.value_loss(new_values, minibatch["old_values"], minibatch["returns"])
-                    loss = pg_loss - c.ent_coef * entropy + c.vf_coef * v_loss
-                extra, extra_metrics = self.extra_loss(minibatch, dist)
-                loss = loss + extra
-                self.optimizer.zero_grad()
-                loss.backward()
-                self.optimizer.clip_grad_norm(c.max_grad_norm)
-                self.optimizer.step()
-                with torch.no_grad():
-                    approx_kl = ((log_ratio.exp() - 1) - log_ratio).mean()
-                step_metrics = {
-                    "losses/policy_loss": pg_loss.item(),
-                    "losses/value_loss": v_loss.item(),
-                    "losses/entropy": entropy.item(),
-                    "losses/approx_kl": approx_kl.item(),
-                    "losses/clipfrac": clipfrac.item(),
-                    **{k: float(v) for k, v in extra_metrics.items()},
-                }
-                for key, value in step_metrics.items():
-                    sums[key] = sums.get(key, 0.0) + value
-                count += 1
-            if c.target_kl is not None and approx_kl.item() > c.target_kl:
-                break
-        metrics.update({key: value / max(count, 1) for key, value in sums.items()})
+        return batch
+
+    def minibatch_step(self, minibatch: dict[str, torch.Tensor]) -> dict[str, float]:
+        """One gradient step on the clipped surrogate, value loss, entropy and ``extra_loss``."""
+        c = self.config
+        dist = self.actor(minibatch["obs"])
+        adv = minibatch["advantages"]
+        if c.norm_adv and adv.numel() > 1:
+            adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+        new_values = self.critic(minibatch["obs"])
+        if self.fused_loss:
+            loss, pg_loss, v_loss, entropy, log_ratio, clipfrac = GaussianPPOLoss.apply(
+                dist.mean, dist.log_std, new_values, minibatch["actions"], minibatch["old_log_probs"], adv,
+                minibatch["returns"], minibatch["old_values"], c.clip_coef, c.ent_coef, c.vf_coef,
+                c.clip_vloss, c.per_dim_ratio, self.action_dims,
+            )
+        else:
+            pg_loss, log_ratio, clipfrac = self.policy_loss(dist, minibatch["actions"], minibatch["old_log_probs"], adv)
+            entropy = dist.entropy().mean() / self.action_dims
+            v_loss = self.value_loss(new_values, minibatch["old_values"], minibatch["returns"])
+            loss = pg_loss - c.ent_coef * entropy + c.vf_coef * v_loss
+        extra, extra_metrics = self.extra_loss(minibatch, dist)
+        loss = loss + extra
+        self.optimizer.zero_grad()
+        loss.backward()
+        self.optimizer.clip_grad_norm(c.max_grad_norm)
+        self.optimizer.step()
+        with torch.no_grad():
+            approx_kl = ((log_ratio.exp() - 1) - log_ratio).mean()
+        return {
+            "losses/policy_loss": pg_loss.item(),
+            "losses/value_loss": v_loss.item(),
+            "losses/entropy": entropy.item(),
+            "losses/approx_kl": approx_kl.item(),
+            "losses/clipfrac": clipfrac.item(),
+            **{k: float(v) for k, v in extra_metrics.items()},
+        }
+
+    @staticmethod
+    def explained_variance(batch: dict[str, torch.Tensor]) -> float:
+        """``1 - Var(returns - V) / Var(returns)`` of the values at collection (NaN if returns are constant)."""
         with torch.no_grad():
             var_returns = batch["returns"].var()
             explained = 1.0 - (batch["returns"] - batch["old_values"]).var() / var_returns
-            metrics["losses/explained_variance"] = float(explained) if var_returns > 0 else float("nan")
-        metrics["charts/learning_rate"] = lr
-        self.num_updates += 1
-        self.invalidate_frozen()
-        return metrics
+            return float(explained) if var_returns > 0 else float("nan")
 
     # ---------------------------------------------------------------- persistence
     def state_dict(self) -> dict[str, Any]:
@@ -343,4 +344,24 @@ class PPO(Algorithm):
         self.num_updates = int(state.get("num_updates", 0))
         if "act_rng" in state:
             self.act_rng.bit_generator.state = state["act_rng"]
-        self.invalidate_frozen()
+        self.refresh_acting()
+
+    def export_policy(self) -> dict[str, Any]:
+        return {
+            "config": asdict(self.config),
+            "actor": self.actor.state_dict(),
+            "obs_normalizer": self.obs_normalizer.state_dict(),
+        }
+
+    @classmethod
+    def load_policy(cls, exported: dict[str, Any], observation_space: gym.Space, action_space: gym.Space) -> PPO:
+        # Acting needs the PPO core's nets only: an algorithm built on it (HYPO) acts as a PPO with the
+        # same net settings, without its demos.
+        names = {f.name for f in dataclass_fields(PPOConfig)}
+        settings = {k: v for k, v in exported["config"].items() if k in names}  # pickled: tuples stay tuples
+        policy = PPO(observation_space, action_space, PPOConfig(**settings))
+        policy.actor.load_state_dict(exported["actor"])
+        policy.obs_normalizer.load_state_dict(exported["obs_normalizer"])
+        policy.refresh_acting()
+        return policy
+

@@ -21,13 +21,13 @@ from pathlib import Path
 
 import numpy as np
 
-from hypo_bench.config import split_overrides
+from hypo_bench.config import env_settings, split_overrides
 
 
 def end_reasons(policy: Path, task: str, episodes: int, **overrides) -> tuple[collections.Counter, list]:
     from domains.football import DOMAIN
     from domains.football.sim import HALF_LENGTH, SHOT
-    from hypo_bench.demos import load_policy
+    from hypo_bench.policies import load_policy
 
     algo = load_policy(policy)
     config = {k: v for k, v in DOMAIN.tasks[task].kwargs.items() if k != "task"}
@@ -63,7 +63,9 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=300)
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     args = p.parse_args()
-    overrides = split_overrides(["env." + pair for pair in args.overrides])[2]  # the CLI's own parser
+    from domains.football import DOMAIN
+    # the CLI's own parser, typed by the task's FootballConfig
+    overrides = env_settings(DOMAIN.task(args.task), split_overrides(["env." + pair for pair in args.overrides])[2])
     ends, shots = end_reasons(Path(args.policy), args.task, args.episodes, **overrides)
     print(f"{args.task} {overrides or ''}: {args.episodes} episodes")
     for reason, count in ends.most_common():

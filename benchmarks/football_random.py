@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from hypo_bench.config import split_overrides
+from hypo_bench.config import env_settings, split_overrides
 
 
 def goal_rate(task: str, episodes: int, **config) -> tuple[float, float]:
@@ -40,7 +40,9 @@ def main() -> None:
     p.add_argument("--episodes", type=int, default=3000)
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     args = p.parse_args()
-    config = split_overrides(["env." + pair for pair in args.overrides])[2]  # the CLI's own parser
+    from domains.football import DOMAIN
+    # the CLI's own parser, typed by the task's FootballConfig
+    config = env_settings(DOMAIN.task(args.task), split_overrides(["env." + pair for pair in args.overrides])[2])
     rate, length = goal_rate(args.task, args.episodes, **config)
     se = math.sqrt(max(rate * (1 - rate), 1e-12) / args.episodes)
     print(f"{args.task} {config or ''}: goal rate {rate:.4%} (s.e. {se:.4%}) over {args.episodes} episodes, "

@@ -20,7 +20,7 @@ import torch
 
 from agents.hypo import HYPO, HYPOConfig
 from agents.ppo import PPO, PPOConfig
-from hypo_bench.demos import load_demos_for_run
+from hypo_bench.datasets import load_demos_for_run
 from hypo_bench.registry import get_domain
 from hypo_bench.training import RunContext, TrainConfig, Trainer
 

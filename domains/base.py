@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, is_dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -27,6 +27,17 @@ GYM_NAMESPACE = "hypo_bench"
 
 class DomainError(ValueError):
     """Bad input to a domain: unknown task, bad reward setting, out-of-range config."""
+
+
+DATA_NEUTRAL = "hypo_bench.data_neutral"
+"""Field-metadata key of an environment setting that does not change what the shipped data measures."""
+
+
+def sparse_setting(default: Any) -> Any:
+    """A dataclass field for an environment setting that changes only the sparse reward (or what
+    ``info`` reports), not the dense return: references and demos measure the dense return, so runs
+    with any value of it share the task's shipped data."""
+    return field(default=default, metadata={DATA_NEUTRAL: True})
 
 
 @dataclass(frozen=True)
@@ -64,11 +75,33 @@ class Task:
     """Default config passed to the entry point (overridable in ``make``)."""
     references: ReferenceScores | None = None
     """Fallback reference scores; the harness prefers the ones shipped with its data."""
+    config_class: type | None = None
+    """The dataclass of the environment's settings (typed fields, one doc line each): ``--set env.X``
+    values are parsed by its types and ``--show-config`` lists it. None: values pass through untyped."""
 
     @property
     def gym_id(self) -> str:
         """The id under which ``gymnasium.make`` finds this task."""
         return f"{GYM_NAMESPACE}/{self.env_name}-v0"
+
+    def config(self, **overrides: Any) -> Any:
+        """The environment settings a run uses: ``config_class`` with the task's defaults and ``overrides``
+        (None without a ``config_class``)."""
+        if self.config_class is None:
+            return None
+        names = {f.name for f in fields(self.config_class)}
+        values = {k: v for k, v in {**self.kwargs, **overrides}.items() if k in names}
+        return self.config_class(**values)
+
+    def data_variant(self, env_config: Mapping[str, Any] | None) -> dict[str, Any]:
+        """The part of ``env_config`` that changes what the shipped data measures (it selects a data
+        variant folder); settings made with :func:`sparse_setting` are left out."""
+        if not env_config:
+            return {}
+        neutral: set[str] = set()
+        if self.config_class is not None and is_dataclass(self.config_class):
+            neutral = {f.name for f in fields(self.config_class) if f.metadata.get(DATA_NEUTRAL)}
+        return {k: v for k, v in env_config.items() if k not in neutral}
 
     def register(self) -> None:
         """Register with Gymnasium (idempotent)."""

@@ -13,12 +13,13 @@ The dense reward is the v5 env's own. ``x0`` is the x position right after reset
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
-from domains.base import Domain, DomainError, Task, check_reward_setting
+from domains.base import Domain, DomainError, Task, check_reward_setting, sparse_setting
 
 SPARSE_MODES = ("levels", "indicator")
 
@@ -29,6 +30,27 @@ _TASKS = {
     "halfcheetah": ("HalfCheetah-v5", 20.0, 40.0),
     "ant": ("Ant-v5", 2.0, 10.0),
 }
+
+
+@dataclass
+class SparseLocomotionConfig:
+    """The settings of a sparse locomotion env (``--set env.KEY=VALUE``). The sparse-reward ones leave
+    the dense return unchanged, so runs with any value of them share the task's shipped data."""
+
+    sparse_mode: str = sparse_setting("levels")
+    """``levels`` (HYPO's: +1 per newly reached level) or ``indicator`` (LOGO's: +1 per step past a threshold)."""
+    level_size: float = sparse_setting(2.0)
+    """Metres of forward progress per level (``levels`` mode)."""
+    indicator_threshold: float = sparse_setting(2.0)
+    """Metres past the start beyond which every step pays +1 (``indicator`` mode; HalfCheetah: 20)."""
+    success_distance: float = sparse_setting(10.0)
+    """Forward progress (m) an episode must reach to count as a success (HalfCheetah: 40)."""
+    max_episode_steps: int = 1000
+    """Time limit (steps); the env truncates itself there."""
+    full_info: bool = sparse_setting(False)
+    """Pass the v5 env's own info keys on (they cost about 13% of 8-env training speed)."""
+    v5_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Keyword arguments of the underlying Gymnasium v5 env (e.g. ``{'use_contact_forces': True}`` for Ant)."""
 
 
 class SparseLocomotionEnv(gym.Env):
@@ -161,7 +183,8 @@ def make_sparse_env(task: str, reward: str = "sparse", **config: Any) -> SparseL
     base_id, threshold, success = _TASKS[task]
     config.setdefault("indicator_threshold", threshold)
     config.setdefault("success_distance", success)
-    return SparseLocomotionEnv(base_id, reward=reward, **config)
+    base_kwargs = dict(config.pop("v5_kwargs", None) or {})
+    return SparseLocomotionEnv(base_id, reward=reward, **config, **base_kwargs)
 
 
 def _task(name: str, env_name: str, description: str) -> Task:
@@ -170,7 +193,8 @@ def _task(name: str, env_name: str, description: str) -> Task:
         env_name=env_name,
         entry_point="domains.mujoco:make_sparse_env",
         description=description,
-        kwargs={"task": name},
+        kwargs={"task": name, "indicator_threshold": _TASKS[name][1], "success_distance": _TASKS[name][2]},
+        config_class=SparseLocomotionConfig,
     )
 
 

@@ -4,6 +4,8 @@
     env = hypo_bench.make("mujoco", "hopper", reward="sparse")
     hypo_bench.domains()      # {"mujoco": Domain(...), ...}
     hypo_bench.algorithms()   # {"ppo": PPO, "hypo": HYPO, ...}
+    plan = hypo_bench.make_plan("mujoco", "hopper", "hypo", settings={"train.seed": 1})
+    run_dir = hypo_bench.train(plan, out="runs")   # what the CLI, the demo pipeline and sweeps call
 
 Importing the package registers every domain's tasks with Gymnasium under ``hypo_bench/``.
 """
@@ -15,7 +17,7 @@ from typing import Any
 import gymnasium as gym
 
 __version__ = "0.1.0"
-__all__ = ["make", "domains", "algorithms", "__version__"]
+__all__ = ["make", "domains", "algorithms", "make_plan", "train", "__version__"]
 
 
 def domains() -> dict[str, Any]:
@@ -38,6 +40,20 @@ def make(domain: str, task: str | None = None, reward: str = "sparse", **config:
 
     d = get_domain(domain)
     return get_task(d, task).make(reward=reward, **config)
+
+
+def make_plan(domain: str, task: str | None = None, algo: str | None = None, **kwargs: Any):
+    """Resolve a run (:func:`hypo_bench.plan.make_plan`); nothing is written."""
+    from hypo_bench.plan import make_plan as _make_plan
+
+    return _make_plan(domain, task, algo, **kwargs)
+
+
+def train(plan, out: str = "runs", **kwargs: Any):
+    """Train a plan into a new run folder and return it (:func:`hypo_bench.plan.train`)."""
+    from hypo_bench.plan import train as _train
+
+    return _train(plan, out, **kwargs)
 
 
 def _register_all() -> None:

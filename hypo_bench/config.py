@@ -2,7 +2,8 @@
 
 Keys are an algorithm config's field names (``learning_rate=1e-4``), the loop's with a
 ``train.`` prefix (``train.eval_episodes=10``) and the environment's with ``env.``
-(``env.backend=kinematic``; environment values are parsed as Python literals when they can be).
+(``env.backend=kinematic``), each parsed by the type its dataclass declares (the environment's:
+the task's ``config_class``). Every layer of settings goes through :func:`apply_layer`.
 """
 
 from __future__ import annotations
@@ -13,7 +14,10 @@ import inspect
 import textwrap
 import types
 import typing
+from collections.abc import Mapping
 from typing import Any
+
+import numpy as np
 
 from hypo_bench.registry import HarnessError
 
@@ -50,8 +54,12 @@ def _parse_bool(text: str) -> bool:
     raise ValueError(f"not a boolean: {text!r}")
 
 
+def _type_name(annotation: Any) -> str:
+    return getattr(annotation, "__name__", None) or str(annotation).replace("typing.", "")
+
+
 def parse_value(text: str, annotation: Any) -> Any:
-    """Parse ``text`` as a value of the type ``annotation``."""
+    """Parse command-line ``text`` as a value of the type ``annotation``."""
     origin = typing.get_origin(annotation)
     args = typing.get_args(annotation)
     if origin in (typing.Union, types.UnionType):
@@ -69,24 +77,95 @@ def parse_value(text: str, annotation: Any) -> Any:
     if annotation is bool:
         return _parse_bool(text)
     if annotation is int:
-        value = float(text)
+        try:
+            value = float(text)
+        except ValueError:
+            raise ValueError(f"not an integer: {text!r}") from None
         if not value.is_integer():
             raise ValueError(f"not an integer: {text!r}")
         return int(value)
     if annotation is float:
-        return float(text)
+        try:
+            return float(text)
+        except ValueError:
+            raise ValueError(f"not a number: {text!r}") from None
     if annotation is str:
         return text
     if origin is tuple:
-        parts = [p for p in text.replace("(", "").replace(")", "").split(",") if p.strip()]
-        inner = args[0] if args else str
-        return tuple(parse_value(p.strip(), inner) for p in parts)
+        try:
+            value = ast.literal_eval(text)
+        except (ValueError, SyntaxError):
+            value = [p.strip() for p in text.replace("(", "").replace(")", "").split(",") if p.strip()]
+            inner = args[0] if args else str
+            return tuple(parse_value(p, inner) if isinstance(p, str) else p for p in value)
+        return coerce(value if isinstance(value, tuple | list) else (value,), annotation)
     if origin is dict or annotation is dict:
-        value = ast.literal_eval(text)
-        if not isinstance(value, dict):
-            raise ValueError(f"not a dict: {text!r}")
+        try:
+            value = ast.literal_eval(text)
+        except (ValueError, SyntaxError):
+            raise ValueError(f"not a dict: {text!r}") from None
+        return coerce(value, annotation)
+    if annotation is Any:
+        return literal(text)
+    return coerce(literal(text), annotation)
+
+
+def coerce(value: Any, annotation: Any) -> Any:
+    """``value`` (from JSON, a preset or a grid file) as the type ``annotation``: lists become tuples,
+    whole floats ints; anything else of the wrong type raises ValueError."""
+    origin = typing.get_origin(annotation)
+    args = typing.get_args(annotation)
+    if annotation is Any or annotation is object:
         return value
-    return literal(text)
+    if origin in (typing.Union, types.UnionType):
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for arg in args:
+            if arg is type(None):
+                continue
+            try:
+                return coerce(value, arg)
+            except ValueError as exc:
+                errors.append(str(exc))
+        raise ValueError("; ".join(errors) or f"{value!r} is not {_type_name(annotation)}")
+    if isinstance(value, str) and annotation is not str:
+        return parse_value(value, annotation)
+    if annotation is bool:
+        if isinstance(value, bool | np.bool_):
+            return bool(value)
+        raise ValueError(f"{value!r} is not a boolean")
+    if annotation is int:
+        if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+            raise ValueError(f"{value!r} is not an integer")
+        if not float(value).is_integer():
+            raise ValueError(f"{value!r} is not an integer")
+        return int(value)
+    if annotation is float:
+        if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+            raise ValueError(f"{value!r} is not a number")
+        return float(value)
+    if annotation is str:
+        if not isinstance(value, str):
+            raise ValueError(f"{value!r} is not a string")
+        return value
+    if origin is tuple:
+        if not isinstance(value, tuple | list):
+            raise ValueError(f"{value!r} is not a sequence")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(coerce(v, args[0]) for v in value)
+        if args:
+            if len(args) != len(value):
+                raise ValueError(f"{value!r} does not have {len(args)} items")
+            return tuple(coerce(v, a) for v, a in zip(value, args, strict=True))
+        return tuple(value)
+    if origin is dict or annotation is dict:
+        if not isinstance(value, dict):
+            raise ValueError(f"{value!r} is not a dict")
+        return dict(value)
+    if isinstance(annotation, type) and not isinstance(value, annotation):
+        raise ValueError(f"{value!r} is not {_type_name(annotation)}")
+    return value
 
 
 def literal(text: str) -> Any:
@@ -100,25 +179,46 @@ def literal(text: str) -> Any:
         return text
 
 
-def apply_overrides(config: Any, overrides: dict[str, str], what: str) -> Any:
-    """A copy of the dataclass ``config`` with ``overrides`` (text values) applied."""
-    if not overrides:
-        return config
-    hints = typing.get_type_hints(type(config))
-    names = {f.name for f in dataclasses.fields(config)}
+def setting_changes(cls: type, values: Mapping[str, Any], layer: str) -> dict[str, Any]:
+    """``values`` (text from the command line, or typed values) checked against the dataclass ``cls``
+    and converted to its field types. An unknown key or a value of the wrong type raises one
+    HarnessError that names the key, and the valid keys or the expected type."""
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
     changes = {}
-    for key, text in overrides.items():
+    for key, value in values.items():
         if key not in names:
-            raise HarnessError(f"unknown {what} setting {key!r} (valid: {', '.join(sorted(names))})")
+            raise HarnessError(f"unknown {layer} setting {key!r} (valid: {', '.join(sorted(names))})")
         try:
-            changes[key] = parse_value(text, hints[key])
-        except (ValueError, SyntaxError) as exc:
-            raise HarnessError(f"bad value for {what} setting {key!r}: {exc}") from exc
-    return dataclasses.replace(config, **changes)
+            changes[key] = coerce(value, hints[key])
+        except (ValueError, SyntaxError, TypeError) as exc:
+            raise HarnessError(
+                f"bad value for {layer} setting {key!r} (expected {_type_name(hints[key])}): {exc}"
+            ) from exc
+    return changes
 
 
-def split_overrides(pairs: list[str]) -> tuple[dict[str, str], dict[str, str], dict[str, Any]]:
-    """``key=value`` strings -> (algorithm, train, env) override dicts."""
+def apply_layer(config: Any, values: Mapping[str, Any], layer: str) -> Any:
+    """A copy of the dataclass ``config`` with one layer of settings applied (class defaults, then a
+    domain preset, then a grid or command-line override, or a saved run's config on resume: every
+    layer goes through here)."""
+    if not values:
+        return config
+    return dataclasses.replace(config, **setting_changes(type(config), values, layer))
+
+
+def from_dict(cls: type, data: Mapping[str, Any], what: str) -> Any:
+    """Rebuild a config dataclass from its JSON form (``config.json``), typed as the class says."""
+    return apply_layer(cls(), data, what)
+
+
+def apply_overrides(config: Any, overrides: dict[str, str], what: str) -> Any:
+    """A copy of ``config`` with command-line overrides applied (:func:`apply_layer`)."""
+    return apply_layer(config, overrides, what)
+
+
+def split_overrides(pairs: list[str]) -> tuple[dict[str, str], dict[str, str], dict[str, str]]:
+    """``key=value`` strings -> (algorithm, train, env) override dicts of text values."""
     algo, train, env = {}, {}, {}
     for pair in pairs:
         if "=" not in pair:
@@ -128,10 +228,18 @@ def split_overrides(pairs: list[str]) -> tuple[dict[str, str], dict[str, str], d
         if key.startswith("train."):
             train[key[len("train.") :]] = value
         elif key.startswith("env."):
-            env[key[len("env.") :]] = literal(value)
+            env[key[len("env.") :]] = value
         else:
             algo[key.removeprefix("algo.")] = value
     return algo, train, env
+
+
+def env_settings(task: Any, values: Mapping[str, Any], layer: str = "environment") -> dict[str, Any]:
+    """Environment settings typed by the task's ``config_class`` (text values parsed, unknown keys
+    rejected); without a config class, text values are read as Python literals."""
+    if getattr(task, "config_class", None) is None:
+        return {k: literal(v) if isinstance(v, str) else v for k, v in values.items()}
+    return setting_changes(task.config_class, values, f"{layer} ({task.name})")
 
 
 def describe(config: Any) -> str:

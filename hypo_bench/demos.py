@@ -1,24 +1,24 @@
 """``python -m hypo_bench.demos``: dense expert, references, partial expert, Minari demos.
 
-For a task (DESIGN section 3):
+For a task (DESIGN section 3), in four named steps:
 
-1. train a dense-reward PPO expert, keeping a checkpoint at every evaluation (dense early on,
-   since learning curves jump) -- or reuse a finished run with ``--expert-run``;
-2. measure the references: ``random`` (uniform-random policy) and ``expert`` (the best
-   evaluated checkpoint, re-evaluated), each over enough episodes that the standard error is
-   under 2% of their gap;
-3. pick the partial expert: the checkpoint whose re-evaluated normalized score is nearest
-   ``--quality`` (default 25);
-4. roll it out for ``--episodes`` episodes: deterministic action plus Gaussian noise of
-   ``--noise`` times the half-range, clipped (argmax with epsilon ``--noise`` for Discrete);
-5. write a Minari dataset whose metadata holds ``ref_min_score``/``ref_max_score``, the source
-   checkpoint, its normalized score and the noise; and the expert and partial-expert policies
-   and ``references.json`` next to it.
+1. :func:`choose_from_run`: train a dense-reward PPO expert through :func:`hypo_bench.plan.train`,
+   keeping a policy snapshot at every evaluation (dense early on, since learning curves jump), or
+   reuse a finished run with ``--expert-run``; the expert is the best of the three best-logged
+   snapshots re-evaluated on 20 episodes, the partial expert the snapshot whose re-evaluated
+   normalized score is nearest ``--quality`` (default 25). Or :func:`choose_from_policies`: take
+   both from ``--policies DIR`` (remaking data under other library versions);
+2. :func:`measure_references`: ``random`` (uniform-random policy), ``expert`` and the partial
+   expert's score, each on fresh episodes of a fixed count (``--reference-episodes``);
+3. :func:`collect`: roll the partial expert out for ``--episodes`` episodes: deterministic action
+   plus Gaussian noise of ``--noise`` times the half-range, clipped (epsilon-greedy for Discrete);
+4. :func:`write_outputs`: a Minari dataset whose metadata holds ``ref_min_score``/``ref_max_score``,
+   the source checkpoint, its normalized score, the noise and the versions; the expert and
+   partial-expert policies and ``references.json`` next to it.
 
     python -m hypo_bench.demos --domain mujoco --task hopper --steps 1000000
     python -m hypo_bench.demos --domain mujoco --task hopper --expert-run runs/mujoco-hopper-ppo-s0-...
-
-Learners get observations and actions only: :func:`load_demos` returns no rewards.
+    python -m hypo_bench.demos --domain mujoco --task hopper --policies hypo_bench/data/mujoco/hopper
 """
 
 from __future__ import annotations
@@ -26,12 +26,10 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import os
 import shlex
 import shutil
 import sys
-import tempfile
-import warnings
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -39,89 +37,18 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from agents.base import Algorithm, AlgorithmError
-from agents.rollout import Demonstrations
+from agents.base import ActingPolicy, AlgorithmError
 from domains.base import Domain, DomainError, ReferenceScores, Task
 from hypo_bench import provenance
 from hypo_bench import registry as reg
+from hypo_bench.config import env_settings, split_overrides
+from hypo_bench.datasets import write_dataset
 from hypo_bench.evaluation import EvalResult, clip_actions, random_policy, run_episodes
+from hypo_bench.plan import make_plan
+from hypo_bench.plan import train as train_run
+from hypo_bench.policies import export_policy, greedy, load_policy, noisy
 from hypo_bench.registry import HarnessError
 from hypo_bench.training import atomic_write_text, load_checkpoint
-
-DATASET_NAMESPACE = "hypo_bench"
-POLICY_FORMAT = 1
-
-
-# ------------------------------------------------------------------------------------------
-# Policies: small files holding what acting needs (weights, normalization, config, spaces).
-def export_policy(checkpoint: dict[str, Any], path: Path, info: dict[str, Any]) -> None:
-    """Write the acting part of a training checkpoint (no optimizer, no buffers)."""
-    algo_state = checkpoint["algorithm"]
-    state = {
-        "format": POLICY_FORMAT,
-        "algo_name": checkpoint["algo_name"],
-        "config": algo_state["config"],
-        "actor": algo_state["actor"],
-        "obs_normalizer": algo_state["obs_normalizer"],
-        "observation_space": checkpoint["observation_space"],
-        "action_space": checkpoint["action_space"],
-        "info": info,
-    }
-    path.parent.mkdir(parents=True, exist_ok=True)
-    from hypo_bench.training import atomic_torch_save
-
-    atomic_torch_save(state, path)
-
-
-def _build_algorithm(algo_name: str, config: dict[str, Any], obs_space: gym.Space, act_space: gym.Space) -> Algorithm:
-    cls = reg.get_algorithm(algo_name)
-    fields = {f for f in cls.config_class.__dataclass_fields__}
-    kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in config.items() if k in fields}
-    if cls.uses_demos:  # acting needs no demos; build the plain PPO core with the same nets
-        cls = reg.get_algorithm("ppo")
-        fields = {f for f in cls.config_class.__dataclass_fields__}
-        kwargs = {k: v for k, v in kwargs.items() if k in fields}
-    return cls(obs_space, act_space, cls.config_class(**kwargs))
-
-
-def load_policy(path: Path) -> Algorithm:
-    """An algorithm that can ``act`` with a policy exported by :func:`export_policy`
-    or taken from a training checkpoint."""
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as exc:
-        raise HarnessError(f"corrupt policy file {path}: {type(exc).__name__}") from exc
-    if isinstance(state, dict) and state.get("format") == POLICY_FORMAT and "actor" in state:
-        algo = _build_algorithm(state["algo_name"], state["config"], state["observation_space"], state["action_space"])
-        algo.actor.load_state_dict(state["actor"])
-        algo.obs_normalizer.load_state_dict(state["obs_normalizer"])
-        return algo
-    ckpt = load_checkpoint(path)
-    algo = _build_algorithm(ckpt["algo_name"], ckpt["algorithm"]["config"], ckpt["observation_space"],
-                            ckpt["action_space"])
-    algo.actor.load_state_dict(ckpt["algorithm"]["actor"])
-    algo.obs_normalizer.load_state_dict(ckpt["algorithm"]["obs_normalizer"])
-    return algo
-
-
-def greedy(algo: Algorithm):
-    return lambda obs: algo.act(obs, deterministic=True)[0]
-
-
-def noisy(algo: Algorithm, space: gym.Space, noise: float, seed: int):
-    """Deterministic action plus Gaussian noise (``noise`` x half-range), clipped; or
-    epsilon-greedy with epsilon ``noise`` for Discrete."""
-    rng = np.random.default_rng(seed)
-
-    def act(obs: np.ndarray) -> np.ndarray:
-        action = algo.act(obs, deterministic=True)[0]
-        if isinstance(space, gym.spaces.Box):
-            half = (space.high - space.low) / 2.0
-            return np.clip(action + noise * half * rng.standard_normal(action.shape), space.low, space.high)
-        random_actions = rng.integers(0, space.n, size=len(action))
-        return np.where(rng.random(len(action)) < noise, random_actions, action)
-
-    return act
 
 
 # ------------------------------------------------------------------------------------------
@@ -179,173 +106,6 @@ def _logged_returns(run_dir: Path) -> dict[int, float]:
 
 
 # ------------------------------------------------------------------------------------------
-# Minari datasets
-def write_dataset(
-    dest: Path, dataset_name: str, episodes: list[dict[str, np.ndarray]], env: gym.Env,
-    refs: ReferenceScores, extra_metadata: dict[str, Any],
-) -> Path:
-    """Write a Minari dataset (id ``hypo_bench/<dataset_name>``) into the folder ``dest``,
-    replacing what was there only once the new one is complete."""
-    import minari
-    from minari.data_collector import EpisodeBuffer
-
-    buffers = [
-        EpisodeBuffer(
-            id=i,
-            observations=list(ep["observations"]),
-            actions=list(ep["actions"]),
-            rewards=list(ep["rewards"]),
-            terminations=list(ep["terminations"]),
-            truncations=list(ep["truncations"]),
-            infos={},
-        )
-        for i, ep in enumerate(episodes)
-    ]
-    final = Path(dest)
-    final.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=final.parent) as tmp:
-        previous = os.environ.get("MINARI_DATASETS_PATH")
-        os.environ["MINARI_DATASETS_PATH"] = tmp
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", UserWarning)  # Minari's nudges about authors and links
-                dataset = minari.create_dataset_from_buffers(
-                    dataset_id=f"{DATASET_NAMESPACE}/{dataset_name}",
-                    buffer=buffers,
-                    env=env,
-                    algorithm_name="hypo_bench.demos (partial PPO expert)",
-                    ref_min_score=refs.random,
-                    ref_max_score=refs.expert,
-                    description="Imperfect state-action demonstrations from a partly trained PPO checkpoint.",
-                )
-            dataset.storage.update_metadata({"hypo_bench": extra_metadata})
-        finally:
-            if previous is None:
-                os.environ.pop("MINARI_DATASETS_PATH", None)
-            else:
-                os.environ["MINARI_DATASETS_PATH"] = previous
-        built = Path(tmp) / DATASET_NAMESPACE / dataset_name
-        staging = final.with_name(final.name + ".new")
-        shutil.rmtree(staging, ignore_errors=True)
-        shutil.move(str(built), staging)
-        if final.exists():
-            shutil.rmtree(final)
-        os.replace(staging, final)
-    return final
-
-
-def _dataset_data_dir(path: Path) -> Path:
-    for candidate in (path, path / "data"):
-        if (candidate / "main_data.hdf5").is_file() and (candidate / "metadata.json").is_file():
-            return candidate
-    raise HarnessError(f"{path} is not a Minari dataset (data/main_data.hdf5 and metadata.json expected)")
-
-
-def read_dataset(path: Path):
-    """Open a Minari dataset folder (or its ``data/`` folder)."""
-    from minari.dataset.minari_dataset import MinariDataset
-
-    data_dir = _dataset_data_dir(path)
-    try:
-        return MinariDataset(data_dir)
-    except Exception as exc:
-        raise HarnessError(f"corrupt demo dataset {path}: {type(exc).__name__}: {exc}") from exc
-
-
-def dataset_metadata(path: Path) -> dict[str, Any]:
-    return json.loads((_dataset_data_dir(path) / "metadata.json").read_text())
-
-
-def _spaces_match(a: gym.Space, b: gym.Space) -> bool:
-    if isinstance(a, gym.spaces.Discrete) and isinstance(b, gym.spaces.Discrete):
-        return a.n == b.n
-    if isinstance(a, gym.spaces.Box) and isinstance(b, gym.spaces.Box):
-        return a.shape == b.shape
-    return False
-
-
-def load_demos(
-    path: Path, observation_space: gym.Space, action_space: gym.Space, episodes: int | None = None
-) -> tuple[Demonstrations, dict[str, Any]]:
-    """Observations and actions of the first ``episodes`` episodes (no rewards), plus facts for
-    the run record (including the demos' mean dense return, computed here, not by a learner)."""
-    dataset = read_dataset(path)
-    total = dataset.total_episodes
-    if total == 0:
-        raise HarnessError(f"demo dataset {path} is empty")
-    if not _spaces_match(dataset.observation_space, observation_space):
-        raise HarnessError(
-            f"demo dataset {path} has observation space {dataset.observation_space}, the task {observation_space}"
-        )
-    if not _spaces_match(dataset.action_space, action_space):
-        raise HarnessError(f"demo dataset {path} has action space {dataset.action_space}, the task {action_space}")
-    if episodes is not None and not 1 <= episodes <= total:
-        raise HarnessError(f"--demo-episodes {episodes} is outside 1..{total} (episodes in {path})")
-    n = total if episodes is None else episodes
-    obs, acts, starts, returns = [], [], [], []
-    try:
-        for ep in dataset.iterate_episodes(list(range(n))):
-            o = np.asarray(ep.observations, dtype=np.float32)[:-1]  # Minari keeps T+1 observations
-            a = np.asarray(ep.actions)
-            if len(o) != len(a) or len(a) == 0:
-                raise HarnessError(f"demo dataset {path}: episode {ep.id} is malformed")
-            obs.append(o)
-            acts.append(a.astype(np.float32 if isinstance(action_space, gym.spaces.Box) else np.int64))
-            s = np.zeros(len(a), dtype=bool)
-            s[0] = True
-            starts.append(s)
-            returns.append(float(np.sum(ep.rewards)))
-    except HarnessError:
-        raise
-    except Exception as exc:
-        raise HarnessError(f"corrupt demo dataset {path}: {type(exc).__name__}: {exc}") from exc
-    observations, actions = np.concatenate(obs), np.concatenate(acts)
-    if not (np.all(np.isfinite(observations)) and np.all(np.isfinite(actions))):
-        raise HarnessError(f"demo dataset {path} contains NaN or infinite values")
-    meta = dataset_metadata(path)
-    info = {
-        "path": str(path),
-        "episodes_used": n,
-        "episodes_available": total,
-        "transitions": int(len(observations)),
-        "dense_return": float(np.mean(returns)),
-        "ref_min_score": meta.get("ref_min_score"),
-        "ref_max_score": meta.get("ref_max_score"),
-        "source": (meta.get("hypo_bench") or {}).get("source_checkpoint"),
-        "versions": (meta.get("hypo_bench") or {}).get("versions"),
-    }
-    return Demonstrations(observations, actions, np.concatenate(starts)), info
-
-
-def default_dataset_path(domain: str, task: str, env_config: dict[str, Any] | None = None) -> Path:
-    return reg.task_data_dir(domain, task, env_config) / "demos"
-
-
-def load_demos_for_run(
-    domain: Domain, task: Task, path: str | None, episodes: int | None, env_config: dict[str, Any] | None = None
-) -> tuple[Demonstrations, dict[str, Any], str]:
-    """The demos a run learns from: ``path`` or the task's shipped set, validated."""
-    dataset_path = Path(path) if path else default_dataset_path(domain.name, task.name, env_config)
-    if not path and not dataset_path.exists():
-        variant = reg.variant_name(env_config)
-        extra = "".join(f" --set env.{k}={v}" for k, v in sorted((env_config or {}).items()))
-        raise HarnessError(
-            f"no demos are shipped for {domain.name}/{task.name}{f' ({variant})' if variant else ''}; make them with "
-            f"python -m hypo_bench.demos --domain {domain.name} --task {task.name}{extra}, or pass --demos PATH"
-        )
-    if not dataset_path.exists():
-        raise HarnessError(f"demo dataset {dataset_path} does not exist")
-    env = task.make(reward="sparse", **(env_config or {}))
-    try:
-        demos, info = load_demos(dataset_path, env.observation_space, env.action_space, episodes)
-    finally:
-        env.close()
-    refs = reg.references(domain.name, task, env_config)
-    info["normalized_score"] = refs.normalize(info["dense_return"]) if refs else None
-    return demos, info, str(dataset_path)
-
-
-# ------------------------------------------------------------------------------------------
 def collect(task: Task, policy_fn, episodes: int, seed: int, env_config: dict | None = None) -> list[dict]:
     """Roll a batched policy out for ``episodes`` episodes, one env per episode; keep each
     episode apart (no mixing of one episode's end with the next's start)."""
@@ -370,27 +130,6 @@ def collect(task: Task, policy_fn, episodes: int, seed: int, env_config: dict | 
     finally:
         env.close()
     return out
-
-
-def train_expert(domain: Domain, task: Task, steps: int, seed: int, out: Path, early_until: int,
-                 early_every: int, every: int, env_config: dict) -> Path:
-    """Dense PPO with a policy snapshot at every evaluation; returns the run folder."""
-    from hypo_bench import run as run_cli
-
-    argv = [
-        "--domain", domain.name, "--task", task.name, "--algo", "ppo", "--reward", "dense",
-        "--steps", str(steps), "--seed", str(seed), "--out", str(out),
-        "--set", "train.snapshot_policies=true", "--set", f"train.eval_every={every}",
-        "--set", f"train.eval_every_early={early_every}", "--set", f"train.eval_early_until={early_until}",
-    ]
-    for key, value in env_config.items():
-        argv += ["--set", f"env.{key}={value!r}"]
-    before = set(out.glob("*")) if out.exists() else set()
-    code = run_cli.main(argv)
-    if code != 0:
-        raise HarnessError(f"expert training failed (exit code {code})")
-    new = sorted(set(out.glob("*")) - before)
-    return new[-1]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -428,9 +167,50 @@ SEED_OFFSETS = {"random": 0, "expert_selection": 1000, "expert": 5000, "partial_
                 "partial": 15_000, "noise": 20_000, "demos": 30_000}
 
 
-def pipeline(args: argparse.Namespace) -> dict[str, Any]:
-    from hypo_bench.config import split_overrides
+def train_expert(domain: Domain, task: Task, steps: int, seed: int, out: Path, early_until: int,
+                 early_every: int, every: int, env_config: dict) -> Path:
+    """Dense PPO with a policy snapshot at every evaluation; returns its run folder."""
+    settings: dict[str, Any] = {
+        "train.reward": "dense", "train.total_steps": steps, "train.seed": seed,
+        "train.snapshot_policies": True, "train.eval_every": every,
+        "train.eval_every_early": early_every, "train.eval_early_until": early_until,
+        **{f"env.{k}": v for k, v in env_config.items()},
+    }
+    plan = make_plan(domain.name, task.name, "ppo", settings=settings)
+    return train_run(plan, out)
 
+
+@dataclass
+class Setup:
+    """What every step of the pipeline shares."""
+
+    domain: Domain
+    task: Task
+    env_config: dict[str, Any]
+    task_dir: Path
+    space: gym.Space
+    seeds: dict[str, int]
+    command: str | None
+    versions: dict[str, Any]
+
+
+@dataclass
+class Chosen:
+    """The expert and the partial expert, and where they came from."""
+
+    expert: ActingPolicy
+    partial: ActingPolicy
+    expert_step: int | None
+    partial_step: int | None
+    random: EvalResult
+    run_dir: Path | str | None = None
+    run_command: str | None = None
+    checkpoints: dict[str, dict[str, Any]] | None = None
+    """Training checkpoints to export as ``expert.pt`` / ``partial_expert.pt`` (None: the files are given)."""
+    selection: dict[str, Any] = field(default_factory=dict)
+
+
+def setup(args: argparse.Namespace) -> Setup:
     domain = reg.get_domain(args.domain)
     task = reg.get_task(domain, args.task)
     for flag in ("episodes", "reference_episodes", "candidate_episodes"):
@@ -438,139 +218,167 @@ def pipeline(args: argparse.Namespace) -> dict[str, Any]:
             raise HarnessError(f"--{flag.replace('_', '-')} must be positive, got {getattr(args, flag)}")
     if not 0 <= args.noise <= 1:
         raise HarnessError(f"--noise must be in [0, 1], got {args.noise}")
-    _, _, env_config = split_overrides(["env." + pair.removeprefix("env.") for pair in args.env_overrides])
+    env_text = split_overrides(["env." + pair.removeprefix("env.") for pair in args.env_overrides])[2]
+    env_config = env_settings(task, env_text)
     data_root = Path(args.out) if args.out else reg.DATA_DIR
-    task_dir = data_root / domain.name / task.name
-    if reg.variant_name(env_config):
-        task_dir = task_dir / reg.variant_name(env_config)
     env = task.make(reward="dense", **env_config)
     space = env.action_space
+    env.close()
     seed0 = 10_000 + 101 * args.seed
-    seeds = {k: seed0 + v for k, v in SEED_OFFSETS.items()}
-    n_ref = args.reference_episodes
     command = "python -m hypo_bench.demos " + shlex.join(sys.argv[1:]) if sys.argv[1:] else None
+    return Setup(domain, task, env_config, reg.task_data_dir(domain.name, task, env_config, root=data_root),
+                 space, {k: seed0 + v for k, v in SEED_OFFSETS.items()}, command, provenance.versions())
+
+
+def _random_reference(s: Setup, episodes: int) -> EvalResult:
+    return evaluate_fixed(s.task, random_policy(s.space, s.seeds["random"]), s.seeds["random"], episodes,
+                          s.env_config)
+
+
+def choose_from_policies(s: Setup, args: argparse.Namespace) -> Chosen:
+    """Step 1, given policies: ``DIR/expert.pt`` and ``DIR/partial_expert.pt``, no selection."""
+    pdir = Path(args.policies)
+    expert_path, partial_path = pdir / "expert.pt", pdir / "partial_expert.pt"
+    for path in (expert_path, partial_path):
+        if not path.is_file():
+            raise HarnessError(f"{path} does not exist (--policies needs expert.pt and partial_expert.pt)")
+    expert, partial = load_policy(expert_path), load_policy(partial_path)
+    previous_path = pdir / "references.json"
+    previous = json.loads(previous_path.read_text()) if previous_path.is_file() else {}
     selection: dict[str, Any] = {}
-    made_with = provenance.versions()
-    # 1. the expert and the partial expert: chosen from a dense run's snapshots, or given
-    if args.policies:
-        pdir = Path(args.policies)
-        expert_path, partial_path = pdir / "expert.pt", pdir / "partial_expert.pt"
-        for path in (expert_path, partial_path):
-            if not path.is_file():
-                raise HarnessError(f"{path} does not exist (--policies needs expert.pt and partial_expert.pt)")
-        expert_policy, partial_policy = load_policy(expert_path), load_policy(partial_path)
-        previous_path = pdir / "references.json"
-        previous = json.loads(previous_path.read_text()) if previous_path.is_file() else {}
-        expert_checkpoint = torch.load(expert_path, map_location="cpu", weights_only=False)
-        partial_checkpoint = torch.load(partial_path, map_location="cpu", weights_only=False)
-        run_dir = previous.get("source_run")
-        run_command = previous.get("source_run_command")
-        # The command that chose these two policies from the expert run's snapshots.
-        selection["chosen_by"] = previous.get("selection", {}).get("chosen_by") if previous.get("selection") else \
-            previous.get("command")
-        # Remaking data under other versions is what --policies is for: say which, and keep the old record.
-        changed = provenance.mismatches(previous.get("versions"), made_with,
-                                        provenance.simulators(domain.simulator_packages))
-        if previous and changed:
-            print(f"hypo_bench.demos: note: {provenance.mismatch_line(f'the data in {pdir}', changed)}; remade here",
-                  file=sys.stderr)
-        selection["remade_from_versions"] = previous.get("versions") if previous else None
-        expert_step = (expert_checkpoint.get("info") or {}).get("step")
-        partial_step = (partial_checkpoint.get("info") or {}).get("step")
-        rand = evaluate_fixed(task, random_policy(space, seeds["random"]), seeds["random"], n_ref, env_config)
+    # The command that chose these two policies from the expert run's snapshots.
+    selection["chosen_by"] = previous.get("selection", {}).get("chosen_by") if previous.get("selection") else \
+        previous.get("command")
+    # Remaking data under other versions is what --policies is for: say which, and keep the old record.
+    changed = provenance.mismatches(previous.get("versions"), s.versions,
+                                    provenance.simulators(s.domain.simulator_packages))
+    if previous and changed:
+        print(f"hypo_bench.demos: note: {provenance.mismatch_line(f'the data in {pdir}', changed)}; remade here",
+              file=sys.stderr)
+    selection["remade_from_versions"] = previous.get("versions") if previous else None
+
+    def step_of(path: Path) -> int | None:
+        return (torch.load(path, map_location="cpu", weights_only=False).get("info") or {}).get("step")
+
+    return Chosen(expert, partial, step_of(expert_path), step_of(partial_path),
+                  _random_reference(s, args.reference_episodes), previous.get("source_run"),
+                  previous.get("source_run_command"), None, selection)
+
+
+def choose_from_run(s: Setup, args: argparse.Namespace) -> Chosen:
+    """Step 1 from a dense run's snapshots (trained here unless ``--expert-run`` names one)."""
+    if args.expert_run:
+        run_dir = Path(args.expert_run)
+        if not (run_dir / "metrics.csv").is_file():
+            raise HarnessError(f"{run_dir} is not a run folder")
     else:
-        if args.expert_run:
-            run_dir = Path(args.expert_run)
-            if not (run_dir / "metrics.csv").is_file():
-                raise HarnessError(f"{run_dir} is not a run folder")
-        else:
-            steps = int(args.steps) if args.steps else domain.budget("ppo")
-            if steps <= 0:
-                raise HarnessError(f"the budget must be positive, got {steps}")
-            run_dir = train_expert(domain, task, steps, args.seed, Path(args.runs), args.eval_early_until,
-                                   args.eval_every_early, args.eval_every, env_config)
-        run_command = _run_command(run_dir)
-        ckpts = _checkpoints(run_dir)
-        logged = _logged_returns(run_dir)
-        print(f"expert run: {run_dir} ({len(ckpts)} snapshots)", file=sys.stderr)
-        rand = evaluate_fixed(task, random_policy(space, seeds["random"]), seeds["random"], n_ref, env_config)
-        # The best of the three best-logged snapshots on 20 episodes, then re-measured on fresh ones.
-        top = sorted((s for s in ckpts if s in logged), key=lambda s: logged[s], reverse=True)[:3]
-        expert_round = {
-            step: evaluate_fixed(task, greedy(load_policy(ckpts[step])), seeds["expert_selection"], 20,
-                                 env_config).dense_return
-            for step in top
-        }
-        expert_step = max(expert_round, key=lambda s: expert_round[s])
-        expert_policy = load_policy(ckpts[expert_step])
-        selection["expert"] = {"episodes": 20, "seed": seeds["expert_selection"],
-                               "dense_returns": {str(k): v for k, v in expert_round.items()}}
-        # The partial expert: candidates logged nearest the quality, re-evaluated; normalized with a
-        # provisional expert score from the selection round (the final one is measured below).
-        provisional = ReferenceScores(rand.dense_return, expert_round[expert_step])
-        logged_norm = {s: provisional.normalize(logged[s]) for s in ckpts if s in logged}
-        near = sorted(logged_norm, key=lambda s: abs(logged_norm[s] - args.quality))[: args.candidates]
-        candidate_returns: dict[str, float] = {}
-        for step in sorted(near):
-            res = evaluate_fixed(task, greedy(load_policy(ckpts[step])), seeds["partial_selection"],
-                                 args.candidate_episodes, env_config)
-            candidate_returns[str(step)] = res.dense_return
-            print(f"  candidate step {step}: normalized {provisional.normalize(res.dense_return):.1f}",
-                  file=sys.stderr)
-        partial_step = int(select_nearest({k: provisional.normalize(v) for k, v in candidate_returns.items()},
-                                          args.quality))
-        partial_policy = load_policy(ckpts[partial_step])
-        selection["partial_expert"] = {"episodes": args.candidate_episodes, "seed": seeds["partial_selection"],
-                                       "dense_returns": candidate_returns}
-        expert_checkpoint = load_checkpoint(ckpts[expert_step])
-        partial_checkpoint = load_checkpoint(ckpts[partial_step])
-    # 2. references and the partial expert's score, each on fresh episodes of a fixed count
-    expert = evaluate_fixed(task, greedy(expert_policy), seeds["expert"], n_ref, env_config)
-    refs = ReferenceScores(random=rand.dense_return, expert=expert.dense_return)
-    partial = evaluate_fixed(task, greedy(partial_policy), seeds["partial"], n_ref, env_config)
+        steps = int(args.steps) if args.steps else s.domain.budget("ppo")
+        if steps <= 0:
+            raise HarnessError(f"the budget must be positive, got {steps}")
+        run_dir = train_expert(s.domain, s.task, steps, args.seed, Path(args.runs), args.eval_early_until,
+                               args.eval_every_early, args.eval_every, s.env_config)
+    ckpts = _checkpoints(run_dir)
+    logged = _logged_returns(run_dir)
+    print(f"expert run: {run_dir} ({len(ckpts)} snapshots)", file=sys.stderr)
+    rand = _random_reference(s, args.reference_episodes)
+    # The best of the three best-logged snapshots on 20 episodes, then re-measured on fresh ones (step 2).
+    top = sorted((step for step in ckpts if step in logged), key=lambda step: logged[step], reverse=True)[:3]
+    expert_round = {
+        step: evaluate_fixed(s.task, greedy(load_policy(ckpts[step])), s.seeds["expert_selection"], 20,
+                             s.env_config).dense_return
+        for step in top
+    }
+    expert_step = max(expert_round, key=lambda step: expert_round[step])
+    selection: dict[str, Any] = {"expert": {"episodes": 20, "seed": s.seeds["expert_selection"],
+                                            "dense_returns": {str(k): v for k, v in expert_round.items()}}}
+    # The partial expert: candidates logged nearest the quality, re-evaluated; normalized with a
+    # provisional expert score from the selection round (the final one is measured in step 2).
+    provisional = ReferenceScores(rand.dense_return, expert_round[expert_step])
+    logged_norm = {step: provisional.normalize(logged[step]) for step in ckpts if step in logged}
+    near = sorted(logged_norm, key=lambda step: abs(logged_norm[step] - args.quality))[: args.candidates]
+    candidate_returns: dict[str, float] = {}
+    for step in sorted(near):
+        res = evaluate_fixed(s.task, greedy(load_policy(ckpts[step])), s.seeds["partial_selection"],
+                             args.candidate_episodes, s.env_config)
+        candidate_returns[str(step)] = res.dense_return
+        print(f"  candidate step {step}: normalized {provisional.normalize(res.dense_return):.1f}", file=sys.stderr)
+    partial_step = int(select_nearest({k: provisional.normalize(v) for k, v in candidate_returns.items()},
+                                      args.quality))
+    selection["partial_expert"] = {"episodes": args.candidate_episodes, "seed": s.seeds["partial_selection"],
+                                   "dense_returns": candidate_returns}
+    checkpoints = {"expert": load_checkpoint(ckpts[expert_step]), "partial": load_checkpoint(ckpts[partial_step])}
+    return Chosen(load_policy(ckpts[expert_step]), load_policy(ckpts[partial_step]), expert_step, partial_step,
+                  rand, run_dir, _run_command(run_dir), checkpoints, selection)
+
+
+def measure_references(s: Setup, chosen: Chosen, episodes: int) -> tuple[ReferenceScores, EvalResult, EvalResult]:
+    """Step 2: the expert's and the partial expert's scores on fresh episodes of a fixed count."""
+    expert = evaluate_fixed(s.task, greedy(chosen.expert), s.seeds["expert"], episodes, s.env_config)
+    refs = ReferenceScores(random=chosen.random.dense_return, expert=expert.dense_return)
+    partial = evaluate_fixed(s.task, greedy(chosen.partial), s.seeds["partial"], episodes, s.env_config)
+    print(f"references: random {refs.random:.1f}, expert {refs.expert:.1f} ({episodes} episodes each, step "
+          f"{chosen.expert_step}); partial expert {refs.normalize(partial.dense_return):.1f} normalized",
+          file=sys.stderr)
+    return refs, expert, partial
+
+
+def write_outputs(s: Setup, args: argparse.Namespace, chosen: Chosen, refs: ReferenceScores, expert: EvalResult,
+                  partial: EvalResult, episodes: list[dict]) -> dict[str, Any]:
+    """Step 4: the dataset (atomically), the two policies and ``references.json``."""
     partial_norm = refs.normalize(partial.dense_return)
-    print(f"references: random {refs.random:.1f}, expert {refs.expert:.1f} ({n_ref} episodes each, step "
-          f"{expert_step}); partial expert {partial_norm:.1f} normalized", file=sys.stderr)
-    # 3. demos
-    episodes = collect(task, noisy(partial_policy, space, args.noise, seeds["noise"]), args.episodes,
-                       seeds["demos"], env_config)
     demo_return = float(np.mean([ep["rewards"].sum() for ep in episodes]))
     demo_norm = refs.normalize(demo_return)
-    # 4. write everything (the dataset atomically, then the small files)
-    task_dir.mkdir(parents=True, exist_ok=True)
+    run_dir = None if chosen.run_dir is None else str(chosen.run_dir)
+    s.task_dir.mkdir(parents=True, exist_ok=True)
     meta = {
-        "domain": domain.name, "task": task.name, "source_run": None if run_dir is None else str(run_dir),
-        "source_checkpoint": None if partial_step is None else f"step_{int(partial_step):09d}.pt",
-        "source_step": partial_step, "partial_expert_normalized_score": partial_norm,
+        "domain": s.domain.name, "task": s.task.name, "source_run": run_dir,
+        "source_checkpoint": None if chosen.partial_step is None else f"step_{int(chosen.partial_step):09d}.pt",
+        "source_step": chosen.partial_step, "partial_expert_normalized_score": partial_norm,
         "demo_normalized_score": demo_norm, "demo_dense_return": demo_return, "collection_noise": args.noise,
         "episodes": args.episodes, "quality_requested": None if args.policies else args.quality,
-        "env_config": env_config, "seeds": {"noise": seeds["noise"], "episodes": seeds["demos"]},
-        "command": command, "versions": made_with,
+        "env_config": s.env_config, "seeds": {"noise": s.seeds["noise"], "episodes": s.seeds["demos"]},
+        "command": s.command, "versions": s.versions,
     }
-    write_dataset(task_dir / "demos", f"{domain.name}-{task.name}-demos-v0", episodes, env, refs, meta)
-    if not args.policies:
-        export_policy(expert_checkpoint, task_dir / "expert.pt", {"step": expert_step, "dense_return": refs.expert})
-        export_policy(partial_checkpoint, task_dir / "partial_expert.pt",
-                      {"step": partial_step, "normalized_score": partial_norm})
-    elif Path(args.policies).resolve() != task_dir.resolve():
+    env = s.task.make(reward="dense", **s.env_config)
+    try:
+        write_dataset(s.task_dir / "demos", f"{s.domain.name}-{s.task.name}-demos-v0", episodes, env, refs, meta)
+    finally:
+        env.close()
+    if chosen.checkpoints is not None:
+        export_policy(chosen.checkpoints["expert"], s.task_dir / "expert.pt",
+                      {"step": chosen.expert_step, "dense_return": refs.expert})
+        export_policy(chosen.checkpoints["partial"], s.task_dir / "partial_expert.pt",
+                      {"step": chosen.partial_step, "normalized_score": partial_norm})
+    elif Path(args.policies).resolve() != s.task_dir.resolve():
         for name in ("expert.pt", "partial_expert.pt"):
-            shutil.copyfile(Path(args.policies) / name, task_dir / name)
+            shutil.copyfile(Path(args.policies) / name, s.task_dir / name)
+    n_ref = args.reference_episodes
     record = {
-        "random": refs.random, "random_episodes": n_ref, "random_stderr": rand.stderr(), "random_seed": seeds["random"],
+        "random": refs.random, "random_episodes": n_ref, "random_stderr": chosen.random.stderr(),
+        "random_seed": s.seeds["random"],
         "expert": refs.expert, "expert_episodes": n_ref, "expert_stderr": expert.stderr(),
-        "expert_seed": seeds["expert"], "expert_step": expert_step, "expert_success_rate": expert.success_rate,
+        "expert_seed": s.seeds["expert"], "expert_step": chosen.expert_step, "expert_success_rate": expert.success_rate,
         "demo": demo_return, "demo_normalized": demo_norm, "demo_episodes": args.episodes,
-        "partial_expert_step": partial_step, "partial_expert_normalized": partial_norm,
-        "partial_expert_episodes": n_ref, "partial_expert_seed": seeds["partial"],
-        "selection": selection or None,
-        "env_config": env_config, "source_run": None if run_dir is None else str(run_dir),
-        "source_run_command": run_command, "command": command, "versions": made_with,
+        "partial_expert_step": chosen.partial_step, "partial_expert_normalized": partial_norm,
+        "partial_expert_episodes": n_ref, "partial_expert_seed": s.seeds["partial"],
+        "selection": chosen.selection or None,
+        "env_config": s.env_config, "source_run": run_dir,
+        "source_run_command": chosen.run_command, "command": s.command, "versions": s.versions,
     }
-    atomic_write_text(task_dir / "references.json", json.dumps(record, indent=2) + "\n")
-    env.close()
-    print(f"partial expert: step {partial_step}, {partial_norm:.1f} normalized on fresh episodes, demos "
-          f"{demo_norm:.1f} ({demo_return:.1f} dense); written to {task_dir}")
+    atomic_write_text(s.task_dir / "references.json", json.dumps(record, indent=2) + "\n")
+    print(f"partial expert: step {chosen.partial_step}, {partial_norm:.1f} normalized on fresh episodes, demos "
+          f"{demo_norm:.1f} ({demo_return:.1f} dense); written to {s.task_dir}")
     return record
+
+
+def pipeline(args: argparse.Namespace) -> dict[str, Any]:
+    """The four steps; nothing is written before the last one."""
+    s = setup(args)
+    chosen = choose_from_policies(s, args) if args.policies else choose_from_run(s, args)
+    refs, expert, partial = measure_references(s, chosen, args.reference_episodes)
+    episodes = collect(s.task, noisy(chosen.partial, s.space, args.noise, s.seeds["noise"]), args.episodes,
+                       s.seeds["demos"], s.env_config)
+    return write_outputs(s, args, chosen, refs, expert, partial, episodes)
 
 
 def main(argv: list[str] | None = None) -> int:

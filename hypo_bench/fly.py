@@ -87,7 +87,7 @@ def uav_config(record: dict[str, Any]):
 
 
 def load_run_policy(run_dir: Path, checkpoint: str | None, obs_size: int):
-    from hypo_bench.demos import load_policy
+    from hypo_bench.policies import load_policy
     from hypo_bench.registry import HarnessError
 
     path = Path(checkpoint) if checkpoint else run_dir / "checkpoints" / "last.pt"

@@ -97,26 +97,28 @@ def get_algorithm(name: str) -> type[Algorithm]:
 
 
 def variant_name(env_config: dict[str, Any] | None) -> str | None:
-    """A folder name for a non-default environment config (``backend=kinematic``), or None."""
+    """A folder name for a data-changing environment config (``backend=kinematic``), or None."""
     if not env_config:
         return None
     return ",".join(f"{k}={env_config[k]}" for k in sorted(env_config))
 
 
-def task_data_dir(domain: str, task: str, env_config: dict[str, Any] | None = None) -> Path:
+def task_data_dir(domain: str, task: Task, env_config: dict[str, Any] | None = None,
+                  root: Path | None = None) -> Path:
     """Where the shipped expert, partial expert, references and demos of a task live.
 
-    Data for a non-default environment config (e.g. the UAV's kinematic backend) lives in a
-    sub-folder named after it: ``data/uav/corridor/backend=kinematic/``.
+    Data for an environment config that changes what the data measures (e.g. the UAV's kinematic
+    backend) lives in a sub-folder named after it: ``data/uav/corridor/backend=kinematic/``. Settings
+    of the sparse reward only (``Task.data_variant``) share the task's data.
     """
-    base = DATA_DIR / domain / task
-    variant = variant_name(env_config)
+    base = (DATA_DIR if root is None else root) / domain / task.name
+    variant = variant_name(task.data_variant(env_config))
     return base / variant if variant else base
 
 
 def reference_info(domain: str, task: Task, env_config: dict[str, Any] | None = None) -> dict[str, Any]:
     """The task's shipped ``references.json`` (random, expert, demo scores), or {}."""
-    path = task_data_dir(domain, task.name, env_config) / "references.json"
+    path = task_data_dir(domain, task, env_config) / "references.json"
     if path.is_file():
         try:
             return json.loads(path.read_text())

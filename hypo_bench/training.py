@@ -33,7 +33,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from agents.base import Algorithm
+from agents.base import Algorithm, AlgorithmError
 from agents.rollout import Demonstrations, Rollout
 from domains.base import Domain, ReferenceScores, Task
 from hypo_bench.evaluation import EvalResult, clip_actions, normalized, run_episodes
@@ -177,6 +177,7 @@ class Trainer:
         self.eval_seed = evaluation_seed(config.seed)
         self.eval_envs: list[gym.Env] | None = None
         self.columns = list(BASE_COLUMNS) + [m for m in ctx.algo_class.metric_names if m not in BASE_COLUMNS]
+        self.declared_metrics = set(ctx.algo_class.metric_names)
         self.rows: list[dict[str, Any]] = []
         self.global_step = 0
         self.elapsed_before = 0.0
@@ -216,7 +217,7 @@ class Trainer:
         """Deterministic dense-reward episodes of the current policy (normalization frozen)."""
 
         def policy(obs: np.ndarray) -> np.ndarray:
-            return self.algo.act(obs, deterministic=True)[0]
+            return self.algo.act(obs, deterministic=True).actions
 
         # The same start states at every evaluation: scores of one run differ by the policy only.
         return run_episodes(self._eval_envs(), policy, self.eval_seed, render_first=render)
@@ -251,6 +252,7 @@ class Trainer:
         return {
             "format": CHECKPOINT_FORMAT,
             "algorithm": self.algo.state_dict(),
+            "policy": self.algo.export_policy(),
             "algo_name": self.ctx.algo_name,
             "global_step": self.global_step,
             "rows": len(self.rows),
@@ -322,73 +324,27 @@ class Trainer:
             self.close()
 
     def _train_loop(self) -> dict[str, Any]:
-        cfg, algo = self.config, self.algo
-        n = cfg.num_envs
-        space = self.envs.single_action_space
-        obs_shape = self.envs.single_observation_space.shape
-        act_shape = space.shape if isinstance(space, gym.spaces.Box) else ()
+        cfg = self.config
         # A resumed run cannot restore simulator states; it reseeds from the step it resumes at.
-        obs, _ = self.envs.reset(seed=cfg.seed * 1_000_003 + self.global_step)
-        self._check_obs(obs, "reset")
-        ep_return, ep_length = np.zeros(n), np.zeros(n, dtype=int)
-        rollout = Rollout(algo.rollout_steps, n, obs_shape, act_shape) if self.ctx.algo_class.online else None
+        self.obs, _ = self.envs.reset(seed=cfg.seed * 1_000_003 + self.global_step)
+        self._check_obs(self.obs, "reset")
+        self.ep_return, self.ep_length = np.zeros(cfg.num_envs), np.zeros(cfg.num_envs, dtype=int)
+        rollout = self._new_rollout()
         bar = self._progress_bar()
         if self.resume_state is None:
             self._record_eval(self.evaluate(), math.nan)
             self.save_checkpoint()
         next_eval = self._next_eval()
-        sps_window: deque[tuple[float, int]] = deque(maxlen=20)
-        sps_window.append((time.perf_counter(), self.global_step))
+        self.sps_window: deque[tuple[float, int]] = deque(maxlen=20)
+        self.sps_window.append((time.perf_counter(), self.global_step))
         while self.global_step < cfg.total_steps:
             if self._stop_signal is not None:
                 raise KeyboardInterrupt
             if rollout is not None:
-                rollout.reset()
-                rollout.global_step = self.global_step
-                for _ in range(algo.rollout_steps):
-                    actions, extras = algo.act(obs)
-                    env_actions = clip_actions(actions, space)
-                    next_obs, rewards, terminated, truncated, infos = self.envs.step(env_actions)
-                    self._check_obs(next_obs, f"step {self.global_step}")
-                    final_values = np.zeros(n, dtype=np.float32)
-                    ended = terminated | truncated
-                    if ended.any():
-                        final_obs = infos["final_obs"]
-                        trunc_only = truncated & ~terminated
-                        if trunc_only.any():
-                            idx = np.nonzero(trunc_only)[0]
-                            last = np.stack([final_obs[i] for i in idx])
-                            self._check_obs(last, f"final observation, step {self.global_step}")
-                            final_values[idx] = algo.value(last)
-                    rollout.add(
-                        obs, actions, env_actions, extras.pop("log_prob"), extras.pop("value"),
-                        rewards, terminated, truncated, final_values, extras,
-                    )
-                    ep_return += rewards
-                    ep_length += 1
-                    for i in np.nonzero(ended)[0]:
-                        self.episode_returns.append(float(ep_return[i]))
-                        self.episode_lengths.append(int(ep_length[i]))
-                        ep_return[i], ep_length[i] = 0.0, 0
-                    obs = next_obs
-                    self.global_step += n
-                rollout.finish(algo.value(obs))
+                self.collect_rollout(rollout)
             else:
-                self.global_step += 1
-            metrics = algo.update(rollout)
-            if rollout is not None:
-                algo.update_obs_normalizer(rollout.flat("obs").numpy())
-            self.latest_metrics = metrics
-            now = time.perf_counter()
-            sps_window.append((now, self.global_step))
-            t0, s0 = sps_window[0]
-            sps = (self.global_step - s0) / (now - t0) if now > t0 else math.nan
-            if self.writer is not None:
-                for key, value in metrics.items():
-                    self.writer.add_scalar(key, value, self.global_step)
-                self.writer.add_scalar("charts/SPS", sps, self.global_step)
-                if self.episode_returns:
-                    self.writer.add_scalar("charts/episodic_return", self.episode_returns[-1], self.global_step)
+                self.global_step += 1  # offline: one training step is one update
+            sps = self.learn(rollout)
             if self.global_step >= next_eval or self.global_step >= cfg.total_steps:
                 row = self._record_eval(self.evaluate(), sps)
                 self.save_checkpoint()
@@ -401,6 +357,73 @@ class Trainer:
         if bar is not None:
             bar.close()
         return self.finish()
+
+    def _new_rollout(self) -> Rollout | None:
+        if not self.ctx.algo_class.online:
+            return None
+        space = self.envs.single_action_space
+        act_shape = space.shape if isinstance(space, gym.spaces.Box) else ()
+        return Rollout(self.algo.rollout_steps, self.config.num_envs, self.envs.single_observation_space.shape,
+                       act_shape)
+
+    def collect_rollout(self, rollout: Rollout) -> None:
+        """Step the vector env ``rollout_steps`` times with the algorithm's ``act``: same-step
+        autoreset, bootstrap from ``V(final_obs)`` on truncation only, episode statistics."""
+        algo, n = self.algo, self.config.num_envs
+        space = self.envs.single_action_space
+        rollout.reset()
+        rollout.global_step = self.global_step
+        obs = self.obs
+        for _ in range(algo.rollout_steps):
+            actions, log_probs, values, extras = algo.act(obs)
+            env_actions = clip_actions(actions, space)
+            next_obs, rewards, terminated, truncated, infos = self.envs.step(env_actions)
+            self._check_obs(next_obs, f"step {self.global_step}")
+            final_values = np.zeros(n, dtype=np.float32)
+            ended = terminated | truncated
+            if ended.any():
+                final_obs = infos["final_obs"]
+                trunc_only = truncated & ~terminated
+                if trunc_only.any():
+                    idx = np.nonzero(trunc_only)[0]
+                    last = np.stack([final_obs[i] for i in idx])
+                    self._check_obs(last, f"final observation, step {self.global_step}")
+                    final_values[idx] = algo.value(last)
+            rollout.add(obs, actions, env_actions, log_probs, values, rewards, terminated, truncated,
+                        final_values, extras)
+            self.ep_return += rewards
+            self.ep_length += 1
+            for i in np.nonzero(ended)[0]:
+                self.episode_returns.append(float(self.ep_return[i]))
+                self.episode_lengths.append(int(self.ep_length[i]))
+                self.ep_return[i], self.ep_length[i] = 0.0, 0
+            obs = next_obs
+            self.global_step += n
+        self.obs = obs
+        rollout.finish(algo.value(obs))
+
+    def learn(self, rollout: Rollout | None) -> float:
+        """One update, the normalizer's statistics after it, the metrics logged; returns steps/s."""
+        metrics = self.algo.update(rollout)
+        undeclared = sorted(set(metrics) - self.declared_metrics)
+        if undeclared:
+            raise AlgorithmError(
+                f"{self.ctx.algo_name}.update returned metrics not in its metric_names: {', '.join(undeclared)}"
+            )
+        if rollout is not None:
+            self.algo.update_obs_normalizer(rollout.flat("obs").numpy())
+        self.latest_metrics = metrics
+        now = time.perf_counter()
+        self.sps_window.append((now, self.global_step))
+        t0, s0 = self.sps_window[0]
+        sps = (self.global_step - s0) / (now - t0) if now > t0 else math.nan
+        if self.writer is not None:
+            for key, value in metrics.items():
+                self.writer.add_scalar(key, value, self.global_step)
+            self.writer.add_scalar("charts/SPS", sps, self.global_step)
+            if self.episode_returns:
+                self.writer.add_scalar("charts/episodic_return", self.episode_returns[-1], self.global_step)
+        return sps
 
     def _next_eval(self) -> int:
         """The first evaluation step after the current one."""
@@ -438,7 +461,10 @@ class Trainer:
             "algo": self.ctx.algo_name,
             "seed": self.config.seed,
             "reward": self.config.reward,
+            "budget": self.config.total_steps,
+            # Online runs stop after the rollout that reaches the budget: whole rollouts only.
             "total_steps": self.global_step,
+            "rollout_size": self.algo.rollout_steps * self.config.num_envs if self.ctx.algo_class.online else 1,
             "wall_time_s": round(wall, 2),
             "steps_per_second": round(self.global_step / wall, 1) if wall > 0 else math.nan,
             "final_dense_return": last["eval/dense_return"],

@@ -171,8 +171,8 @@ def test_ppo_update_is_deterministic_under_a_seed():
         rng = np.random.default_rng(0)
         for _ in range(16):
             o = rng.normal(size=(2, 3)).astype(np.float32)
-            a, ex = algo.act(o)
-            ro.add(o, a, a, ex["log_prob"], ex["value"], rng.normal(size=2), np.zeros(2), np.zeros(2), np.zeros(2))
+            a, log_prob, value, _ = algo.act(o)
+            ro.add(o, a, a, log_prob, value, rng.normal(size=2), np.zeros(2), np.zeros(2), np.zeros(2))
         ro.finish(np.zeros(2, np.float32))
         return algo.update(ro)
 
@@ -232,7 +232,7 @@ def test_acting_copies_follow_updates_and_normalization():
     assert not np.allclose(algo.value(x), before)
     with torch.no_grad():
         algo.critic.net[-1].bias.add_(1.0)
-    algo.invalidate_frozen()
+    algo.refresh_acting()
     np.testing.assert_allclose(algo.value(x), expected + 1.0, atol=1e-5)
 
 

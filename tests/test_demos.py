@@ -12,7 +12,8 @@ from conftest import TINY, only_run_dir, run_cli
 
 from agents.rollout import Demonstrations
 from domains.base import ReferenceScores
-from hypo_bench.demos import dataset_metadata, load_demos, select_nearest, write_dataset
+from hypo_bench.datasets import dataset_metadata, load_demos, write_dataset
+from hypo_bench.demos import select_nearest
 from hypo_bench.registry import HarnessError
 
 

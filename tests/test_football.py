@@ -476,7 +476,7 @@ def test_random_policy_rarely_scores_and_the_shipped_expert_does(task, ceiling, 
     """A benchmark task: the uniform-random policy scores almost never (measured: 0.6% and 2.4%),
     and scoring is possible: the shipped dense expert scores often (measured: 94% and 54%; 80% and
     52% over these 40 start states)."""
-    from hypo_bench.demos import load_policy
+    from hypo_bench.policies import load_policy
     from hypo_bench.registry import DATA_DIR
 
     rng = np.random.default_rng(0)

@@ -108,8 +108,8 @@ def _rollout(algo: HYPO, steps: int = 16, envs: int = 2) -> Rollout:
     rng = np.random.default_rng(1)
     for _ in range(steps):
         o = rng.normal(size=(envs, 4)).astype(np.float32)
-        a, ex = algo.act(o)
-        ro.add(o, a, a, ex.pop("log_prob"), ex.pop("value"), rng.normal(size=envs), np.zeros(envs), np.zeros(envs),
+        a, log_prob, value, ex = algo.act(o)
+        ro.add(o, a, a, log_prob, value, rng.normal(size=envs), np.zeros(envs), np.zeros(envs),
                np.zeros(envs), ex)
     ro.finish(np.zeros(envs, np.float32))
     return ro

@@ -72,9 +72,7 @@ def _rollout(algo: HYPO, obs: np.ndarray | None = None, actions: np.ndarray | No
     ro.global_step = global_step
     zeros = np.zeros(N, np.float32)
     for t in range(T):
-        a, extras = algo.act(obs[t])
-        extras.pop("value")
-        log_prob = extras.pop("log_prob")
+        a, log_prob, _, extras = algo.act(obs[t])
         if actions is not None:
             a = actions[t].astype(np.float32)
             with torch.no_grad():
@@ -97,7 +95,7 @@ def _shift_agent_mean(algo: HYPO, shift: float) -> None:
     """Offset the agent's mean from the guider's (copied from it) by ``shift`` in every dimension."""
     with torch.no_grad():
         algo.actor.net[-1].bias.add_(shift)
-    algo.invalidate_frozen()
+    algo.refresh_acting()
 
 
 # ------------------------------------------------------------------------------------------ agent: the KL term
@@ -228,7 +226,7 @@ def test_discriminator_sees_log_pi_b(monkeypatch):
     with torch.no_grad():  # make the agent differ from the guider (it also has log-std -0.5 vs 0)
         for p in algo.actor.parameters():
             p.add_(0.5 * torch.randn_like(p))
-    algo.invalidate_frozen()
+    algo.refresh_acting()
     seen: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = []
     original = algo.disc.forward
 

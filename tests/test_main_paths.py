@@ -133,7 +133,7 @@ def test_hypo_on_the_shipped_demos(tmp_path_factory, mujoco_hypo, domain, task):
 def evaluate_here(policy_path, domain: str, task: str, seeds, env_config: dict | None = None):
     """Deterministic episodes of a saved policy from the given reset seeds, written here (not the
     harness's evaluation): the mean dense and sparse returns."""
-    from hypo_bench.demos import load_policy
+    from hypo_bench.policies import load_policy
     from hypo_bench.registry import get_domain
 
     policy = load_policy(policy_path)
@@ -185,7 +185,7 @@ def expert_run(tmp_path_factory, domain: str, *extra: str):
 
 def _actor(path):
     state = torch.load(path, map_location="cpu", weights_only=False)
-    return state["actor"] if "actor" in state else state["algorithm"]["actor"]
+    return state["policy"]["actor"]  # PPO's export, in a policy file and in a checkpoint alike
 
 
 @pytest.mark.parametrize("domain, task, env_set", [

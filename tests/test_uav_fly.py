@@ -85,7 +85,7 @@ def test_fly_bad_run_folders_exit_2(tmp_path, capsys):
 def env_gates(policy_path: Path, seed: int = 0) -> int:
     """Gates the policy passes in one of the env's own (JSBSim) episodes."""
     from domains.uav.env import make_env
-    from hypo_bench.demos import load_policy
+    from hypo_bench.policies import load_policy
 
     policy = load_policy(policy_path)
     env = make_env(reward="dense", backend="jsbsim")

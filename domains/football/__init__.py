@@ -57,6 +57,7 @@ def _task(name: str, env_name: str, description: str, **config) -> Task:
         max_episode_steps=None,  # the env applies GRF's 400-step limit itself
         kwargs={"task": name, **config},
         references=None,  # measured references ship with the harness's data
+        config_class=FootballConfig,
     )
 
 

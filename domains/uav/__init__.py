@@ -35,6 +35,7 @@ The fixed course's window hole is larger and lower than first built (see
 from __future__ import annotations
 
 from domains.base import Domain, Task
+from domains.uav.config import UAVConfig
 
 __all__ = ["DOMAIN"]
 
@@ -48,6 +49,7 @@ def _task(name: str, env_name: str, description: str) -> Task:
         max_episode_steps=None,  # the env truncates itself (200 agent steps by default)
         kwargs={"task": name},
         references=None,  # measured references ship with the harness's data
+        config_class=UAVConfig,
     )
 
 

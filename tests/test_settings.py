@@ -1,0 +1,134 @@
+"""One road for every setting: layers applied as typed values, config.json rebuilding a run exactly,
+--seed and train.seed as one setting, environment settings typed by the task's config class, and one
+error line (exit 2) for an unknown key or a wrong type in any layer."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import pytest
+from conftest import TINY, only_run_dir
+
+from agents.ppo import PPOConfig
+from hypo_bench import run as run_cli
+from hypo_bench.config import from_dict
+from hypo_bench.plan import make_plan, resume_plan
+from hypo_bench.registry import DATA_DIR, HarnessError
+from hypo_bench.training import TrainConfig, config_dict
+
+
+def _error_line(capsys) -> str:
+    err = [line for line in capsys.readouterr().err.splitlines() if line.strip()]
+    assert len(err) == 1, err
+    assert err[0].startswith("hypo_bench.run: error: ")
+    return err[0]
+
+
+# Every loop setting away from its default (env_config: a data-changing football setting).
+CHANGED_LOOP = {
+    "total_steps": 128, "num_envs": 2, "seed": 5, "reward": "dense", "eval_every": 64, "eval_episodes": 2,
+    "eval_every_early": 32, "eval_early_until": 64, "snapshot_policies": True, "torch_threads": 2,
+    "progress": False, "tensorboard": False, "render_final": True,
+}
+
+
+def test_resume_restores_every_loop_setting(tmp_path):
+    defaults = TrainConfig()
+    assert set(CHANGED_LOOP) | {"env_config"} == {f.name for f in dataclasses.fields(TrainConfig)}, \
+        "a new loop setting: add it to CHANGED_LOOP"
+    for key, value in CHANGED_LOOP.items():
+        assert getattr(defaults, key) != value, key
+    args = ["--domain", "football", "--algo", "ppo", "--set", "rollout_steps=32", "--set", "minibatch_size=32",
+            "--set", "update_epochs=1", "--set", "env.line_defenders=3", "--out", str(tmp_path)]
+    for key, value in CHANGED_LOOP.items():
+        args += ["--set", f"train.{key}={value}"]
+    assert run_cli.main(args) == 0
+    run_dir = only_run_dir(tmp_path)
+    assert run_dir.name.startswith("football-breakthrough-ppo-s5-")
+    plan, _ = resume_plan(run_dir)
+    for key, value in CHANGED_LOOP.items():
+        assert getattr(plan.train, key) == value, key
+    assert plan.train.env_config == {"line_defenders": 3}
+    assert plan.ctx.algo_config.rollout_steps == 32 and plan.ctx.algo_config.update_epochs == 1
+    # ... and the resumed run trains on with them (only the budget is extended).
+    assert run_cli.main(["--resume", str(run_dir), "--steps", "192"]) == 0
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["seed"] == 5 and summary["reward"] == "dense" and summary["total_steps"] == 192
+    assert len(list((run_dir / "checkpoints").glob("step_*.pt"))) >= 4  # snapshot_policies kept
+    assert not list(run_dir.glob("events.out.tfevents.*"))  # tensorboard stayed off
+
+
+def test_saved_configs_rebuild_exactly():
+    plan = make_plan("mujoco", "hopper", "ppo", settings={"hidden": "32,16", "train.eval_early_until": 1000,
+                                                         "env.level_size": "3"})
+    as_json = json.loads(json.dumps(config_dict(plan.ctx.algo_config)))
+    assert from_dict(PPOConfig, as_json, "saved") == plan.ctx.algo_config
+    assert plan.ctx.algo_config.hidden == (32, 16)
+    train_json = json.loads(json.dumps(config_dict(plan.train)))
+    assert from_dict(TrainConfig, train_json, "saved") == plan.train
+    assert plan.train.env_config == {"level_size": 3.0}
+
+
+def test_seed_flag_and_train_seed_are_one_setting(tmp_path, capsys):
+    assert run_cli.main(["--domain", "mujoco", "--algo", "ppo", "--steps", "128", *TINY, "--set", "train.seed=3",
+                         "--out", str(tmp_path)]) == 0
+    run_dir = only_run_dir(tmp_path)
+    assert run_dir.name.startswith("mujoco-hopper-ppo-s3-")
+    assert json.loads((run_dir / "summary.json").read_text())["seed"] == 3
+    assert json.loads((run_dir / "config.json").read_text())["train"]["seed"] == 3
+    capsys.readouterr()
+    assert run_cli.main(["--domain", "mujoco", "--algo", "ppo", "--seed", "1", "--set", "train.seed=2",
+                         "--out", str(tmp_path / "x")]) == 2
+    assert "one setting" in _error_line(capsys)
+
+
+@pytest.mark.parametrize("setting, names", [
+    ("no_such_field=1", ["'no_such_field'", "learning_rate"]),
+    ("train.no_such_field=1", ["'no_such_field'", "eval_episodes"]),
+    ("env.no_such_field=1", ["'no_such_field'", "sparse_mode", "level_size"]),
+    ("learning_rate=fast", ["'learning_rate'", "float"]),
+    ("train.eval_episodes=2.5", ["'eval_episodes'", "int"]),
+    ("env.level_size=wide", ["'level_size'", "float"]),
+    ("env.full_info=maybe", ["'full_info'", "bool"]),
+])
+def test_unknown_or_mistyped_settings_in_every_layer(tmp_path, capsys, setting, names):
+    code = run_cli.main(["--domain", "mujoco", "--algo", "ppo", "--set", setting, "--out", str(tmp_path)])
+    assert code == 2
+    line = _error_line(capsys)
+    for name in names:
+        assert name in line, (name, line)
+    assert not any(tmp_path.iterdir())  # nothing written
+
+
+def test_a_sparse_reward_setting_keeps_the_shipped_data(capsys):
+    plan = make_plan("mujoco", "hopper", "hypo", settings={"env.sparse_mode": "indicator", "kl_min": "0.05"})
+    assert plan.demos_path == str(DATA_DIR / "mujoco" / "hopper" / "demos") and plan.demos_shipped
+    assert plan.ctx.references is not None and plan.ctx.references.expert > 3000
+    assert plan.train.env_config == {"sparse_mode": "indicator"}
+    # A setting that changes the dense return asks for its own data.
+    with pytest.raises(HarnessError, match="no demos are shipped for mujoco/hopper \\(max_episode_steps=500\\)"):
+        make_plan("mujoco", "hopper", "hypo", settings={"env.max_episode_steps": 500})
+
+
+def test_show_config_lists_environment_settings_with_their_docs(capsys):
+    assert run_cli.main(["--domain", "mujoco", "--algo", "ppo", "--set", "env.level_size=3", "--show-config"]) == 0
+    out = capsys.readouterr().out
+    assert "environment settings of mujoco/hopper (--set env.KEY=VALUE):" in out
+    line = next(line for line in out.splitlines() if line.strip().startswith("level_size"))
+    assert "3.0" in line and "Metres of forward progress per level" in line
+
+
+def test_the_budget_rounding_is_recorded_and_said(tmp_path, capsys):
+    assert run_cli.main(["--domain", "mujoco", "--algo", "ppo", "--steps", "200", *TINY, "--out", str(tmp_path)]) == 0
+    summary = json.loads((only_run_dir(tmp_path) / "summary.json").read_text())
+    assert summary["budget"] == 200 and summary["total_steps"] == 256 and summary["rollout_size"] == 128
+    assert "256 steps (the budget 200 rounded up to whole rollouts of 128)" in capsys.readouterr().out
+
+
+def test_a_run_without_references_does_not_print_them(tmp_path, capsys):
+    # max_episode_steps changes the dense return: no shipped references fit, and the line says so.
+    assert run_cli.main(["--domain", "mujoco", "--algo", "ppo", "--steps", "128", *TINY,
+                         "--set", "env.max_episode_steps=50", "--out", str(tmp_path)]) == 0
+    line = capsys.readouterr().out.splitlines()[-1]
+    assert "normalized score n/a" in line and "no references" in line and "expert 100.0" not in line
