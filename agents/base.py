@@ -17,8 +17,8 @@ What the loop calls
       per-step ``extras``); ``value(obs)`` for the bootstrap at truncations and rollout ends;
       after ``rollout_steps`` steps per env, ``update(rollout)``, where ``rollout.extras[name]``
       holds each extra ``act`` returned (``[T, N, ...]``), then ``update_obs_normalizer``;
-    * offline algorithms (``online = False``, e.g. BC): ``update(None)`` once per training step,
-      no environment interaction; the budget counts gradient steps;
+    * offline algorithms (``online = False``, e.g. BC): ``update(None)``, no environment
+      interaction; each call counts ``rollout_steps`` gradient steps toward the budget;
     * ``act(obs, deterministic=True)`` during evaluation (log-probs and values may be None);
     * ``state_dict()`` / ``load_state_dict()`` for checkpoints and resume (everything, optimizers
       and RNGs included: a resumed run continues as if never stopped);
@@ -106,7 +106,8 @@ class Algorithm:
 
     @property
     def rollout_steps(self) -> int:
-        """Steps per env between updates (online algorithms)."""
+        """Online: steps per env between updates. Offline: gradient steps per ``update`` call (the
+        budget then counts gradient steps)."""
         return int(self.config.rollout_steps)
 
     # ------------------------------------------------------------------ what the loop calls

@@ -76,6 +76,10 @@ class Rollout:
             "terminated": np.zeros((t, n), np.float32),
             "truncated": np.zeros((t, n), np.float32),
             "next_values": np.zeros((t, n), np.float32),
+            # The true final observation of steps that were truncated (zeros elsewhere), and the
+            # observation after the last step: what a second critic needs to bootstrap (LOGO).
+            "final_obs": np.zeros((t, n, *obs_shape), np.float32),
+            "last_obs": np.zeros((n, *obs_shape), np.float32),
         }
         for name, array in self._arrays.items():
             setattr(self, name, torch.from_numpy(array))
@@ -93,6 +97,8 @@ class Rollout:
     terminated: torch.Tensor
     truncated: torch.Tensor
     next_values: torch.Tensor
+    final_obs: torch.Tensor
+    last_obs: torch.Tensor
 
     @property
     def ended(self) -> torch.Tensor:
@@ -133,14 +139,32 @@ class Rollout:
             self._extra_arrays[key][t] = value
         self.pos += 1
 
-    def finish(self, last_values: np.ndarray) -> None:
+    def set_final_obs(self, env_indices: np.ndarray, final_obs: np.ndarray) -> None:
+        """Store the true final observations of the envs truncated at the current step (call before ``add``)."""
+        self._arrays["final_obs"][self.pos, env_indices] = final_obs
+
+    def finish(self, last_values: np.ndarray, last_obs: np.ndarray | None = None) -> None:
         """Fill ``next_values`` of steps that did not end: the next step's value (or the last)."""
+        if last_obs is not None:
+            self._arrays["last_obs"][:] = last_obs
         ended = self.ended.bool()
         following = torch.cat([self.values[1:], torch.as_tensor(last_values, dtype=torch.float32)[None]], 0)
         self.next_values.copy_(torch.where(ended, self.next_values, following))
 
     def reset(self) -> None:
         self.pos = 0
+        self._arrays["final_obs"].fill(0.0)
+
+    def next_values_of(self, values: torch.Tensor, value_fn) -> torch.Tensor:
+        """``V(s_{t+1})`` ``[T, N]`` for another critic, given its values ``[T, N]`` at the stored
+        observations and ``value_fn`` (raw observations ``[B, *obs]`` -> ``[B]``): the next step's value,
+        ``V(final_obs)`` where truncated, ``V(last_obs)`` after the last step (0 where terminated)."""
+        following = torch.cat([values[1:], torch.as_tensor(value_fn(self.last_obs), dtype=torch.float32)[None]], 0)
+        result = torch.where(self.ended.bool(), torch.zeros_like(values), following)
+        trunc = (self.truncated.bool() & ~self.terminated.bool())
+        if trunc.any():
+            result[trunc] = torch.as_tensor(value_fn(self.final_obs[trunc]), dtype=torch.float32)
+        return result
 
     def flat(self, name: str) -> torch.Tensor:
         """A field with the time and env axes merged: ``[T * N, ...]``."""

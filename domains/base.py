@@ -136,11 +136,16 @@ class Domain:
     default_budget: int = 1_000_000
     """Env steps a run trains for when no budget is given."""
     budgets: Mapping[str, int] = field(default_factory=dict)
-    """Per-algorithm overrides of ``default_budget`` (keyed by algorithm name)."""
+    """Per-algorithm overrides of ``default_budget`` (keyed by algorithm name; offline: gradient steps)."""
+    expert_budget: int | None = None
+    """Env steps of the dense-reward expert (``--reward dense``, the demo pipeline); None: ``default_budget``."""
     eval_every: int | None = None
     """Env steps between evaluations; None lets the harness choose from the budget."""
     algo_settings: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
     """Per-algorithm config defaults on this domain, by algorithm name (e.g. shorter schedules)."""
+    learner_settings: Mapping[str, Any] = field(default_factory=dict)
+    """Overrides of the on-policy learner core (``agents.ppo.LEARNER_CORE``) shared by every learner on
+    this domain's sparse reward, e.g. ``{"ent_coef": 0.0}``."""
     train_settings: Mapping[str, Any] = field(default_factory=dict)
     """Training-loop defaults on this domain (e.g. ``eval_episodes``, ``num_envs``)."""
     simulator_packages: tuple[str, ...] = ()
@@ -162,8 +167,10 @@ class Domain:
         """Build one task's environment."""
         return self.task(task).make(reward=reward, **config)
 
-    def budget(self, algo: str) -> int:
-        """Default env-step budget for ``algo`` on this domain."""
+    def budget(self, algo: str, reward: str = "sparse") -> int:
+        """Default budget of ``algo`` on this domain (the expert's for the dense reward)."""
+        if reward == "dense" and self.expert_budget is not None:
+            return int(self.expert_budget)
         return int(self.budgets.get(algo, self.default_budget))
 
     def register(self) -> None:

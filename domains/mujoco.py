@@ -208,8 +208,14 @@ DOMAIN = Domain(
         "ant": _task("ant", "Ant", "Ant-v5, sparse forward-progress reward"),
     },
     default_task="hopper",
-    default_budget=1_000_000,
-    budgets={"hypo": 2_000_000, "ppo": 1_000_000, "bc": 50_000},
+    # Every learner trains 2M steps (BC: 50k gradient steps); the dense expert 1M.
+    default_budget=2_000_000,
+    budgets={"bc": 50_000},
+    expert_budget=1_000_000,
+    # The learning rate decays linearly to 0 over the budget for every on-policy learner here: measured on
+    # HYPO/Hopper (5 seeds, 2M), the last-10 mean rose from 83.3 to 87.0 IQM (the constant rate peaked
+    # near 88 at 0.8-1.3M and drifted down). Not on football, where 3 seeds did not gain (69.7 vs 72.4).
+    learner_settings={"anneal_lr": True},
     # 5 episodes swing by several normalized points from start states alone; 10 halve that.
     train_settings={"eval_episodes": 10},
     simulator_packages=("mujoco", "gymnasium"),

@@ -142,7 +142,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="remake the data from DIR/expert.pt and DIR/partial_expert.pt (e.g. the shipped ones, "
                              "under other library versions): references and demos re-measured, no selection")
     p.add_argument(
-        "--steps", type=float, default=None, help="expert training budget (default: the domain's ppo budget)"
+        "--steps", type=float, default=None, help="expert training budget (default: the domain's expert budget)"
     )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quality", type=float, default=25.0, help="normalized score of the partial expert (default 25)")
@@ -272,7 +272,7 @@ def choose_from_run(s: Setup, args: argparse.Namespace) -> Chosen:
         if not (run_dir / "metrics.csv").is_file():
             raise HarnessError(f"{run_dir} is not a run folder")
     else:
-        steps = int(args.steps) if args.steps else s.domain.budget("ppo")
+        steps = int(args.steps) if args.steps else s.domain.budget("ppo", "dense")
         if steps <= 0:
             raise HarnessError(f"the budget must be positive, got {steps}")
         run_dir = train_expert(s.domain, s.task, steps, args.seed, Path(args.runs), args.eval_early_until,

@@ -23,6 +23,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from agents.ppo import LEARNER_CORE
 from domains.base import Domain, ReferenceScores, Task
 from hypo_bench import provenance
 from hypo_bench import registry as reg
@@ -101,6 +102,16 @@ def domain_train_layer(domain: Domain, algo_name: str) -> dict[str, Any]:
             **dict(domain.train_settings)}
 
 
+def learner_core_layer(domain: Domain, algo_class: type, reward: str) -> dict[str, Any]:
+    """The shared on-policy core (``agents.ppo.LEARNER_CORE`` with the domain's overrides), restricted
+    to the fields the algorithm's config has; empty for offline learners and for the dense expert."""
+    if not algo_class.online or reward != "sparse":
+        return {}
+    names = {f.name for f in dataclasses.fields(algo_class.config_class)}
+    core = {**LEARNER_CORE, **dict(domain.learner_settings)}
+    return {k: v for k, v in core.items() if k in names}
+
+
 def check_train(train: TrainConfig) -> None:
     if train.total_steps <= 0 or not math.isfinite(train.total_steps):
         raise HarnessError(f"the budget must be a positive whole number of steps, got {train.total_steps}")
@@ -120,11 +131,14 @@ def make_plan(domain: str, task: str | None = None, algo: str | None = None, *,
     algo_name = algo or DEFAULT_ALGO
     algo_class = reg.get_algorithm(algo_name)
     algo_layer, train_layer, env_layer = split_settings(settings or {})
-    algo_config = apply_layer(algo_class.config_class(), dom.algo_settings.get(algo_name, {}),
-                              f"{dom.name} preset for {algo_name}")
-    algo_config = apply_layer(algo_config, algo_layer, algo_name)
     train = apply_layer(TrainConfig(), domain_train_layer(dom, algo_name), f"{dom.name} loop preset")
     train = apply_layer(train, train_layer, "train")
+    if "total_steps" not in train_layer and train.reward != "sparse":
+        train = dataclasses.replace(train, total_steps=dom.budget(algo_name, train.reward))
+    algo_config = apply_layer(algo_class.config_class(), learner_core_layer(dom, algo_class, train.reward),
+                              f"{dom.name} learner core")
+    algo_config = apply_layer(algo_config, dom.algo_settings.get(algo_name, {}), f"{dom.name} preset for {algo_name}")
+    algo_config = apply_layer(algo_config, algo_layer, algo_name)
     if "env_config" in train_layer:
         raise HarnessError("set environment settings as env.KEY=VALUE, not train.env_config")
     train = dataclasses.replace(train, env_config=env_settings(tsk, env_layer))

@@ -23,7 +23,16 @@ from agents.base import AlgorithmError
 from domains.base import DomainError
 from hypo_bench import registry as reg
 from hypo_bench.config import describe, split_overrides
-from hypo_bench.plan import DEFAULT_ALGO, Plan, create_run_dir, make_plan, resume_plan, summary, train
+from hypo_bench.plan import (
+    DEFAULT_ALGO,
+    Plan,
+    create_run_dir,
+    learner_core_layer,
+    make_plan,
+    resume_plan,
+    summary,
+    train,
+)
 from hypo_bench.registry import HarnessError
 
 EXIT_BAD_INPUT = 2
@@ -66,6 +75,7 @@ def list_registered() -> str:
             mark = "*" if task_name == domain.default_task else " "
             lines.append(f"    {mark} {task_name:<16} {task.gym_id:<34} {task.description}")
         budgets = ", ".join(f"{a}={domain.budget(a):,}" for a in sorted(r.algorithms))
+        budgets += f"; dense expert={domain.budget('ppo', 'dense'):,}"
         lines.append(f"      default budgets: {budgets}")
     lines.append("algorithms:")
     for name, cls in sorted(r.algorithms.items()):
@@ -106,7 +116,11 @@ def cli_settings(args: argparse.Namespace) -> dict[str, Any]:
 
 def show_config(plan: Plan) -> str:
     ctx = plan.ctx
-    lines = [f"{ctx.algo_name} settings on {ctx.domain.name} (--set KEY=VALUE):", describe(ctx.algo_config),
+    core = learner_core_layer(ctx.domain, ctx.algo_class, plan.train.reward)
+    overrides = f" with {dict(ctx.domain.learner_settings)}" if ctx.domain.learner_settings else ""
+    shared = (f"; {', '.join(sorted(core))} are the learner core every on-policy learner shares here "
+              f"(agents.ppo.LEARNER_CORE{overrides})" if core else "")
+    lines = [f"{ctx.algo_name} settings on {ctx.domain.name} (--set KEY=VALUE){shared}:", describe(ctx.algo_config),
              "loop settings (--set train.KEY=VALUE):", describe(plan.train)]
     env = ctx.task.config(**plan.train.env_config)
     if env is not None:

@@ -172,7 +172,8 @@ class Trainer:
             total_steps=config.total_steps,
             seed=config.seed,
         )
-        rollout_total = self.algo.rollout_steps * config.num_envs if ctx.algo_class.online else 1
+        # One update's worth of steps: a rollout of all envs online, ``rollout_steps`` gradient steps offline.
+        rollout_total = self.algo.rollout_steps * (config.num_envs if ctx.algo_class.online else 1)
         self.eval_every = config.eval_every or max(rollout_total, config.total_steps // 50)
         self.eval_seed = evaluation_seed(config.seed)
         self.eval_envs: list[gym.Env] | None = None
@@ -343,7 +344,7 @@ class Trainer:
             if rollout is not None:
                 self.collect_rollout(rollout)
             else:
-                self.global_step += 1  # offline: one training step is one update
+                self.global_step += self.algo.rollout_steps  # offline: the budget counts gradient steps
             sps = self.learn(rollout)
             if self.global_step >= next_eval or self.global_step >= cfg.total_steps:
                 row = self._record_eval(self.evaluate(), sps)
@@ -389,6 +390,7 @@ class Trainer:
                     last = np.stack([final_obs[i] for i in idx])
                     self._check_obs(last, f"final observation, step {self.global_step}")
                     final_values[idx] = algo.value(last)
+                    rollout.set_final_obs(idx, last)
             rollout.add(obs, actions, env_actions, log_probs, values, rewards, terminated, truncated,
                         final_values, extras)
             self.ep_return += rewards
@@ -400,7 +402,7 @@ class Trainer:
             obs = next_obs
             self.global_step += n
         self.obs = obs
-        rollout.finish(algo.value(obs))
+        rollout.finish(algo.value(obs), obs)
 
     def learn(self, rollout: Rollout | None) -> float:
         """One update, the normalizer's statistics after it, the metrics logged; returns steps/s."""
@@ -464,7 +466,7 @@ class Trainer:
             "budget": self.config.total_steps,
             # Online runs stop after the rollout that reaches the budget: whole rollouts only.
             "total_steps": self.global_step,
-            "rollout_size": self.algo.rollout_steps * self.config.num_envs if self.ctx.algo_class.online else 1,
+            "rollout_size": self.algo.rollout_steps * (self.config.num_envs if self.ctx.algo_class.online else 1),
             "wall_time_s": round(wall, 2),
             "steps_per_second": round(self.global_step / wall, 1) if wall > 0 else math.nan,
             "final_dense_return": last["eval/dense_return"],

@@ -23,7 +23,8 @@ ALGORITHMS = sorted({e.name for e in metadata.entry_points(group="hypo_bench.alg
 def test_run_smoke(task, algo, tmp_path):
     proc = run_cli("--domain", "football", "--task", task, "--algo", algo,
                    "--reward", "dense" if algo == "ppo" else "sparse", "--steps", "256", "--num-envs", "2",
-                   "--out", str(tmp_path), "--no-progress", "--set", "rollout_steps=64",
+                   "--out", str(tmp_path), "--no-progress",
+                   "--set", "steps_per_update=64" if algo == "bc" else "rollout_steps=64",  # BC is offline
                    "--set", "train.eval_episodes=1")
     assert proc.returncode == 0, proc.stderr[-2000:]
     run_dir = only_run_dir(tmp_path)

@@ -77,6 +77,7 @@ DOMAIN = Domain(
     },
     default_task="breakthrough",
     default_budget=1_000_000,
+    budgets={"bc": 20_000},  # gradient steps
     # PPO: an entropy bonus keeps the 19-way categorical from collapsing early (dense PPO on the
     # earlier breakthrough layout: 5% goals after 400k steps without it, 50-80% from 240k with it).
     # HYPO: eta and C(t) schedules over the first quarter of the budget (the MuJoCo defaults, 500k

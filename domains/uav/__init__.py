@@ -68,8 +68,10 @@ DOMAIN = Domain(
     # shipped demos) at 300k steps with 75k-step schedules completed every course from 233k steps
     # on (seed 0: 100.2 normalized, demo 36.6; seed 1 from 164k) in under 8 minutes beside another
     # training.
-    default_budget=200_000,
-    budgets={"ppo": 200_000, "hypo": 300_000},
+    # Every learner trains 300k steps (BC: 20k gradient steps); the dense expert 200k.
+    default_budget=300_000,
+    budgets={"bc": 20_000},
+    expert_budget=200_000,
     eval_every=10_000,
     algo_settings={"hypo": {"eta_steps": 75_000, "kl_steps": 75_000}},
     train_settings={"eval_episodes": 10},

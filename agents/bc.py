@@ -1,0 +1,153 @@
+"""Behaviour cloning: maximum likelihood of the demos' actions, offline.
+
+The policy is the PPO core's actor (Gaussian with a state-independent log-std for Box actions,
+categorical for Discrete); it sees observations and actions only. Observations are normalized with
+the demos' own statistics, fixed at the start and saved with the model. The training loop calls
+``update(None)``; each call is ``rollout_steps`` gradient steps (``steps_per_update``), so a BC
+curve is over gradient steps, evaluated like every other learner's (deterministic, dense reward).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+from agents.base import Algorithm, AlgorithmError, PolicyStep
+from agents.nets import Actor, NumpyActor, NumpyNormalizer, ObsNormalizer, obs_dim_of
+from agents.optim import FlatAdam
+from agents.rollout import Demonstrations
+
+
+@dataclass
+class BCConfig:
+    """BC settings (the actor's net settings are the PPO core's names)."""
+
+    hidden: tuple[int, ...] = (64, 64)
+    """Actor hidden widths."""
+    activation: str = "tanh"
+    """Hidden activation: tanh or relu."""
+    log_std_init: float = 0.0
+    """Initial log-std of the Gaussian (Box actions)."""
+    tanh_mean: bool = False
+    """Squash the Gaussian mean with tanh."""
+    normalize_obs: bool = True
+    """Normalize observations with the demos' mean and std (fixed, saved with the model)."""
+    learning_rate: float = 1e-3
+    """Adam step size."""
+    batch_size: int = 256
+    """Demo transitions per gradient step."""
+    steps_per_update: int = 100
+    """Gradient steps per ``update`` call (the loop's unit; the budget counts gradient steps)."""
+    fit_std: bool = True
+    """Fit the Gaussian's log-std too (maximum likelihood); False fits the mean only."""
+
+
+class BC(Algorithm):
+    """Behaviour cloning on the demos (offline; observations and actions only)."""
+
+    name: ClassVar[str] = "bc"
+    config_class: ClassVar[type] = BCConfig
+    uses_demos: ClassVar[bool] = True
+    online: ClassVar[bool] = False
+    metric_names: ClassVar[tuple[str, ...]] = ("bc/loss", "bc/action_error", "charts/learning_rate")
+
+    def __init__(self, observation_space: gym.Space, action_space: gym.Space, config: BCConfig | None = None,
+                 demos: Demonstrations | None = None, total_steps: int = 1, seed: int = 0) -> None:
+        config = config or BCConfig()
+        super().__init__(observation_space, action_space, config, demos, total_steps, seed)
+        self.obs_dim = obs_dim_of(observation_space)
+        self.discrete = isinstance(action_space, gym.spaces.Discrete)
+        self.obs_normalizer = ObsNormalizer((self.obs_dim,), enabled=config.normalize_obs)
+        self.actor = Actor(self.obs_dim, action_space, config.hidden, config.activation, config.log_std_init,
+                           config.tanh_mean)
+        fitted = [p for name, p in self.actor.named_parameters() if name != "log_std" or config.fit_std]
+        self.optimizer = FlatAdam(fitted, config.learning_rate)
+        self.sample_rng = torch.Generator().manual_seed(int(seed))
+        self.act_rng = np.random.default_rng(int(seed) % 2**63)
+        self.demo_obs = self.demo_actions = None
+        if demos is not None:
+            if len(demos) == 0:
+                raise AlgorithmError("BC needs demonstrations (the set is empty)")
+            self.demo_obs = torch.as_tensor(demos.observations, dtype=torch.float32).reshape(len(demos), -1)
+            if self.demo_obs.shape[1] != self.obs_dim:
+                raise AlgorithmError(f"demo observations have {self.demo_obs.shape[1]} dims, the env {self.obs_dim}")
+            actions = torch.as_tensor(demos.actions)
+            self.demo_actions = actions.reshape(-1).long() if self.discrete else actions.float()
+            self.obs_normalizer.update(self.demo_obs)
+        self._frozen: dict[str, Any] | None = None
+
+    @property
+    def rollout_steps(self) -> int:
+        return int(self.config.steps_per_update)
+
+    # ---------------------------------------------------------------- acting
+    def acting_copies(self) -> dict[str, Any]:
+        return {"normalizer": NumpyNormalizer(self.obs_normalizer), "actor": NumpyActor(self.actor)}
+
+    def refresh_acting(self) -> None:
+        self._frozen = None
+
+    def act(self, obs: np.ndarray, deterministic: bool = False) -> PolicyStep:
+        if self._frozen is None:
+            self._frozen = self.acting_copies()
+        x = self._frozen["normalizer"](np.asarray(obs, dtype=np.float32).reshape(-1, self.obs_dim))
+        action, log_prob = self._frozen["actor"].act(x, self.act_rng, deterministic)
+        return PolicyStep(action, log_prob, None, {})
+
+    def value(self, obs: np.ndarray) -> np.ndarray:
+        raise AlgorithmError("BC has no value function (it is offline)")
+
+    # ---------------------------------------------------------------- learning
+    def bc_loss(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """Negative log-likelihood of the demo actions (joint over action dimensions), batch mean."""
+        return -self.actor(self.obs_normalizer(obs)).log_prob(actions).mean()
+
+    def update(self, rollout: Any = None) -> dict[str, float]:
+        if self.demo_obs is None:
+            raise AlgorithmError("BC needs demonstrations to train (this one was loaded as a policy)")
+        c = self.config
+        loss = torch.zeros(())
+        for _ in range(c.steps_per_update):
+            idx = torch.randint(0, len(self.demo_obs), (c.batch_size,), generator=self.sample_rng)
+            loss = self.bc_loss(self.demo_obs[idx], self.demo_actions[idx])
+            self.optimizer.zero_grad()
+            loss.backward()
+            self.optimizer.step()
+        self.refresh_acting()
+        with torch.no_grad():
+            mode = self.actor(self.obs_normalizer(self.demo_obs)).mode()
+            if self.discrete:
+                error = float((mode != self.demo_actions).float().mean())  # the share of actions missed
+            else:
+                error = float((mode - self.demo_actions).abs().mean())
+        return {"bc/loss": float(loss.detach()), "bc/action_error": error, "charts/learning_rate": c.learning_rate}
+
+    # ---------------------------------------------------------------- persistence
+    def state_dict(self) -> dict[str, Any]:
+        return {"actor": self.actor.state_dict(), "obs_normalizer": self.obs_normalizer.state_dict(),
+                "optimizer": self.optimizer.state_dict(), "sample_rng": self.sample_rng.get_state(),
+                "act_rng": self.act_rng.bit_generator.state, "config": asdict(self.config)}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.actor.load_state_dict(state["actor"])
+        self.obs_normalizer.load_state_dict(state["obs_normalizer"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.sample_rng.set_state(state["sample_rng"])
+        self.act_rng.bit_generator.state = state["act_rng"]
+        self.refresh_acting()
+
+    def export_policy(self) -> dict[str, Any]:
+        return {"config": asdict(self.config), "actor": self.actor.state_dict(),
+                "obs_normalizer": self.obs_normalizer.state_dict()}
+
+    @classmethod
+    def load_policy(cls, exported: dict[str, Any], observation_space: gym.Space, action_space: gym.Space) -> BC:
+        policy = cls(observation_space, action_space, BCConfig(**exported["config"]))
+        policy.actor.load_state_dict(exported["actor"])
+        policy.obs_normalizer.load_state_dict(exported["obs_normalizer"])
+        policy.refresh_acting()
+        return policy
