@@ -214,7 +214,8 @@ DOMAIN = Domain(
     expert_budget=1_000_000,
     # The learning rate decays linearly to 0 over the budget for every on-policy learner here: measured on
     # HYPO/Hopper (5 seeds, 2M), the last-10 mean rose from 83.3 to 87.0 IQM (the constant rate peaked
-    # near 88 at 0.8-1.3M and drifted down). Not on football, where 3 seeds did not gain (69.7 vs 72.4).
+    # near 88 at 0.8-1.3M and drifted down). Not on football (3 seeds: IQM 69.7 vs 72.4) nor the UAV (one
+    # seed of 3 failed with it).
     learner_settings={"anneal_lr": True},
     # 5 episodes swing by several normalized points from start states alone; 10 halve that.
     train_settings={"eval_episodes": 10},

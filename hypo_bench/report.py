@@ -139,6 +139,16 @@ def _table(groups: dict[tuple[str, str, str], list[dict[str, Any]]], markdown: b
     return "\n".join(out)
 
 
+def _online(algo: str, summary: dict[str, Any]) -> bool:
+    """Whether a run's curve is over env steps (older summaries lack the flag: ask the registered class)."""
+    if "online" in summary:
+        return bool(summary["online"])
+    from hypo_bench.registry import registry
+
+    cls = registry().algorithms.get(algo)
+    return True if cls is None else bool(cls.online)
+
+
 def plot(groups: dict[tuple[str, str, str], list[dict[str, Any]]], path: Path) -> None:
     import matplotlib
 
@@ -151,6 +161,12 @@ def plot(groups: dict[tuple[str, str, str], list[dict[str, Any]]], path: Path) -
         demo_levels = []
         for (d, t, algo), runs in groups.items():
             if (d, t) != (domain, task):
+                continue
+            if not _online(algo, runs[0]["summary"]):
+                # An offline learner's curve is over gradient steps: drawn as its last-10 mean across seeds.
+                level = float(np.mean([_num(r["summary"].get("last_normalized_score")) for r in runs]))
+                ax.axhline(level, color="tab:purple", linestyle="-.", linewidth=1.2,
+                           label=f"{algo.upper()} ({len(runs)} seeds, offline: last-10 mean)")
                 continue
             grid = runs[0]["steps"]
             curves = [np.interp(grid, r["steps"], r["scores"], right=np.nan) for r in runs]

@@ -463,6 +463,7 @@ class Trainer:
             "algo": self.ctx.algo_name,
             "seed": self.config.seed,
             "reward": self.config.reward,
+            "online": self.ctx.algo_class.online,
             "budget": self.config.total_steps,
             # Online runs stop after the rollout that reaches the budget: whole rollouts only.
             "total_steps": self.global_step,

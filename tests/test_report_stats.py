@@ -49,3 +49,11 @@ def test_table_counts_the_seeds_that_passed(tmp_path):
     text = report.table(report.group_runs(report.find_runs([tmp_path])))
     assert "1 of 2 (1k, -)" in text
     assert "59.0, 28.0" in text  # the last-10 means (fewer than 10 evaluations: all of them)
+
+
+def test_offline_runs_are_told_apart_for_the_curves():
+    # BC's curve is over gradient steps: the figure draws it as a level, not against env steps.
+    from hypo_bench.report import _online
+
+    assert _online("bc", {}) is False and _online("hypo", {}) is True
+    assert _online("bc", {"online": True}) is True  # the run's own record wins
