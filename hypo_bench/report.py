@@ -84,13 +84,52 @@ def _num(x: Any) -> float:
     return float("nan") if x is None else float(x)
 
 
-def group_runs(runs: list[Path]) -> dict[tuple[str, str, str], list[dict[str, Any]]]:
+# Loop settings that do not change what a run measures (they may differ inside one aggregate).
+NEUTRAL_LOOP = {"seed", "progress", "tensorboard", "torch_threads", "render_final", "snapshot_policies"}
+
+
+def config_identity(run: Path) -> dict[str, Any]:
+    """What must agree between the seeds of one aggregate: the algorithm's config, the loop's (but the
+    seed and display settings), the environment's and the demos (path and episodes)."""
+    try:
+        record = json.loads((run / "config.json").read_text())
+    except (OSError, json.JSONDecodeError):
+        return {}
+    demos = record.get("demos") or {}
+    return {"algo_config": record.get("algo_config"),
+            "train": {k: v for k, v in (record.get("train") or {}).items() if k not in NEUTRAL_LOOP},
+            "env": record.get("env"), "demos": [demos.get("path"), demos.get("episodes_used")]}
+
+
+def _differences(a: Any, b: Any, prefix: str = "") -> list[str]:
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for key in sorted(set(a) | set(b)):
+            out += _differences(a.get(key), b.get(key), f"{prefix}{key}.")
+        return out
+    return [] if a == b else [prefix.rstrip(".")]
+
+
+def group_runs(runs: list[Path], allow_mixed: bool = False) -> dict[tuple[str, str, str], list[dict[str, Any]]]:
+    """Runs by (domain, task, algorithm); runs of one group with different configs are refused unless
+    ``allow_mixed`` (an aggregate over them would mix two experiments)."""
     groups: dict[tuple[str, str, str], list[dict[str, Any]]] = defaultdict(list)
     for run in runs:
         data = _load(run)
+        data["identity"] = config_identity(run)
         s = data["summary"]
         algo = s["algo"] if s.get("reward") != "dense" else f"{s['algo']} (dense)"
         groups[(s["domain"], s["task"], algo)].append(data)
+    if not allow_mixed:
+        for key, members in groups.items():
+            first = members[0]
+            for other in members[1:]:
+                diff = _differences(first["identity"], other["identity"])
+                if diff:
+                    raise HarnessError(
+                        f"{'/'.join(key[:2])} {key[2]}: runs with different configs in one aggregate "
+                        f"({first['path'].name} and {other['path'].name} differ in {', '.join(diff[:5])}); "
+                        f"report them apart, or pass --allow-mixed")
     return dict(sorted(groups.items()))
 
 
@@ -165,7 +204,7 @@ def plot(groups: dict[tuple[str, str, str], list[dict[str, Any]]], path: Path) -
             if not _online(algo, runs[0]["summary"]):
                 # An offline learner's curve is over gradient steps: drawn as its last-10 mean across seeds.
                 level = float(np.mean([_num(r["summary"].get("last_normalized_score")) for r in runs]))
-                ax.axhline(level, color="tab:purple", linestyle="-.", linewidth=1.2,
+                ax.axhline(level, color="tab:olive", linestyle="-.", linewidth=1.2,
                            label=f"{algo.upper()} ({len(runs)} seeds, offline: last-10 mean)")
                 continue
             grid = runs[0]["steps"]
@@ -185,7 +224,7 @@ def plot(groups: dict[tuple[str, str, str], list[dict[str, Any]]], path: Path) -
         ax.set_xlabel("env steps")
         ax.set_ylabel("normalized score")
         ax.grid(alpha=0.3)
-        ax.legend(loc="best")
+        ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png")
@@ -193,21 +232,224 @@ def plot(groups: dict[tuple[str, str, str], list[dict[str, Any]]], path: Path) -
     path.write_bytes(buffer.getvalue())
 
 
+# ------------------------------------------------------------------------------------------ rliable statistics
+def _aggregates():
+    from rliable import metrics
+
+    return {"IQM": metrics.aggregate_iqm, "median": metrics.aggregate_median, "mean": metrics.aggregate_mean}
+
+
+def _last_scores(runs: list[dict[str, Any]]) -> np.ndarray:
+    return np.array([r["last"] for r in runs], dtype=float)
+
+
+def aggregate_rows(groups: dict[tuple[str, str, str], list[dict[str, Any]]], reps: int = 2000,
+                   seed: int = 0) -> list[dict[str, Any]]:
+    """Per task and algorithm, and across tasks (for algorithms with as many runs on every task): IQM,
+    median and mean of the runs' last-10 means with rliable's 95% stratified-bootstrap intervals."""
+    from rliable import library as rly
+
+    names = list(_aggregates())
+
+    def estimate(score_dict: dict[str, np.ndarray]) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        np.random.seed(seed)  # rliable's bootstrap draws from numpy's global generator
+        funcs = _aggregates()
+        point, interval = rly.get_interval_estimates(
+            score_dict, lambda x: np.array([funcs[n](x) for n in names]), reps=reps)
+        return {k: (point[k], interval[k]) for k in score_dict}
+
+    rows = []
+    for (domain, task, algo), runs in groups.items():
+        scores = _last_scores(runs)
+        if not np.all(np.isfinite(scores)):
+            continue
+        point, interval = estimate({algo: scores[:, None]})[algo]
+        rows.append({"task": f"{domain}/{task}", "algo": algo, "runs": len(runs),
+                     **{n: point[i] for i, n in enumerate(names)},
+                     **{f"{n}_low": interval[0, i] for i, n in enumerate(names)},
+                     **{f"{n}_high": interval[1, i] for i, n in enumerate(names)}})
+    for algo, matrix in cross_task_matrices(groups).items():
+        point, interval = estimate({algo: matrix})[algo]
+        rows.append({"task": f"all {matrix.shape[1]} tasks", "algo": algo, "runs": matrix.shape[0],
+                     **{n: point[i] for i, n in enumerate(names)},
+                     **{f"{n}_low": interval[0, i] for i, n in enumerate(names)},
+                     **{f"{n}_high": interval[1, i] for i, n in enumerate(names)}})
+    return rows
+
+
+def cross_task_matrices(groups: dict[tuple[str, str, str], list[dict[str, Any]]]) -> dict[str, np.ndarray]:
+    """``runs x tasks`` score matrices of the algorithms that have the same number of runs on every task
+    of the report (and more than one task)."""
+    tasks = sorted({(d, t) for d, t, _ in groups})
+    if len(tasks) < 2:
+        return {}
+    out = {}
+    for algo in sorted({a for _, _, a in groups}):
+        columns = [groups.get((d, t, algo)) for d, t in tasks]
+        if any(c is None for c in columns) or len({len(c) for c in columns}) != 1:
+            continue
+        matrix = np.stack([_last_scores(c) for c in columns], axis=1)
+        if np.all(np.isfinite(matrix)):
+            out[algo] = matrix
+    return out
+
+
+def improvement_rows(groups: dict[tuple[str, str, str], list[dict[str, Any]]], reference: str = "hypo",
+                     reps: int = 2000, seed: int = 0) -> list[dict[str, Any]]:
+    """The probability that ``reference`` improves on each other algorithm (rliable), per task and across
+    tasks, with 95% stratified-bootstrap intervals."""
+    from rliable import library as rly
+    from rliable import metrics
+
+    def estimate(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:
+        np.random.seed(seed)
+        point, interval = rly.get_interval_estimates({"p": (x, y)}, metrics.probability_of_improvement, reps=reps)
+        return float(point["p"]), float(np.ravel(interval["p"])[0]), float(np.ravel(interval["p"])[1])
+
+    rows = []
+    for domain, task in sorted({(d, t) for d, t, _ in groups}):
+        ref = groups.get((domain, task, reference))
+        if ref is None:
+            continue
+        for (d, t, algo), runs in groups.items():
+            if (d, t) != (domain, task) or algo == reference:
+                continue
+            x, y = _last_scores(ref)[:, None], _last_scores(runs)[:, None]
+            if np.all(np.isfinite(x)) and np.all(np.isfinite(y)):
+                p, low, high = estimate(x, y)
+                rows.append({"task": f"{domain}/{task}", "algo": algo, "P(hypo > algo)": p, "low": low, "high": high})
+    matrices = cross_task_matrices(groups)
+    if reference in matrices:
+        for algo, matrix in matrices.items():
+            if algo != reference:
+                p, low, high = estimate(matrices[reference], matrix)
+                rows.append({"task": f"all {matrix.shape[1]} tasks", "algo": algo, "P(hypo > algo)": p,
+                             "low": low, "high": high})
+    return rows
+
+
+def _markdown(rows: list[dict[str, Any]], columns: list[str]) -> str:
+    def cell(v: Any) -> str:
+        return f"{v:.3f}" if isinstance(v, float) and abs(v) < 1.5 and not float(v).is_integer() else (
+            f"{v:.1f}" if isinstance(v, float) else str(v))
+
+    out = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    out += ["| " + " | ".join(cell(r[c]) for c in columns) + " |" for r in rows]
+    return "\n".join(out)
+
+
+def plot_profiles(groups: dict[tuple[str, str, str], list[dict[str, Any]]], path: Path, reps: int = 500) -> bool:
+    """Performance profiles (rliable): the share of runs above each normalized score, across tasks."""
+    import matplotlib
+    from rliable import library as rly
+    from rliable import plot_utils
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    matrices = cross_task_matrices(groups)
+    if not matrices:  # one task: the runs of each algorithm on it
+        matrices = {algo: _last_scores(runs)[:, None] for (_, _, algo), runs in groups.items()
+                    if np.all(np.isfinite(_last_scores(runs)))}
+    if not matrices:
+        return False
+    taus = np.linspace(-10, 110, 121)
+    np.random.seed(0)
+    profiles, cis = rly.create_performance_profile(matrices, taus, reps=reps)
+    fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
+    plot_utils.plot_performance_profiles(profiles, taus, performance_profile_cis=cis, ax=ax,
+                                         xlabel=r"normalized score $\tau$",
+                                         ylabel=r"fraction of runs with score > $\tau$")
+    ax.legend([a.upper() for a in profiles], loc="upper right")
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png")
+    plt.close(fig)
+    path.write_bytes(buffer.getvalue())
+    return True
+
+
+def unfinished_runs(paths: list[Path]) -> list[Path]:
+    """Run folders below ``paths`` that have a config but no summary yet (running, or stopped)."""
+    out = []
+    for root in paths:
+        for cfg in sorted(root.rglob("config.json")) if root.is_dir() else []:
+            if not (cfg.parent / "summary.json").is_file() and (cfg.parent / "metrics.csv").is_file():
+                out.append(cfg.parent)
+    return out
+
+
+def write_report(groups: dict[tuple[str, str, str], list[dict[str, Any]]], out: Path, partial: list[Path],
+                 command: str) -> None:
+    """The report folder: table.md (everything, ready to paste), scores.csv, aggregates.csv,
+    improvement.csv, curves.png, profiles.png."""
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / "scores.csv", "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["task", "algo", "seed", "last10_normalized", "final_normalized", "passed_step", "run"])
+        for (d, t, algo), runs in groups.items():
+            for r in runs:
+                writer.writerow([f"{d}/{t}", algo, r["summary"].get("seed"), r["last"],
+                                 r["summary"].get("final_normalized_score"), r["passed_step"], r["path"].name])
+    aggregates = aggregate_rows(groups)
+    improvements = improvement_rows(groups)
+    for name, rows in (("aggregates.csv", aggregates), ("improvement.csv", improvements)):
+        with open(out / name, "w", newline="") as fh:
+            if rows:
+                writer = csv.DictWriter(fh, list(rows[0]))
+                writer.writeheader()
+                writer.writerows(rows)
+    plot(groups, out / "curves.png")
+    has_profiles = plot_profiles(groups, out / "profiles.png")
+    lines = [f"Made by `{command}`.", ""]
+    if partial:
+        lines += [f"**Partial**: {len(partial)} run(s) unfinished and left out: "
+                  + ", ".join(p.name for p in partial[:10]) + ("..." if len(partial) > 10 else ""), ""]
+    lines += ["## Runs", "", table(groups, markdown=True), "", "## IQM, median and mean (rliable, 95% stratified "
+              "bootstrap)", ""]
+    lines.append(_markdown([{**r, "IQM [CI]": f"{r['IQM']:.1f} [{r['IQM_low']:.1f}, {r['IQM_high']:.1f}]",
+                             "median [CI]": f"{r['median']:.1f} [{r['median_low']:.1f}, {r['median_high']:.1f}]",
+                             "mean [CI]": f"{r['mean']:.1f} [{r['mean_low']:.1f}, {r['mean_high']:.1f}]"}
+                            for r in aggregates], ["task", "algo", "runs", "IQM [CI]", "median [CI]", "mean [CI]"])
+                 if aggregates else "(no finite scores)")
+    if improvements:
+        cells = [{**r, "P(HYPO > algo) [CI]": f"{r['P(hypo > algo)']:.2f} [{r['low']:.2f}, {r['high']:.2f}]"}
+                 for r in improvements]
+        lines += ["", "## Probability of improvement of HYPO (rliable)", "",
+                  _markdown(cells, ["task", "algo", "P(HYPO > algo) [CI]"])]
+    lines += ["", "![learning curves](curves.png)"]
+    if has_profiles:
+        lines += ["", "![performance profiles](profiles.png)"]
+    (out / "table.md").write_text("\n".join(lines) + "\n")
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m hypo_bench.report", description=__doc__.split("\n\n")[0])
     p.add_argument("paths", nargs="+", type=Path, help="run folders or folders holding them")
     p.add_argument("--plot", type=Path, help="write learning curves (PNG) here")
     p.add_argument("--markdown", action="store_true", help="print a Markdown table")
+    p.add_argument("--out", type=Path, help="write a report folder here (table.md, CSVs, curves, profiles)")
+    p.add_argument("--allow-mixed", action="store_true",
+                   help="aggregate runs of one task and algorithm even if their configs differ")
     args = p.parse_args(argv)
     try:
         runs = find_runs(args.paths)
+        partial = unfinished_runs(args.paths)
         if not runs:
-            raise HarnessError("no run folders found (folders with summary.json and metrics.csv)")
-        groups = group_runs(runs)
+            raise HarnessError("no finished run folders found (folders with summary.json and metrics.csv)"
+                               + (f"; {len(partial)} unfinished" if partial else ""))
+        if partial:
+            print(f"hypo_bench.report: note: partial results: {len(partial)} unfinished run(s) left out",
+                  file=sys.stderr)
+        groups = group_runs(runs, allow_mixed=args.allow_mixed)
         print(table(groups, markdown=args.markdown))
         if args.plot:
             plot(groups, args.plot)
             print(f"curves: {args.plot}")
+        if args.out:
+            command = "python -m hypo_bench.report " + " ".join(sys.argv[1:] if argv is None else argv)
+            write_report(groups, args.out, partial, command)
+            print(f"report: {args.out / 'table.md'}")
     except HarnessError as exc:
         print(f"hypo_bench.report: error: {exc}", file=sys.stderr)
         return 2

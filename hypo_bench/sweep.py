@@ -1,0 +1,408 @@
+"""``python -m hypo_bench.sweep``: a grid of runs on one machine (a process pool) or a Ray cluster.
+
+    python -m hypo_bench.sweep --tasks mujoco/hopper,football --algos hypo,ppo --seeds 3 --out results/x
+    python -m hypo_bench.sweep --grid grid.toml --backend ray --address 10.0.0.5:6379
+    python -m hypo_bench.sweep --preset quick
+
+A grid is domains/tasks x algorithms x seeds x demo settings (dataset paths, episode counts) x the
+values of ``--vary KEY=V1,V2`` (every combination), with ``--set KEY=VALUE`` shared by all. Every
+run is planned by :func:`hypo_bench.plan.make_plan` (so a setting is typed and checked as on the
+command line: the grid is validated before anything runs) and trained by
+:func:`hypo_bench.plan.train` into ``<out>/<domain>-<task>-<algo>-s<seed>-<digest>``, the digest
+being that of its settings and demos. Started again, a sweep skips finished runs (``summary.json``),
+resumes interrupted ones from their checkpoint, and retries a failed run ``--retries`` times before
+reporting it; ``<out>/sweep.json`` records every run's status. Backends: ``local`` (default: a
+process pool of ``--workers`` processes, one torch thread per run; ``--workers 1`` runs in this
+process) and ``ray`` (each run a Ray task asking ``--cpus-per-run`` CPUs; ``--address`` joins an
+existing cluster, else a local Ray instance is started).
+"""
+
+from __future__ import annotations
+
+import argparse
+import concurrent.futures as futures
+import dataclasses
+import hashlib
+import itertools
+import json
+import multiprocessing
+import os
+import shutil
+import socket
+import sys
+import time
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from agents.base import AlgorithmError
+from domains.base import DomainError
+from hypo_bench import registry as reg
+from hypo_bench.config import split_overrides
+from hypo_bench.registry import HarnessError
+from hypo_bench.training import atomic_write_text
+
+GRID_KEYS = {"tasks", "algos", "seeds", "steps", "settings", "task_settings", "vary", "demos", "demo_episodes", "out",
+             "retries"}
+
+PRESETS: dict[str, dict[str, Any]] = {
+    # Two cores, under 30 minutes: HYPO against its sparse-PPO control on the fast domains at short budgets.
+    "quick": {"tasks": ["uav/corridor", "mujoco/hopper"], "algos": ["hypo", "ppo"], "seeds": [0, 1, 2],
+              "steps": 300_000, "task_settings": {"uav/corridor": {"env.backend": "kinematic"}},
+              "out": "results/quick"},
+    # The paper's MuJoCo grid (Figure 4): for a cluster (about 2,400 CPU-hours at 6-10M steps).
+    "paper-mujoco": {"tasks": ["mujoco/hopper", "mujoco/walker2d", "mujoco/halfcheetah", "mujoco/ant"],
+                     "algos": ["hypo", "ppo", "bc", "gail", "pofd", "logo"], "seeds": list(range(10)),
+                     "steps": 6_000_000, "out": "results/paper-mujoco"},
+    # The demo count study (Figure 5) on Hopper: HYPO, GAIL and LOGO from 1, 5 and 10 of the shipped episodes.
+    "demo-study": {"tasks": ["mujoco/hopper"], "algos": ["hypo", "gail", "logo"], "seeds": [0],
+                   "demo_episodes": [1, 5, 10], "out": "results/demo-study"},
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class RunSpec:
+    """One run of a grid."""
+
+    domain: str
+    task: str
+    algo: str
+    seed: int
+    settings: tuple[tuple[str, Any], ...] = ()
+    """The run's own settings layer (``train.X``, ``env.X``, algorithm fields), sorted by key."""
+    demos: str | None = None
+    demo_episodes: int | None = None
+
+    def digest(self) -> str:
+        payload = json.dumps([list(self.settings), self.demos, self.demo_episodes], sort_keys=True, default=str)
+        return hashlib.sha256(payload.encode()).hexdigest()[:8]
+
+    @property
+    def name(self) -> str:
+        return f"{self.domain}-{self.task}-{self.algo}-s{self.seed}-{self.digest()}"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**dataclasses.asdict(self), "settings": [list(kv) for kv in self.settings]}
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> RunSpec:
+        return cls(**{**data, "settings": tuple(tuple(kv) for kv in data["settings"])})
+
+
+# ------------------------------------------------------------------------------------------ the grid
+def _as_list(value: Any) -> list[Any]:
+    return list(value) if isinstance(value, list | tuple) else [value]
+
+
+def expand(grid: dict[str, Any]) -> list[RunSpec]:
+    """Every run of ``grid`` (keys as in a grid file), in a fixed order."""
+    unknown = sorted(set(grid) - GRID_KEYS)
+    if unknown:
+        raise HarnessError(f"unknown grid key(s) {', '.join(map(repr, unknown))} "
+                           f"(valid: {', '.join(sorted(GRID_KEYS))})")
+    tasks, algos = _as_list(grid.get("tasks") or []), _as_list(grid.get("algos") or ["hypo"])
+    if not tasks:
+        raise HarnessError("the grid names no tasks (tasks = [\"mujoco/hopper\", ...])")
+    seeds = grid.get("seeds", [0])
+    seeds = list(range(seeds)) if isinstance(seeds, int) and not isinstance(seeds, bool) else _as_list(seeds)
+    if not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds):
+        raise HarnessError(f"grid key 'seeds' must be a count or a list of integers, got {grid.get('seeds')!r}")
+    shared = dict(grid.get("settings") or {})
+    if not isinstance(shared, dict) or not isinstance(grid.get("vary") or {}, dict):
+        raise HarnessError("grid keys 'settings' and 'vary' must be tables (key = value)")
+    if grid.get("steps") is not None:
+        shared["train.total_steps"] = grid["steps"]
+    vary = {k: _as_list(v) for k, v in (grid.get("vary") or {}).items()}
+    demos = _as_list(grid.get("demos")) if grid.get("demos") is not None else [None]
+    episodes = _as_list(grid.get("demo_episodes")) if grid.get("demo_episodes") is not None else [None]
+    specs = []
+    per_task = grid.get("task_settings") or {}
+    if not isinstance(per_task, dict) or not all(isinstance(v, dict) for v in per_task.values()):
+        raise HarnessError("grid key 'task_settings' must map a task to a table of settings")
+    for task_ref in tasks:
+        domain_name, _, task_name = str(task_ref).partition("/")
+        domain = reg.get_domain(domain_name)
+        task = reg.get_task(domain, task_name or None).name
+        own = {**per_task.get(domain.name, {}), **per_task.get(f"{domain.name}/{task}", {})}
+        for algo, combo, demo, n in itertools.product(algos, itertools.product(*vary.values()), demos, episodes):
+            settings = {**shared, **own, **dict(zip(vary, combo, strict=True))}
+            for seed in seeds:
+                specs.append(RunSpec(domain.name, task, str(algo), int(seed), tuple(sorted(settings.items())),
+                                     demo, n))
+    return specs
+
+
+def validate(specs: list[RunSpec]) -> None:
+    """Plan the first seed of every distinct configuration: unknown keys, wrong types, missing demos
+    fail here, before anything runs."""
+    from hypo_bench.plan import make_plan
+
+    seen = set()
+    for spec in specs:
+        key = dataclasses.replace(spec, seed=0)
+        if key in seen:
+            continue
+        seen.add(key)
+        try:
+            make_plan(spec.domain, spec.task, spec.algo, settings={**dict(spec.settings), "train.seed": spec.seed},
+                      demos=spec.demos, demo_episodes=spec.demo_episodes)
+        except HarnessError as exc:
+            raise HarnessError(f"grid run {spec.name}: {exc}") from exc
+
+
+# ------------------------------------------------------------------------------------------ one run
+def run_one(spec_data: dict[str, Any], root: str) -> dict[str, Any]:
+    """Train one run of a sweep into ``root``: skipped if finished, resumed if interrupted. Never raises:
+    the outcome is returned (this runs in pool workers and Ray tasks)."""
+    from hypo_bench.plan import make_plan, resume_plan, train, write_config
+
+    spec = RunSpec.from_dict(spec_data)
+    run_dir = Path(root) / spec.name
+    start = time.perf_counter()
+    try:
+        if (run_dir / "summary.json").is_file():
+            return {"name": spec.name, "status": "done", "skipped": True, "seconds": 0.0}
+        if (run_dir / "checkpoints" / "last.pt").is_file():
+            plan, state = resume_plan(run_dir, progress=False)
+            train(plan, run_dir=run_dir, resume_state=state)
+        else:
+            if run_dir.exists():  # started but never reached its first checkpoint: nothing to keep
+                shutil.rmtree(run_dir)
+            plan = make_plan(spec.domain, spec.task, spec.algo,
+                             settings={**dict(spec.settings), "train.seed": spec.seed, "train.progress": False},
+                             demos=spec.demos, demo_episodes=spec.demo_episodes)
+            run_dir.mkdir(parents=True)
+            write_config(run_dir, plan)
+            train(plan, run_dir=run_dir)
+    except (HarnessError, DomainError, AlgorithmError, KeyboardInterrupt, Exception) as exc:
+        # A failed or crashed run must not take the sweep down: it is reported (and retried).
+        return {"name": spec.name, "status": "failed", "error": f"{type(exc).__name__}: {exc}",
+                "seconds": time.perf_counter() - start}
+    return {"name": spec.name, "status": "done", "skipped": False, "seconds": time.perf_counter() - start}
+
+
+# ------------------------------------------------------------------------------------------ the sweep
+class Progress:
+    """One status line for the whole sweep, and ``sweep.json`` with every run's state."""
+
+    def __init__(self, root: Path, specs: list[RunSpec], workers: int, quiet: bool = False):
+        self.root, self.workers, self.quiet = root, workers, quiet
+        self.status: dict[str, dict[str, Any]] = {s.name: {"status": "pending", "attempts": 0, "spec": s.to_dict()}
+                                                  for s in specs}
+        self.durations: list[float] = []
+        self.start = time.perf_counter()
+
+    def mark(self, name: str, **fields: Any) -> None:
+        self.status[name].update(fields)
+        self.write()
+
+    def count(self, state: str) -> int:
+        return sum(1 for v in self.status.values() if v["status"] == state)
+
+    def write(self) -> None:
+        atomic_write_text(self.root / "sweep.json", json.dumps(
+            {"runs": self.status, "done": self.count("done"), "failed": self.count("failed"),
+             "total": len(self.status)}, indent=2, default=str) + "\n")
+
+    def line(self) -> None:
+        if self.quiet:
+            return
+        left = len(self.status) - self.count("done") - self.count("failed")
+        eta = ""
+        if self.durations and left:
+            eta = f", ETA {sum(self.durations) / len(self.durations) * left / max(1, self.workers) / 60:.0f} min"
+        print(f"sweep: {self.count('done')}/{len(self.status)} done, {self.count('running')} running, "
+              f"{self.count('failed')} failed{eta}", file=sys.stderr, flush=True)
+
+
+def _ray_address_answers(address: str, timeout: float = 3.0) -> bool:
+    host, _, port = address.removeprefix("ray://").rpartition(":")
+    try:
+        with socket.create_connection((host or "127.0.0.1", int(port)), timeout=timeout):
+            return True
+    except (OSError, ValueError):
+        return False
+
+
+def run_sweep(specs: list[RunSpec], root: Path, backend: str = "local", workers: int | None = None,
+              retries: int = 1, address: str | None = None, cpus_per_run: float = 1.0,
+              quiet: bool = False) -> dict[str, Any]:
+    """Run ``specs`` into ``root``; returns the final ``sweep.json`` content."""
+    root.mkdir(parents=True, exist_ok=True)
+    workers = workers or max(1, (os.cpu_count() or 1))
+    progress = Progress(root, specs, workers, quiet)
+    progress.write()
+    queue = list(specs)
+    attempts = {s.name: 0 for s in specs}
+
+    def finished(spec: RunSpec, outcome: dict[str, Any]) -> bool:
+        """Record an outcome; True if the run is to be tried again."""
+        attempts[spec.name] += 1
+        if outcome["status"] == "done":
+            progress.durations += [outcome["seconds"]] if not outcome.get("skipped") else []
+            progress.mark(spec.name, status="done", attempts=attempts[spec.name], seconds=outcome["seconds"],
+                          skipped=outcome.get("skipped", False))
+            progress.line()
+            return False
+        again = attempts[spec.name] <= retries
+        progress.mark(spec.name, status="pending" if again else "failed", attempts=attempts[spec.name],
+                      error=outcome.get("error"))
+        if not quiet:
+            print(f"sweep: {spec.name} failed ({outcome.get('error')})" + ("; retrying" if again else ""),
+                  file=sys.stderr)
+        progress.line()
+        return again
+
+    if backend == "local" and workers == 1:
+        while queue:
+            spec = queue.pop(0)
+            progress.mark(spec.name, status="running")
+            while finished(spec, run_one(spec.to_dict(), str(root))):
+                progress.mark(spec.name, status="running")
+    elif backend == "local":
+        context = multiprocessing.get_context("spawn")  # no forked torch or simulator state
+        with futures.ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+            pending = {}
+
+            def submit(spec: RunSpec) -> None:
+                try:
+                    pending[pool.submit(run_one, spec.to_dict(), str(root))] = spec
+                except futures.process.BrokenProcessPool as exc:
+                    raise HarnessError(f"the process pool broke (a worker died: {exc}); run the same command "
+                                       f"again to continue (finished runs are kept)") from exc
+                progress.mark(spec.name, status="running")
+
+            for spec in queue:
+                submit(spec)
+            while pending:
+                done, _ = futures.wait(pending, return_when=futures.FIRST_COMPLETED)
+                for future in done:
+                    spec = pending.pop(future)
+                    try:
+                        outcome = future.result()
+                    except Exception as exc:  # the worker process died
+                        outcome = {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "seconds": 0.0}
+                    if finished(spec, outcome):
+                        submit(spec)
+    elif backend == "ray":
+        try:
+            import ray
+        except ImportError as exc:
+            raise HarnessError("the ray backend needs Ray: pip install -e \".[sweep]\"") from exc
+        if address and not _ray_address_answers(address):
+            raise HarnessError(f"the Ray cluster at {address} does not answer")
+        ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
+                 logging_level="ERROR", log_to_driver=False)
+        try:
+            task = ray.remote(num_cpus=cpus_per_run)(run_one)
+            pending = {}
+            for spec in queue:
+                pending[task.remote(spec.to_dict(), str(root.resolve()))] = spec
+                progress.mark(spec.name, status="running")
+            while pending:
+                ready, _ = ray.wait(list(pending), num_returns=1)
+                for ref in ready:
+                    spec = pending.pop(ref)
+                    try:
+                        outcome = ray.get(ref)
+                    except Exception as exc:  # the task's worker died
+                        outcome = {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "seconds": 0.0}
+                    if finished(spec, outcome):
+                        pending[task.remote(spec.to_dict(), str(root.resolve()))] = spec
+                        progress.mark(spec.name, status="running")
+        finally:
+            ray.shutdown()
+    else:
+        raise HarnessError(f"unknown backend {backend!r} (valid: local, ray)")
+    return json.loads((root / "sweep.json").read_text())
+
+
+# ------------------------------------------------------------------------------------------ command line
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m hypo_bench.sweep", description=__doc__.split("\n\n")[0])
+    p.add_argument("--grid", type=Path, help="a grid file (TOML; keys: " + ", ".join(sorted(GRID_KEYS)) + ")")
+    p.add_argument("--preset", choices=sorted(PRESETS), help="a built-in grid")
+    p.add_argument("--tasks", help="comma-separated domain[/task] list")
+    p.add_argument("--algos", help="comma-separated algorithms")
+    p.add_argument("--seeds", help="a count (3: seeds 0-2) or a comma-separated list")
+    p.add_argument("--steps", type=float, help="budget of every run (default: each domain's)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="a setting shared by every run (as for hypo_bench.run)")
+    p.add_argument("--vary", action="append", default=[], metavar="KEY=V1,V2",
+                   help="a setting swept over its values (every combination with the other --vary)")
+    p.add_argument("--demo-episodes", help="comma-separated demo episode counts")
+    p.add_argument("--out", help="results root (default: results/sweep, or the preset's)")
+    p.add_argument("--backend", choices=("local", "ray"), default="local")
+    p.add_argument("--workers", type=int, help="parallel runs (default: the machine's CPUs)")
+    p.add_argument("--address", help="ray: address of an existing cluster (host:port)")
+    p.add_argument("--cpus-per-run", type=float, default=1.0, help="ray: CPUs each run asks for (default 1)")
+    p.add_argument("--retries", type=int, default=None, help="tries after a failure before reporting it (default 1)")
+    p.add_argument("--dry-run", action="store_true", help="list the runs and exit")
+    return p
+
+
+def grid_from_args(args: argparse.Namespace) -> dict[str, Any]:
+    grid: dict[str, Any] = {}
+    if args.preset:
+        grid.update(json.loads(json.dumps(PRESETS[args.preset])))
+    if args.grid:
+        try:
+            grid.update(tomllib.loads(args.grid.read_text()))
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            raise HarnessError(f"cannot read grid file {args.grid}: {exc}") from exc
+    if args.tasks:
+        grid["tasks"] = [t.strip() for t in args.tasks.split(",") if t.strip()]
+    if args.algos:
+        grid["algos"] = [a.strip() for a in args.algos.split(",") if a.strip()]
+    if args.seeds:
+        try:
+            grid["seeds"] = int(args.seeds) if "," not in args.seeds else [int(s) for s in args.seeds.split(",")]
+        except ValueError as exc:
+            raise HarnessError(f"--seeds: a count or a comma-separated list of integers, got {args.seeds!r}") from exc
+    if args.steps is not None:
+        grid["steps"] = int(args.steps)
+    if args.demo_episodes:
+        grid["demo_episodes"] = [int(n) for n in args.demo_episodes.split(",")]
+    algo, train, env = split_overrides(args.overrides)
+    grid.setdefault("settings", {}).update({**algo, **{f"train.{k}": v for k, v in train.items()},
+                                            **{f"env.{k}": v for k, v in env.items()}})
+    for pair in args.vary:
+        if "=" not in pair:
+            raise HarnessError(f"--vary expects KEY=V1,V2, got {pair!r}")
+        key, values = pair.split("=", 1)
+        grid.setdefault("vary", {})[key.strip()] = [v.strip() for v in values.split(",")]
+    if args.out:
+        grid["out"] = args.out
+    if args.retries is not None:
+        grid["retries"] = args.retries
+    return grid
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        grid = grid_from_args(args)
+        specs = expand(grid)
+        root = Path(grid.get("out") or "results/sweep")
+        if args.dry_run:
+            print("\n".join(s.name for s in specs))
+            return 0
+        validate(specs)
+        retries = grid.get("retries", 1)
+        if not isinstance(retries, int) or retries < 0:
+            raise HarnessError(f"retries must be a non-negative integer, got {retries!r}")
+        status = run_sweep(specs, root, args.backend, args.workers, retries, args.address, args.cpus_per_run)
+    except HarnessError as exc:
+        print(f"hypo_bench.sweep: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("\nhypo_bench.sweep: interrupted; run the same command again to continue", file=sys.stderr)
+        return 130
+    failed = [name for name, v in status["runs"].items() if v["status"] == "failed"]
+    print(f"sweep: {status['done']} of {status['total']} runs done in {root}"
+          + (f"; failed: {', '.join(failed)}" if failed else ""))
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

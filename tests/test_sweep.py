@@ -1,0 +1,144 @@
+"""Sweeps: the grid, its run names, the local and Ray backends giving the same runs, restarting a
+killed sweep (nothing run twice, nothing lost), retries and failure reports, and bad input."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from conftest import ROOT
+
+from hypo_bench import sweep
+from hypo_bench.registry import HarnessError
+
+# Dense PPO on the kinematic UAV: no demos, seconds per run.
+TINY = {"train.total_steps": 256, "train.num_envs": 2, "train.eval_episodes": 1, "train.tensorboard": False,
+        "train.reward": "dense", "rollout_steps": 32, "minibatch_size": 64, "update_epochs": 1,
+        "env.backend": "kinematic"}
+
+
+def _grid(**extra):
+    return {"tasks": ["uav/corridor"], "algos": ["ppo"], "seeds": 2, "settings": dict(TINY), **extra}
+
+
+def _evals(run_dir: Path) -> list[tuple[str, ...]]:
+    with open(run_dir / "metrics.csv", newline="") as fh:
+        return [(r["step"], r["eval/dense_return"], r["losses/value_loss"]) for r in csv.DictReader(fh)]
+
+
+def test_the_grid_expands_with_stable_names():
+    specs = sweep.expand(_grid(vary={"learning_rate": [1e-3, 3e-4]}))
+    assert len(specs) == 4 and len({s.name for s in specs}) == 4
+    assert [s.seed for s in specs] == [0, 1, 0, 1]
+    assert specs[0].name.startswith("uav-corridor-ppo-s0-")
+    assert sweep.expand(_grid(vary={"learning_rate": [1e-3, 3e-4]}))[0].name == specs[0].name  # deterministic
+    assert sweep.RunSpec.from_dict(specs[0].to_dict()) == specs[0]
+
+
+@pytest.mark.parametrize("grid, words", [
+    ({"tasks": ["uav"], "algo": ["ppo"]}, ["'algo'", "algos"]),
+    ({"tasks": ["nowhere"]}, ["'nowhere'"]),
+    ({"tasks": ["uav"], "seeds": "three"}, ["seeds"]),
+])
+def test_bad_grids_are_one_clear_error(grid, words):
+    with pytest.raises(HarnessError) as err:
+        sweep.expand(grid)
+    for word in words:
+        assert word in str(err.value)
+
+
+def test_a_mistyped_setting_fails_before_anything_runs(tmp_path, capsys):
+    grid = tmp_path / "grid.toml"
+    grid.write_text('tasks = ["uav/corridor"]\nalgos = ["ppo"]\n[settings]\n"train.eval_episodes" = "many"\n')
+    assert sweep.main(["--grid", str(grid), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "eval_episodes" in err[0] and "int" in err[0]
+    assert not (tmp_path / "out").exists()
+
+
+def test_local_sweep_runs_each_run_once_and_skips_finished_ones(tmp_path):
+    status = sweep.run_sweep(sweep.expand(_grid()), tmp_path, workers=1, quiet=True)
+    assert status["done"] == 2 and status["failed"] == 0
+    runs = sorted(p for p in tmp_path.iterdir() if p.is_dir())
+    stamps = [(r / "summary.json").stat().st_mtime_ns for r in runs]
+    again = sweep.run_sweep(sweep.expand(_grid()), tmp_path, workers=1, quiet=True)
+    assert again["done"] == 2 and all(v["skipped"] for v in again["runs"].values())
+    assert [(r / "summary.json").stat().st_mtime_ns for r in runs] == stamps
+
+
+def test_local_pool_and_ray_give_the_same_runs(tmp_path):
+    specs = sweep.expand(_grid())
+    sweep.run_sweep(specs, tmp_path / "local", backend="local", workers=2, quiet=True)
+    sweep.run_sweep(specs, tmp_path / "ray", backend="ray", workers=2, quiet=True)
+    names = sorted(p.name for p in (tmp_path / "local").iterdir() if p.is_dir())
+    assert names == sorted(p.name for p in (tmp_path / "ray").iterdir() if p.is_dir()) == sorted(s.name for s in specs)
+    for name in names:
+        assert _evals(tmp_path / "local" / name) == _evals(tmp_path / "ray" / name)
+
+
+def test_a_failed_run_is_retried_then_reported(tmp_path, monkeypatch, capsys):
+    calls = []
+
+    def flaky(spec_data, root):
+        calls.append(spec_data["seed"])
+        if spec_data["seed"] == 1 or calls.count(0) == 1:
+            return {"name": sweep.RunSpec.from_dict(spec_data).name, "status": "failed", "error": "boom",
+                    "seconds": 0.0}
+        return {"name": sweep.RunSpec.from_dict(spec_data).name, "status": "done", "seconds": 0.1}
+
+    monkeypatch.setattr(sweep, "run_one", flaky)
+    status = sweep.run_sweep(sweep.expand(_grid()), tmp_path, workers=1, retries=2)
+    runs = {v["spec"]["seed"]: v for v in status["runs"].values()}
+    assert runs[0]["status"] == "done" and runs[0]["attempts"] == 2  # failed once, then succeeded
+    assert runs[1]["status"] == "failed" and runs[1]["attempts"] == 3 and runs[1]["error"] == "boom"
+    assert calls == [0, 0, 1, 1, 1]
+    assert json.loads((tmp_path / "sweep.json").read_text())["failed"] == 1
+    assert "failed (boom)" in capsys.readouterr().err
+
+
+def test_a_killed_sweep_restarts_without_running_anything_twice(tmp_path):
+    settings = {**TINY, "train.total_steps": 2048, "train.eval_every": 256}
+    grid = tmp_path / "grid.toml"
+    lines = [f'"{k}" = {json.dumps(v)}' for k, v in settings.items()]
+    grid.write_text('tasks = ["uav/corridor"]\nalgos = ["ppo"]\nseeds = 2\n[settings]\n' + "\n".join(lines) + "\n")
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "hypo_bench.sweep", "--grid", str(grid), "--out", str(out), "--workers", "1"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    specs = sweep.expand(tomllib_load(grid))
+    first, second = (out / s.name for s in specs)
+    deadline = time.time() + 120
+    while time.time() < deadline and not ((first / "summary.json").is_file()
+                                          and (second / "checkpoints" / "last.pt").is_file()):
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert (first / "summary.json").is_file() and not (second / "summary.json").is_file(), "killed too late"
+    stamp = (first / "summary.json").stat().st_mtime_ns
+    done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert (first / "summary.json").stat().st_mtime_ns == stamp  # not run again
+    steps = [int(s) for s, *_ in _evals(second)]
+    assert steps == sorted(set(steps)) and steps[0] == 0 and steps[-1] == 2048  # no row twice, none missing
+    assert len(steps) == 2048 // 256 + 1
+
+
+def tomllib_load(path: Path) -> dict:
+    import tomllib
+
+    return tomllib.loads(path.read_text())
+
+
+def test_a_ray_address_that_does_not_answer(tmp_path, capsys):
+    code = sweep.main(["--tasks", "uav", "--algos", "ppo", "--set", "env.backend=kinematic", "--backend", "ray",
+                       "--address", "127.0.0.1:1", "--out", str(tmp_path / "x")])
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "does not answer" in err[0]
