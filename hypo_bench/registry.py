@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import functools
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -26,38 +26,60 @@ class HarnessError(ValueError):
     """Bad input to the harness; the CLI prints it as one line and exits with code 2."""
 
 
+PROJECT = "hypo-bench"
+"""The distribution of the built-in domains and algorithms."""
+
+
 @dataclass
 class Registry:
     domains: dict[str, Domain]
     algorithms: dict[str, type[Algorithm]]
     unavailable: dict[str, str]
-    """Entry points that failed to load (e.g. a missing optional extra): name -> reason."""
+    """Entry points that failed to load (a missing optional extra, a broken plugin): name -> reason."""
+    origins: dict[str, str] = field(default_factory=dict)
+    """``"domain NAME"`` / ``"algorithm NAME"`` -> the distribution that registered it."""
 
 
-def _load_group(group: str) -> tuple[dict[str, Any], dict[str, str]]:
-    loaded, failed = {}, {}
+def _load_group(group: str) -> tuple[dict[str, Any], dict[str, str], dict[str, str]]:
+    loaded, failed, origins = {}, {}, {}
     for entry in metadata.entry_points(group=group):
+        origins[entry.name] = entry.dist.name if entry.dist is not None else "?"
         try:
             loaded[entry.name] = entry.load()
-        except Exception as exc:  # an adapter with a missing extra must not break the rest
+        except Exception as exc:  # an adapter with a missing extra, or a broken plugin, must not break the rest
             failed[entry.name] = f"{type(exc).__name__}: {exc}"
-    return loaded, failed
+    return loaded, failed, origins
 
 
 @functools.lru_cache(maxsize=1)
 def registry() -> Registry:
     """Load every registered domain and algorithm (cached)."""
-    raw_domains, failed_domains = _load_group(DOMAIN_GROUP)
-    raw_algos, failed_algos = _load_group(ALGORITHM_GROUP)
+    raw_domains, failed_domains, domain_origins = _load_group(DOMAIN_GROUP)
+    raw_algos, failed_algos, algo_origins = _load_group(ALGORITHM_GROUP)
     if not raw_domains and not failed_domains:
         raise HarnessError("no domains are registered: install the project (pip install -e .)")
     domains: dict[str, Domain] = {}
+    gym_ids: dict[str, str] = {}
     for name, value in raw_domains.items():
-        domain = value() if callable(value) and not isinstance(value, Domain) else value
+        try:
+            domain = value() if callable(value) and not isinstance(value, Domain) else value
+        except Exception as exc:
+            failed_domains[name] = f"its entry point raised {type(exc).__name__}: {exc}"
+            continue
         if not isinstance(domain, Domain):
             failed_domains[name] = f"entry point gave {type(domain).__name__}, not a Domain"
             continue
-        domain.register()
+        ids = [task.gym_id for task in domain.tasks.values()]
+        clash = sorted({i for i in ids if ids.count(i) > 1} | {i for i in ids if i in gym_ids})
+        if clash:
+            failed_domains[name] = f"Gymnasium id {clash[0]} is used twice (task env_name must be unique)"
+            continue
+        try:
+            domain.register()
+        except Exception as exc:
+            failed_domains[name] = f"registering its tasks raised {type(exc).__name__}: {exc}"
+            continue
+        gym_ids.update({i: name for i in ids})
         domains[domain.name] = domain
     algorithms: dict[str, type[Algorithm]] = {}
     for name, value in raw_algos.items():
@@ -67,21 +89,31 @@ def registry() -> Registry:
             failed_algos[name] = "entry point is not an agents.base.Algorithm subclass"
     unavailable = {f"domain {k}": v for k, v in failed_domains.items()}
     unavailable.update({f"algorithm {k}": v for k, v in failed_algos.items()})
-    return Registry(domains, algorithms, unavailable)
+    origins = {f"domain {k}": v for k, v in domain_origins.items()}
+    origins.update({f"algorithm {k}": v for k, v in algo_origins.items()})
+    return Registry(domains, algorithms, unavailable, origins)
 
 
-def _lookup(kind: str, name: str, table: dict[str, Any], hint: str = "") -> Any:
+def advice(kind: str, name: str) -> str:
+    """What to do about an entry point that failed: a built-in's missing extra, or a broken plugin."""
+    origin = registry().origins.get(f"{kind} {name}")
+    if origin == PROJECT:
+        return f"; install its extra: pip install -e \".[{name}]\""
+    return f"; the package {origin!r} that registers it is broken: fix or uninstall it"
+
+
+def _lookup(kind: str, name: str, table: dict[str, Any]) -> Any:
     """``table[name]``, or one HarnessError that says why not and what is valid."""
     if name not in table:
         reason = registry().unavailable.get(f"{kind} {name}")
         if reason:
-            raise HarnessError(f"{kind} {name!r} could not be loaded ({reason}){hint}")
+            raise HarnessError(f"{kind} {name!r} could not be loaded ({reason}){advice(kind, name)}")
         raise HarnessError(f"unknown {kind} {name!r} (valid: {', '.join(sorted(table))})")
     return table[name]
 
 
 def get_domain(name: str) -> Domain:
-    return _lookup("domain", name, registry().domains, "; install its extra")
+    return _lookup("domain", name, registry().domains)
 
 
 def get_task(domain: Domain, name: str | None) -> Task:

@@ -70,7 +70,8 @@ def list_registered() -> str:
     r = reg.registry()
     lines = ["domains:"]
     for name, domain in sorted(r.domains.items()):
-        lines.append(f"  {name:<10} {domain.description}")
+        origin = r.origins.get(f"domain {name}", reg.PROJECT)
+        lines.append(f"  {name:<10} {domain.description}" + ("" if origin == reg.PROJECT else f"  [from {origin}]"))
         for task_name, task in domain.tasks.items():
             mark = "*" if task_name == domain.default_task else " "
             lines.append(f"    {mark} {task_name:<16} {task.gym_id:<34} {task.description}")
@@ -82,8 +83,10 @@ def list_registered() -> str:
         doc = (cls.__doc__ or "").strip().splitlines()[0] if cls.__doc__ else ""
         lines.append(f"  {name:<10} {doc}{'  [uses demos]' if cls.uses_demos else ''}")
     if r.unavailable:
-        lines.append("unavailable:")
-        lines += [f"  {k}: {v}" for k, v in sorted(r.unavailable.items())]
+        lines.append("unavailable (broken or missing an extra):")
+        for key, reason in sorted(r.unavailable.items()):
+            kind, name = key.split(" ", 1)
+            lines.append(f"  {key} [from {r.origins.get(key, '?')}]: {reason}{reg.advice(kind, name)}")
     lines.append("(* = default task)")
     return "\n".join(lines)
 
