@@ -8,8 +8,9 @@ seeds; each seed's mean normalized score over its last 10 evaluations, and their
 mean (IQM) with a 95% stratified-bootstrap interval (rliable); how many seeds passed Demo + 25
 and at which step each first did; the final normalized score (mean, min..max); the final success
 rate, the mean steps/s and the budget. Everything is computed from ``metrics.csv``. ``--plot``
-draws the mean normalized-score curve of each group with a min..max band, plus the demo and
-expert lines, as in the paper's figures.
+draws the mean normalized-score curve of each group with its 95% stratified-bootstrap band
+(rliable), plus the demo and expert lines, as in the paper's figures; ``--out`` writes a report
+folder with rliable's aggregates, probabilities of improvement and performance profiles.
 """
 
 from __future__ import annotations
@@ -178,6 +179,18 @@ def _table(groups: dict[tuple[str, str, str], list[dict[str, Any]]], markdown: b
     return "\n".join(out)
 
 
+def curve_band(stack: np.ndarray, reps: int = 500) -> tuple[np.ndarray, np.ndarray] | None:
+    """The 95% stratified-bootstrap interval (rliable) of the mean over runs at every evaluation
+    (``stack``: runs x evaluations); None with fewer than 2 runs or missing evaluations."""
+    if stack.shape[0] < 2 or not np.all(np.isfinite(stack)):
+        return None
+    from rliable import library as rly
+
+    np.random.seed(0)
+    _, interval = rly.get_interval_estimates({"c": stack}, lambda x: np.mean(x, axis=0), reps=reps)
+    return interval["c"][0], interval["c"][1]
+
+
 def _online(algo: str, summary: dict[str, Any]) -> bool:
     """Whether a run's curve is over env steps (older summaries lack the flag: ask the registered class)."""
     if "online" in summary:
@@ -211,8 +224,10 @@ def plot(groups: dict[tuple[str, str, str], list[dict[str, Any]]], path: Path) -
             curves = [np.interp(grid, r["steps"], r["scores"], right=np.nan) for r in runs]
             stack = np.vstack(curves)
             mean = np.nanmean(stack, 0)
-            ax.plot(grid, mean, label=f"{algo.upper()} ({len(runs)} seeds)")
-            ax.fill_between(grid, np.nanmin(stack, 0), np.nanmax(stack, 0), alpha=0.2)
+            line = ax.plot(grid, mean, label=f"{algo.upper()} ({len(runs)} seeds)")[0]
+            band = curve_band(stack)
+            if band is not None:
+                ax.fill_between(grid, band[0], band[1], alpha=0.2, color=line.get_color())
             # The demo line is that of the runs that learned from demos.
             demo_levels += [(r["summary"].get("references") or {}).get("demo_normalized") for r in runs
                             if r["summary"].get("demos")]

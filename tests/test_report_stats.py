@@ -132,3 +132,11 @@ def test_partial_and_empty_results_roots(tmp_path, capsys):
     assert report.main([str(tmp_path), "--out", str(tmp_path / "rep")]) == 0
     assert "partial results: 1 unfinished" in capsys.readouterr().err
     assert "**Partial**: 1 run(s) unfinished" in (tmp_path / "rep" / "table.md").read_text()
+
+
+def test_the_curve_band_is_rliables_interval_of_the_mean():
+    stack = np.array([[0.0, 10.0], [10.0, 10.0], [20.0, 10.0]])
+    low, high = report.curve_band(stack)
+    assert 0.0 <= low[0] < 10.0 < high[0] <= 20.0  # spread at the first evaluation
+    assert low[1] == high[1] == 10.0  # none at the second
+    assert report.curve_band(stack[:1]) is None  # one run: no band
