@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 import shlex
 import shutil
@@ -146,6 +147,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--quality", type=float, default=25.0, help="normalized score of the partial expert (default 25)")
+    p.add_argument("--qualities", metavar="Q1,Q2,...",
+                   help="a demo study: one dataset per quality, all from the same expert run, into "
+                        "<task dir>/quality=<q>/ (e.g. 10,25,50; use --episodes for the largest count)")
     p.add_argument("--episodes", type=int, default=10, help="demo episodes (default 10)")
     p.add_argument("--noise", type=float, default=0.01, help="collection noise (default 0.01)")
     p.add_argument("--candidates", type=int, default=8, help="checkpoints re-evaluated around the quality (default 8)")
@@ -265,8 +269,10 @@ def choose_from_policies(s: Setup, args: argparse.Namespace) -> Chosen:
                   previous.get("source_run_command"), None, selection)
 
 
-def choose_from_run(s: Setup, args: argparse.Namespace) -> Chosen:
-    """Step 1 from a dense run's snapshots (trained here unless ``--expert-run`` names one)."""
+def choose_from_run(s: Setup, args: argparse.Namespace, qualities: list[float] | None = None) -> list[Chosen]:
+    """Step 1 from a dense run's snapshots (trained here unless ``--expert-run`` names one): the expert
+    once, and a partial expert for each requested quality (``--quality``, or ``--qualities`` for a
+    demo study: all from the same run)."""
     if args.expert_run:
         run_dir = Path(args.expert_run)
         if not (run_dir / "metrics.csv").is_file():
@@ -289,26 +295,32 @@ def choose_from_run(s: Setup, args: argparse.Namespace) -> Chosen:
         for step in top
     }
     expert_step = max(expert_round, key=lambda step: expert_round[step])
-    selection: dict[str, Any] = {"expert": {"episodes": 20, "seed": s.seeds["expert_selection"],
-                                            "dense_returns": {str(k): v for k, v in expert_round.items()}}}
+    expert_selection = {"episodes": 20, "seed": s.seeds["expert_selection"],
+                        "dense_returns": {str(k): v for k, v in expert_round.items()}}
     # The partial expert: candidates logged nearest the quality, re-evaluated; normalized with a
     # provisional expert score from the selection round (the final one is measured in step 2).
     provisional = ReferenceScores(rand.dense_return, expert_round[expert_step])
     logged_norm = {step: provisional.normalize(logged[step]) for step in ckpts if step in logged}
-    near = sorted(logged_norm, key=lambda step: abs(logged_norm[step] - args.quality))[: args.candidates]
-    candidate_returns: dict[str, float] = {}
-    for step in sorted(near):
-        res = evaluate_fixed(s.task, greedy(load_policy(ckpts[step])), s.seeds["partial_selection"],
-                             args.candidate_episodes, s.env_config)
-        candidate_returns[str(step)] = res.dense_return
-        print(f"  candidate step {step}: normalized {provisional.normalize(res.dense_return):.1f}", file=sys.stderr)
-    partial_step = int(select_nearest({k: provisional.normalize(v) for k, v in candidate_returns.items()},
-                                      args.quality))
-    selection["partial_expert"] = {"episodes": args.candidate_episodes, "seed": s.seeds["partial_selection"],
-                                   "dense_returns": candidate_returns}
-    checkpoints = {"expert": load_checkpoint(ckpts[expert_step]), "partial": load_checkpoint(ckpts[partial_step])}
-    return Chosen(load_policy(ckpts[expert_step]), load_policy(ckpts[partial_step]), expert_step, partial_step,
-                  rand, run_dir, _run_command(run_dir), checkpoints, selection)
+    chosen = []
+    for quality in qualities or [args.quality]:
+        near = sorted(logged_norm, key=lambda step: abs(logged_norm[step] - quality))[: args.candidates]
+        candidate_returns: dict[str, float] = {}
+        for step in sorted(near):
+            res = evaluate_fixed(s.task, greedy(load_policy(ckpts[step])), s.seeds["partial_selection"],
+                                 args.candidate_episodes, s.env_config)
+            candidate_returns[str(step)] = res.dense_return
+            print(f"  quality {quality:g}: candidate step {step}: normalized "
+                  f"{provisional.normalize(res.dense_return):.1f}", file=sys.stderr)
+        partial_step = int(select_nearest({k: provisional.normalize(v) for k, v in candidate_returns.items()},
+                                          quality))
+        selection = {"expert": expert_selection, "quality": quality,
+                     "partial_expert": {"episodes": args.candidate_episodes, "seed": s.seeds["partial_selection"],
+                                        "dense_returns": candidate_returns}}
+        checkpoints = {"expert": load_checkpoint(ckpts[expert_step]),
+                       "partial": load_checkpoint(ckpts[partial_step])}
+        chosen.append(Chosen(load_policy(ckpts[expert_step]), load_policy(ckpts[partial_step]), expert_step,
+                             partial_step, rand, run_dir, _run_command(run_dir), checkpoints, selection))
+    return chosen
 
 
 def measure_references(s: Setup, chosen: Chosen, episodes: int) -> tuple[ReferenceScores, EvalResult, EvalResult]:
@@ -372,13 +384,34 @@ def write_outputs(s: Setup, args: argparse.Namespace, chosen: Chosen, refs: Refe
 
 
 def pipeline(args: argparse.Namespace) -> dict[str, Any]:
-    """The four steps; nothing is written before the last one."""
+    """The four steps; nothing is written before the last one. With ``--qualities``, steps 2-4 run once
+    per quality into ``<task dir>/quality=<q>/`` (a demo study: every dataset from the same expert run)."""
     s = setup(args)
-    chosen = choose_from_policies(s, args) if args.policies else choose_from_run(s, args)
-    refs, expert, partial = measure_references(s, chosen, args.reference_episodes)
-    episodes = collect(s.task, noisy(chosen.partial, s.space, args.noise, s.seeds["noise"]), args.episodes,
-                       s.seeds["demos"], s.env_config)
-    return write_outputs(s, args, chosen, refs, expert, partial, episodes)
+    qualities = _qualities(args)
+    if args.policies:
+        if qualities:
+            raise HarnessError("--qualities chooses partial experts from a run: not with --policies")
+        chosen_all = [choose_from_policies(s, args)]
+    else:
+        chosen_all = choose_from_run(s, args, qualities)
+    record: dict[str, Any] = {}
+    for chosen in chosen_all:
+        target = s if not qualities else dataclasses.replace(
+            s, task_dir=s.task_dir / f"quality={chosen.selection['quality']:g}")
+        refs, expert, partial = measure_references(target, chosen, args.reference_episodes)
+        episodes = collect(target.task, noisy(chosen.partial, target.space, args.noise, target.seeds["noise"]),
+                           args.episodes, target.seeds["demos"], target.env_config)
+        record = write_outputs(target, args, chosen, refs, expert, partial, episodes)
+    return record
+
+
+def _qualities(args: argparse.Namespace) -> list[float]:
+    if not getattr(args, "qualities", None):
+        return []
+    try:
+        return [float(q) for q in args.qualities.split(",") if q.strip()]
+    except ValueError as exc:
+        raise HarnessError(f"--qualities: comma-separated normalized scores, got {args.qualities!r}") from exc
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -54,9 +54,13 @@ PRESETS: dict[str, dict[str, Any]] = {
     "paper-mujoco": {"tasks": ["mujoco/hopper", "mujoco/walker2d", "mujoco/halfcheetah", "mujoco/ant"],
                      "algos": ["hypo", "ppo", "bc", "gail", "pofd", "logo"], "seeds": list(range(10)),
                      "steps": 6_000_000, "out": "results/paper-mujoco"},
-    # The demo count study (Figure 5) on Hopper: HYPO, GAIL and LOGO from 1, 5 and 10 of the shipped episodes.
+    # The demo count and quality study (Figure 5) on Hopper: HYPO, GAIL and LOGO from 1, 5, 10 and 20
+    # episodes of partial experts at 10, 25 and 50 normalized, all from one expert run; make the data first:
+    #   python -m hypo_bench.demos --domain mujoco --task hopper --expert-run RUN --qualities 10,25,50 \
+    #       --episodes 20 --out data/study
     "demo-study": {"tasks": ["mujoco/hopper"], "algos": ["hypo", "gail", "logo"], "seeds": [0],
-                   "demo_episodes": [1, 5, 10], "out": "results/demo-study"},
+                   "demos": [f"data/study/mujoco/hopper/quality={q}/demos" for q in (10, 25, 50)],
+                   "demo_episodes": [1, 5, 10, 20], "out": "results/demo-study"},
 }
 
 

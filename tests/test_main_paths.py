@@ -329,3 +329,30 @@ def test_report_table_and_plot(tmp_path, mujoco_hypo):
     assert len(np.unique(image.reshape(-1, 3), axis=0)) > 10  # curves, bands and text, not a blank canvas
     for colour in ((31, 119, 180), (255, 127, 14)):  # matplotlib's first two line colours: the two groups' curves
         assert (np.abs(image.astype(int) - colour).sum(axis=2) < 30).sum() > 100, colour
+
+
+def test_a_demo_study_writes_one_dataset_per_quality_from_one_expert_run(tmp_path_factory):
+    run_dir = expert_run(tmp_path_factory, "football")
+    out = tmp_path_factory.mktemp("study")
+    proc = run_cli("--domain", "football", "--expert-run", str(run_dir), "--out", str(out), "--qualities", "10,60",
+                   "--episodes", "2", "--candidates", "4", "--candidate-episodes", "2", "--reference-episodes", "3",
+                   module="hypo_bench.demos")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    task_dir = out / "football" / "breakthrough"
+    refs = {q: json.loads((task_dir / f"quality={q}" / "references.json").read_text()) for q in ("10", "60")}
+    assert [refs[q]["selection"]["quality"] for q in ("10", "60")] == [10.0, 60.0]
+    # One expert run: the same expert and references for every quality; each partial expert is the
+    # candidate nearest its own quality.
+    assert refs["10"]["expert_step"] == refs["60"]["expert_step"] and refs["10"]["random"] == refs["60"]["random"]
+    for q, quality in (("10", 10.0), ("60", 60.0)):
+        provisional = {"random": refs[q]["random"],
+                       "expert": refs[q]["selection"]["expert"]["dense_returns"][str(refs[q]["expert_step"])]}
+        candidates = {int(k): normalize(provisional, v)
+                      for k, v in refs[q]["selection"]["partial_expert"]["dense_returns"].items()}
+        assert refs[q]["partial_expert_step"] == min(candidates, key=lambda k: (abs(candidates[k] - quality), k))
+        assert (task_dir / f"quality={q}" / "demos").is_dir()
+    proc = run_cli("--domain", "football", "--steps", "128", "--num-envs", "2", "--set", "rollout_steps=64",
+                   "--set", "guider_pretrain_steps=5", "--set", "train.eval_episodes=1", "--no-progress",
+                   "--demos", str(task_dir / "quality=60" / "demos"), "--demo-episodes", "1",
+                   "--out", str(out / "runs"))
+    assert proc.returncode == 0, proc.stderr[-2000:]
