@@ -134,13 +134,19 @@ def group_runs(runs: list[Path], allow_mixed: bool = False) -> dict[tuple[str, s
     return dict(sorted(groups.items()))
 
 
-def table(groups: dict[tuple[str, str, str], list[dict[str, Any]]], markdown: bool = True) -> str:
+COMPACT = ("algo", "seeds", "steps", "passed demo + 25 (first step)", "last-10 mean per seed", "IQM [95% CI]",
+           "demo")
+"""The columns of ``--compact`` (the README's per-task tables)."""
+
+
+def table(groups: dict[tuple[str, str, str], list[dict[str, Any]]], markdown: bool = True,
+          compact: bool = False) -> str:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN groups (no references) print nan
-        return _table(groups, markdown)
+        return _table(groups, markdown, compact)
 
 
-def _table(groups: dict[tuple[str, str, str], list[dict[str, Any]]], markdown: bool) -> str:
+def _table(groups: dict[tuple[str, str, str], list[dict[str, Any]]], markdown: bool, compact: bool = False) -> str:
     header = ["domain/task", "algo", "seeds", "steps", "last-10 mean per seed", "IQM [95% CI]",
               "passed demo + 25 (first step)", "final normalized (mean, min..max)", "final success", "demo",
               "steps/s"]
@@ -169,6 +175,10 @@ def _table(groups: dict[tuple[str, str, str], list[dict[str, Any]]], markdown: b
             f"{np.nanmean(final):.1f} ({np.nanmin(final):.1f}..{np.nanmax(final):.1f})", f"{np.nanmean(success):.2f}",
             f"{np.mean(demo):.1f}" if demo else "n/a", f"{np.nanmean(sps):,.0f}",
         ])
+    if compact:
+        keep = [header.index(c) for c in COMPACT]
+        header = [header[i] for i in keep]
+        lines = [[row[i] for i in keep] for row in lines]
     if markdown:
         out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
         out += ["| " + " | ".join(row) + " |" for row in lines]
@@ -443,6 +453,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("paths", nargs="+", type=Path, help="run folders or folders holding them")
     p.add_argument("--plot", type=Path, help="write learning curves (PNG) here")
     p.add_argument("--markdown", action="store_true", help="print a Markdown table")
+    p.add_argument("--compact", action="store_true", help="fewer columns: " + ", ".join(COMPACT))
     p.add_argument("--out", type=Path, help="write a report folder here (table.md, CSVs, curves, profiles)")
     p.add_argument("--allow-mixed", action="store_true",
                    help="aggregate runs of one task and algorithm even if their configs differ")
@@ -457,7 +468,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"hypo_bench.report: note: partial results: {len(partial)} unfinished run(s) left out",
                   file=sys.stderr)
         groups = group_runs(runs, allow_mixed=args.allow_mixed)
-        print(table(groups, markdown=args.markdown))
+        print(table(groups, markdown=args.markdown, compact=args.compact))
         if args.plot:
             plot(groups, args.plot)
             print(f"curves: {args.plot}")

@@ -1,6 +1,6 @@
 """``python -m hypo_bench.sweep``: a grid of runs on one machine (a process pool) or a Ray cluster.
 
-    python -m hypo_bench.sweep --tasks mujoco/hopper,football --algos hypo,ppo --seeds 3 --out results/x
+    python -m hypo_bench.sweep --tasks mujoco/hopper,football --algos hypo,ppo --seeds 3 --out runs/x
     python -m hypo_bench.sweep --grid grid.toml --backend ray --address 10.0.0.5:6379
     python -m hypo_bench.sweep --preset quick
 
@@ -49,18 +49,18 @@ PRESETS: dict[str, dict[str, Any]] = {
     # Two cores, under 30 minutes: HYPO against its sparse-PPO control on the fast domains at short budgets.
     "quick": {"tasks": ["uav/corridor", "mujoco/hopper"], "algos": ["hypo", "ppo"], "seeds": [0, 1, 2],
               "steps": 300_000, "task_settings": {"uav/corridor": {"env.backend": "kinematic"}},
-              "out": "results/quick"},
+              "out": "runs/quick"},
     # The paper's MuJoCo grid (Figure 4): for a cluster (about 2,400 CPU-hours at 6-10M steps).
     "paper-mujoco": {"tasks": ["mujoco/hopper", "mujoco/walker2d", "mujoco/halfcheetah", "mujoco/ant"],
                      "algos": ["hypo", "ppo", "bc", "gail", "pofd", "logo"], "seeds": list(range(10)),
-                     "steps": 6_000_000, "out": "results/paper-mujoco"},
+                     "steps": 6_000_000, "out": "runs/paper-mujoco"},
     # The demo count and quality study (Figure 5) on Hopper: HYPO, GAIL and LOGO from 1, 5, 10 and 20
     # episodes of partial experts at 10, 25 and 50 normalized, all from one expert run; make the data first:
     #   python -m hypo_bench.demos --domain mujoco --task hopper --expert-run RUN --qualities 10,25,50 \
     #       --episodes 20 --out data/study
     "demo-study": {"tasks": ["mujoco/hopper"], "algos": ["hypo", "gail", "logo"], "seeds": [0],
                    "demos": [f"data/study/mujoco/hopper/quality={q}/demos" for q in (10, 25, 50)],
-                   "demo_episodes": [1, 5, 10, 20], "out": "results/demo-study"},
+                   "demo_episodes": [1, 5, 10, 20], "out": "runs/demo-study"},
 }
 
 
@@ -335,7 +335,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--vary", action="append", default=[], metavar="KEY=V1,V2",
                    help="a setting swept over its values (every combination with the other --vary)")
     p.add_argument("--demo-episodes", help="comma-separated demo episode counts")
-    p.add_argument("--out", help="results root (default: results/sweep, or the preset's)")
+    p.add_argument("--out", help="results root (default: runs/sweep, or the preset's runs/<preset>)")
     p.add_argument("--backend", choices=("local", "ray"), default="local")
     p.add_argument("--workers", type=int, help="parallel runs (default: the machine's CPUs)")
     p.add_argument("--address", help="ray: address of an existing cluster (host:port)")
@@ -387,7 +387,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         grid = grid_from_args(args)
         specs = expand(grid)
-        root = Path(grid.get("out") or "results/sweep")
+        root = Path(grid.get("out") or "runs/sweep")
         if args.dry_run:
             print("\n".join(s.name for s in specs))
             return 0
