@@ -21,7 +21,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from agents.base import AlgorithmError
-from agents.nets import action_feature_dim, action_features, mlp
+from agents.nets import action_feature_dim, action_features, discriminator_step, mlp
 from agents.optim import FlatAdam
 from agents.ppo import PPO, PPOConfig
 from agents.rollout import Demonstrations, Rollout
@@ -128,7 +128,7 @@ class GAIL(PPO):
         c = self.config
         agent_obs = self.obs_normalizer(rollout.flat("obs"))
         agent_actions = rollout.flat("env_actions")
-        loss = acc_d = acc_a = torch.zeros(())
+        metrics: dict[str, float] = {}
         for _ in range(c.disc_steps):
             d_idx = torch.randint(0, len(self.demo_obs), (c.disc_batch_size,), generator=self.disc_rng)
             a_idx = torch.randint(0, len(agent_obs), (c.disc_batch_size,), generator=self.disc_rng)
@@ -144,13 +144,8 @@ class GAIL(PPO):
             if c.grad_penalty > 0:
                 (grad,) = torch.autograd.grad(logits_d.sum(), demo_obs, create_graph=True)
                 loss = loss + c.grad_penalty * grad.pow(2).sum(-1).mean()
-            self.disc_optimizer.zero_grad()
-            loss.backward()
-            self.disc_optimizer.step()
-            with torch.no_grad():
-                acc_d = (logits_d > 0).float().mean()
-                acc_a = (logits_a < 0).float().mean()
-        return {"disc/loss": float(loss.detach()), "disc/acc_demo": float(acc_d), "disc/acc_agent": float(acc_a)}
+            metrics = discriminator_step(self.disc_optimizer, loss, logits_d, logits_a)
+        return metrics
 
     # ---------------------------------------------------------------- persistence
     def state_dict(self) -> dict[str, Any]:

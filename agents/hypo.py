@@ -83,6 +83,7 @@ from agents.nets import (
     NumpyActor,
     action_feature_dim,
     action_features,
+    discriminator_step,
     distribution_from_params,
     mlp,
 )
@@ -396,20 +397,15 @@ class HYPO(PPO):
 
     def update_discriminator(self) -> dict[str, float]:
         c = self.config
-        loss = acc_d = acc_a = torch.zeros(())
+        metrics: dict[str, float] = {}
         for _ in range(c.disc_steps):
             demo_obs, demo_act = self._demo_batch(c.batch_size)
             agent_obs, agent_act = self._agent_batch(c.batch_size)
             logits_d = self._disc_logits(demo_obs, demo_act)
             logits_a = self._disc_logits(agent_obs, agent_act)
-            loss = pu_loss(logits_d, logits_a, self.eta, c.nnpu)
-            self.disc_optimizer.zero_grad()
-            loss.backward()
-            self.disc_optimizer.step()
-            with torch.no_grad():
-                acc_d = (logits_d > 0).float().mean()
-                acc_a = (logits_a < 0).float().mean()
-        return {"disc/loss": float(loss.detach()), "disc/acc_demo": float(acc_d), "disc/acc_agent": float(acc_a)}
+            metrics = discriminator_step(self.disc_optimizer, pu_loss(logits_d, logits_a, self.eta, c.nnpu),
+                                         logits_d, logits_a)
+        return metrics
 
     def update_guider(self) -> dict[str, float]:
         c = self.config

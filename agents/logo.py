@@ -33,7 +33,16 @@ import torch
 
 from agents.base import Algorithm, AlgorithmError, PolicyStep
 from agents.gail import SADiscriminator, discriminator_loss, gail_reward
-from agents.nets import Actor, Critic, NumpyActor, NumpyMLP, NumpyNormalizer, ObsNormalizer, obs_dim_of
+from agents.nets import (
+    Actor,
+    Critic,
+    NumpyActor,
+    NumpyMLP,
+    NumpyNormalizer,
+    ObsNormalizer,
+    discriminator_step,
+    obs_dim_of,
+)
 from agents.optim import FlatAdam
 from agents.ppo import PPOConfig
 from agents.rollout import Demonstrations, Rollout, compute_gae
@@ -244,18 +253,13 @@ class LOGO(Algorithm):
         agent_obs = self.obs_normalizer(rollout.flat("obs"))
         agent_actions = rollout.flat("env_actions")
         demo_obs = self.obs_normalizer(self.demo_obs)
-        loss = acc_d = acc_a = torch.zeros(())
+        metrics: dict[str, float] = {}
         for _ in range(self.config.disc_steps):
             logits_d = self.disc(demo_obs, self.demo_actions)
             logits_a = self.disc(agent_obs, agent_actions)
             loss = discriminator_loss(logits_d, logits_a)
-            self.disc_optimizer.zero_grad()
-            loss.backward()
-            self.disc_optimizer.step()
-            with torch.no_grad():
-                acc_d = (logits_d > 0).float().mean()
-                acc_a = (logits_a < 0).float().mean()
-        return {"disc/loss": float(loss.detach()), "disc/acc_demo": float(acc_d), "disc/acc_agent": float(acc_a)}
+            metrics = discriminator_step(self.disc_optimizer, loss, logits_d, logits_a)
+        return metrics
 
     def fit_critic(self, critic: Critic, obs: torch.Tensor, returns: torch.Tensor) -> float:
         """L-BFGS on the mean squared error plus an L2 penalty (LOGO's critic fit); returns the MSE."""

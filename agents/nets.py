@@ -367,3 +367,15 @@ class NumpyNormalizer:
         if not self.enabled:
             return obs
         return np.clip((obs - self.mean) / self.std, -self.clip, self.clip)
+
+
+def discriminator_step(optimizer, loss: torch.Tensor, logits_demo: torch.Tensor,
+                       logits_agent: torch.Tensor) -> dict[str, float]:
+    """One optimizer step on a discriminator's loss, and its metrics: the loss and the accuracy on demo
+    samples (logit > 0) and on agent samples (logit < 0) of the logits it was computed from."""
+    optimizer.zero_grad()
+    loss.backward()
+    optimizer.step()
+    with torch.no_grad():
+        return {"disc/loss": float(loss.detach()), "disc/acc_demo": float((logits_demo > 0).float().mean()),
+                "disc/acc_agent": float((logits_agent < 0).float().mean())}

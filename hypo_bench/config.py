@@ -58,6 +58,19 @@ def _type_name(annotation: Any) -> str:
     return getattr(annotation, "__name__", None) or str(annotation).replace("typing.", "")
 
 
+def _first_member(convert, value: Any, union: Any) -> Any:
+    """``convert(value, member)`` for the first member of a union type (not None) that accepts it."""
+    errors = []
+    for member in typing.get_args(union):
+        if member is type(None):
+            continue
+        try:
+            return convert(value, member)
+        except ValueError as exc:
+            errors.append(str(exc))
+    raise ValueError("; ".join(errors) or f"{value!r} is not {_type_name(union)}")
+
+
 def parse_value(text: str, annotation: Any) -> Any:
     """Parse command-line ``text`` as a value of the type ``annotation``."""
     origin = typing.get_origin(annotation)
@@ -65,15 +78,7 @@ def parse_value(text: str, annotation: Any) -> Any:
     if origin in (typing.Union, types.UnionType):
         if text.strip().lower() in ("none", "null") and type(None) in args:
             return None
-        errors = []
-        for arg in args:
-            if arg is type(None):
-                continue
-            try:
-                return parse_value(text, arg)
-            except ValueError as exc:
-                errors.append(str(exc))
-        raise ValueError("; ".join(errors))
+        return _first_member(parse_value, text, annotation)
     if annotation is bool:
         return _parse_bool(text)
     if annotation is int:
@@ -120,15 +125,7 @@ def coerce(value: Any, annotation: Any) -> Any:
     if origin in (typing.Union, types.UnionType):
         if value is None and type(None) in args:
             return None
-        errors = []
-        for arg in args:
-            if arg is type(None):
-                continue
-            try:
-                return coerce(value, arg)
-            except ValueError as exc:
-                errors.append(str(exc))
-        raise ValueError("; ".join(errors) or f"{value!r} is not {_type_name(annotation)}")
+        return _first_member(coerce, value, annotation)
     if isinstance(value, str) and annotation is not str:
         return parse_value(value, annotation)
     if annotation is bool:
