@@ -178,8 +178,9 @@ def run_one(spec_data: dict[str, Any], root: str) -> dict[str, Any]:
             run_dir.mkdir(parents=True)
             write_config(run_dir, plan)
             train(plan, run_dir=run_dir)
-    except (HarnessError, DomainError, AlgorithmError, KeyboardInterrupt, Exception) as exc:
-        # A failed or crashed run must not take the sweep down: it is reported (and retried).
+    except (HarnessError, DomainError, AlgorithmError, Exception) as exc:
+        # A failed or crashed run must not take the sweep down: it is reported (and retried). Ctrl-C is
+        # not caught: it stops the sweep (the run resumes from its checkpoint next time).
         return {"name": spec.name, "status": "failed", "error": f"{type(exc).__name__}: {exc}",
                 "seconds": time.perf_counter() - start}
     return {"name": spec.name, "status": "done", "skipped": False, "seconds": time.perf_counter() - start}
