@@ -60,6 +60,9 @@ list, DESIGN.md section 4):
 * the KL target is the guider as stored at collection, one update stale (authors): ``kl_target="fresh"``;
 * the joint PPO ratio and the guider pre-training above are also listed there as paper/code differences.
 
+On MuJoCo the harness's learner core (shared by every learner there) decays the learning rate linearly to 0
+over the budget (authors: ``use_lr_decay``, off by default): ``--set anneal_lr=false`` restores a constant rate.
+
 The training loop's evaluation also differs: 10 deterministic episodes on MuJoCo from fixed start states,
 every 1/50 of the budget (authors: 5 episodes every 10,000 steps), and the MuJoCo budget is 2M steps
 (authors: 6-10M), both on Gymnasium's v5 envs (authors: gym v2).
