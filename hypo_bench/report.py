@@ -176,7 +176,8 @@ def _table(groups: dict[tuple[str, str, str], list[dict[str, Any]]], markdown: b
             f"{np.mean(demo):.1f}" if demo else "n/a", f"{np.nanmean(sps):,.0f}",
         ])
     if compact:
-        keep = [header.index(c) for c in COMPACT]
+        several = len({(d, t) for d, t, _ in groups}) > 1
+        keep = [header.index(c) for c in (("domain/task",) if several else ()) + COMPACT]
         header = [header[i] for i in keep]
         lines = [[row[i] for i in keep] for row in lines]
     if markdown:
