@@ -1,10 +1,11 @@
 """PPO training throughput: hypo-bench's PPO vs Stable-Baselines3's PPO, in one run.
 
-Same env (Hopper-v5, dense), same rollout length per env, epochs, minibatch size and number of
+Same env (a MuJoCo v5 task, dense), same rollout length per env, epochs, minibatch size and number of
 envs; both on one torch thread; env steps per second including updates, median of ``--repeats``.
 Also the raw simulator rate with random actions (the ceiling).
 
     python benchmarks/throughput.py --repeats 3 --iterations 4
+    python benchmarks/throughput.py --task ant --envs 8
 """
 
 from __future__ import annotations
@@ -30,13 +31,16 @@ def raw_rate(env_id: str, steps: int = 20_000) -> float:
     return steps / (time.perf_counter() - t)
 
 
-def ours(num_envs: int, rollout: int, iterations: int, minibatch: int, epochs: int) -> float:
+V5_IDS = {"hopper": "Hopper-v5", "walker2d": "Walker2d-v5", "halfcheetah": "HalfCheetah-v5", "ant": "Ant-v5"}
+
+
+def ours(num_envs: int, rollout: int, iterations: int, minibatch: int, epochs: int, task_name: str = "hopper") -> float:
     from agents.ppo import PPO, PPOConfig
     from hypo_bench.registry import get_domain
     from hypo_bench.training import RunContext, TrainConfig, Trainer
 
     domain = get_domain("mujoco")
-    task = domain.task("hopper")
+    task = domain.task(task_name)
     cfg = PPOConfig(rollout_steps=rollout, minibatch_size=minibatch, update_epochs=epochs, normalize_obs=False)
     total = rollout * num_envs * iterations
     train = TrainConfig(total_steps=total, num_envs=num_envs, reward="dense", eval_every=10**12,
@@ -58,11 +62,11 @@ class _NoEval:
     sparse_return = dense_return = success_rate = length = 0.0
 
 
-def sb3(num_envs: int, rollout: int, iterations: int, minibatch: int, epochs: int) -> float:
+def sb3(num_envs: int, rollout: int, iterations: int, minibatch: int, epochs: int, task_name: str = "hopper") -> float:
     from stable_baselines3 import PPO as SB3PPO
     from stable_baselines3.common.env_util import make_vec_env
 
-    env = make_vec_env("Hopper-v5", n_envs=num_envs, seed=0)
+    env = make_vec_env(V5_IDS[task_name], n_envs=num_envs, seed=0)
     model = SB3PPO("MlpPolicy", env, n_steps=rollout, batch_size=minibatch, n_epochs=epochs, device="cpu",
                    seed=0, verbose=0)
     total = rollout * num_envs * iterations
@@ -78,9 +82,10 @@ def main() -> None:
     p.add_argument("--minibatch", type=int, default=64)
     p.add_argument("--epochs", type=int, default=10)
     p.add_argument("--envs", type=int, nargs="+", default=[1, 8])
+    p.add_argument("--task", choices=sorted(V5_IDS), default="hopper", help="the MuJoCo task (default hopper)")
     args = p.parse_args()
     torch.set_num_threads(1)
-    print(f"raw Hopper-v5 random-action steps/s: {raw_rate('Hopper-v5'):,.0f}")
+    print(f"raw {V5_IDS[args.task]} random-action steps/s: {raw_rate(V5_IDS[args.task]):,.0f}")
     print(f"settings: batch 2048 per iteration, minibatch {args.minibatch}, {args.epochs} epochs, "
           f"{args.iterations} iterations, median of {args.repeats}")
     print(f"{'envs':>4} {'ours SPS':>10} {'SB3 SPS':>10} {'ratio':>7}")
@@ -88,8 +93,8 @@ def main() -> None:
         rollout = 2048 // n
         a, b = [], []
         for _ in range(args.repeats):  # interleaved, so drifts in machine load hit both
-            a.append(ours(n, rollout, args.iterations, args.minibatch, args.epochs))
-            b.append(sb3(n, rollout, args.iterations, args.minibatch, args.epochs))
+            a.append(ours(n, rollout, args.iterations, args.minibatch, args.epochs, args.task))
+            b.append(sb3(n, rollout, args.iterations, args.minibatch, args.epochs, args.task))
         ma, mb = statistics.median(a), statistics.median(b)
         print(f"{n:>4} {ma:>10,.0f} {mb:>10,.0f} {ma / mb:>7.2f}")
 
