@@ -214,21 +214,34 @@ def apply_overrides(config: Any, overrides: dict[str, str], what: str) -> Any:
     return apply_layer(config, overrides, what)
 
 
-def split_overrides(pairs: list[str]) -> tuple[dict[str, str], dict[str, str], dict[str, str]]:
-    """``key=value`` strings -> (algorithm, train, env) override dicts of text values."""
-    algo, train, env = {}, {}, {}
+def parse_pairs(pairs: list[str]) -> dict[str, str]:
+    """``--set key=value`` strings -> ``{key: text}`` (keys with ``-`` read as ``_``)."""
+    settings = {}
     for pair in pairs:
         if "=" not in pair:
             raise HarnessError(f"--set expects key=value, got {pair!r}")
         key, value = pair.split("=", 1)
-        key = key.strip().replace("-", "_")
-        if key.startswith("train."):
-            train[key[len("train.") :]] = value
-        elif key.startswith("env."):
-            env[key[len("env.") :]] = value
+        settings[key.strip().replace("-", "_")] = value
+    return settings
+
+
+def split_settings(settings: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
+    """``{"train.X": .., "env.Y": .., "Z": ..}`` -> (algorithm, loop, environment) layers."""
+    algo, train, env = {}, {}, {}
+    for key, value in settings.items():
+        name = key.strip().replace("-", "_")
+        if name.startswith("train."):
+            train[name[len("train."):]] = value
+        elif name.startswith("env."):
+            env[name[len("env."):]] = value
         else:
-            algo[key.removeprefix("algo.")] = value
+            algo[name.removeprefix("algo.")] = value
     return algo, train, env
+
+
+def split_overrides(pairs: list[str]) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
+    """``key=value`` strings -> (algorithm, train, env) override dicts of text values."""
+    return split_settings(parse_pairs(pairs))
 
 
 def env_settings(task: Any, values: Mapping[str, Any], layer: str = "environment") -> dict[str, Any]:

@@ -27,7 +27,7 @@ from agents.ppo import LEARNER_CORE
 from domains.base import Domain, ReferenceScores, Task
 from hypo_bench import provenance
 from hypo_bench import registry as reg
-from hypo_bench.config import apply_layer, env_settings, from_dict
+from hypo_bench.config import apply_layer, env_settings, from_dict, split_settings
 from hypo_bench.datasets import load_demos_for_run
 from hypo_bench.registry import HarnessError
 from hypo_bench.training import RunContext, TrainConfig, Trainer, atomic_write_text, config_dict, load_checkpoint
@@ -52,20 +52,6 @@ class Plan:
     """What the run is made with (library versions, the project's commit), read once."""
     version_mismatch: dict[str, dict[str, list[str]]] = dataclasses.field(default_factory=dict)
     """Shipped data (``demos``, ``references``) made with other simulator versions than installed."""
-
-
-def split_settings(settings: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any], dict[str, Any]]:
-    """``{"train.X": .., "env.Y": .., "Z": ..}`` -> (algorithm, loop, environment) layers."""
-    algo, train, env = {}, {}, {}
-    for key, value in settings.items():
-        name = key.strip().replace("-", "_")
-        if name.startswith("train."):
-            train[name[len("train."):]] = value
-        elif name.startswith("env."):
-            env[name[len("env."):]] = value
-        else:
-            algo[name.removeprefix("algo.")] = value
-    return algo, train, env
 
 
 CLI_FLAGS = {"train.total_steps": "--steps", "train.seed": "--seed", "train.num_envs": "--num-envs",

@@ -22,7 +22,7 @@ from typing import Any
 from agents.base import AlgorithmError
 from domains.base import DomainError
 from hypo_bench import registry as reg
-from hypo_bench.config import describe, split_overrides
+from hypo_bench.config import describe, parse_pairs
 from hypo_bench.plan import (
     DEFAULT_ALGO,
     Plan,
@@ -98,9 +98,7 @@ FLAG_SETTINGS = {"steps": "total_steps", "seed": "seed", "num_envs": "num_envs",
 def cli_settings(args: argparse.Namespace) -> dict[str, Any]:
     """The command line's layer of settings: ``--set`` pairs, and the flags as the loop settings
     they stand for (a flag and a ``--set`` of the same setting must agree)."""
-    algo, train_text, env = split_overrides(args.overrides)
-    settings: dict[str, Any] = {**algo, **{f"train.{k}": v for k, v in train_text.items()},
-                                **{f"env.{k}": v for k, v in env.items()}}
+    settings: dict[str, Any] = dict(parse_pairs(args.overrides))
     for flag, name in FLAG_SETTINGS.items():
         value = getattr(args, flag)
         if value is None:

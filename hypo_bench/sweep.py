@@ -38,7 +38,7 @@ from typing import Any
 from agents.base import AlgorithmError
 from domains.base import DomainError
 from hypo_bench import registry as reg
-from hypo_bench.config import split_overrides
+from hypo_bench.config import parse_pairs
 from hypo_bench.registry import HarnessError
 from hypo_bench.training import atomic_write_text
 
@@ -368,9 +368,7 @@ def grid_from_args(args: argparse.Namespace) -> dict[str, Any]:
         grid["steps"] = int(args.steps)
     if args.demo_episodes:
         grid["demo_episodes"] = [int(n) for n in args.demo_episodes.split(",")]
-    algo, train, env = split_overrides(args.overrides)
-    grid.setdefault("settings", {}).update({**algo, **{f"train.{k}": v for k, v in train.items()},
-                                            **{f"env.{k}": v for k, v in env.items()}})
+    grid.setdefault("settings", {}).update(parse_pairs(args.overrides))
     for pair in args.vary:
         if "=" not in pair:
             raise HarnessError(f"--vary expects KEY=V1,V2, got {pair!r}")
