@@ -187,13 +187,14 @@ def make_sparse_env(task: str, reward: str = "sparse", **config: Any) -> SparseL
     return SparseLocomotionEnv(base_id, reward=reward, **config, **base_kwargs)
 
 
-def _task(name: str, env_name: str, description: str) -> Task:
+def _task(name: str, env_name: str, description: str, **defaults: Any) -> Task:
     return Task(
         name=name,
         env_name=env_name,
         entry_point="domains.mujoco:make_sparse_env",
         description=description,
-        kwargs={"task": name, "indicator_threshold": _TASKS[name][1], "success_distance": _TASKS[name][2]},
+        kwargs={"task": name, "indicator_threshold": _TASKS[name][1], "success_distance": _TASKS[name][2],
+                **defaults},
         config_class=SparseLocomotionConfig,
     )
 
@@ -205,7 +206,11 @@ DOMAIN = Domain(
         "hopper": _task("hopper", "Hopper", "Hopper-v5, sparse forward-progress reward"),
         "walker2d": _task("walker2d", "Walker2d", "Walker2d-v5, sparse forward-progress reward"),
         "halfcheetah": _task("halfcheetah", "HalfCheetah", "HalfCheetah-v5, sparse forward-progress reward"),
-        "ant": _task("ant", "Ant", "Ant-v5, sparse forward-progress reward"),
+        # Ant-v5 without the 78 contact-force entries (27 observations, not 105): the paper's Ant (v2/v3
+        # under mujoco-py >= 2.0) saw those entries as zeros, so leaving them out keeps the information
+        # its agents had, and shrinks the nets' input and the demos fourfold.
+        "ant": _task("ant", "Ant", "Ant-v5 (no contact forces in the observation), sparse forward-progress reward",
+                     v5_kwargs={"include_cfrc_ext_in_observation": False}),
     },
     default_task="hopper",
     # Every learner trains 2M steps (BC: 50k gradient steps); the dense expert 1M.
