@@ -8,6 +8,12 @@ Two sparse modes (DESIGN 2.1):
   HalfCheetah).
 
 The dense reward is the v5 env's own. ``x0`` is the x position right after reset.
+
+HalfCheetah's levels are 10 m, not 2 m: it cannot fall, so a random policy drifts far enough to reach
+a 2 m level in 25% of its episodes (20 episodes) and sparse PPO with 2 m levels learned to run (97.8
+normalized at 684k steps). With 10 m levels, and with LOGO's indicator at 20 m, a random policy never
+scored and sparse PPO stayed at 0 through 1M steps (seed 0; -0.5 at 1M in both). The levels keep
+HYPO's reward form on all four tasks; 10 m is the smallest size measured that is sparse.
 """
 
 from __future__ import annotations
@@ -205,7 +211,10 @@ DOMAIN = Domain(
     tasks={
         "hopper": _task("hopper", "Hopper", "Hopper-v5, sparse forward-progress reward"),
         "walker2d": _task("walker2d", "Walker2d", "Walker2d-v5, sparse forward-progress reward"),
-        "halfcheetah": _task("halfcheetah", "HalfCheetah", "HalfCheetah-v5, sparse forward-progress reward"),
+        # HalfCheetah cannot fall, so 2 m levels are not sparse there: sparse PPO reached 97.8 normalized at
+        # 684k steps with them. With 10 m levels (or LOGO's indicator at 20 m) it stayed at 0 (module docstring).
+        "halfcheetah": _task("halfcheetah", "HalfCheetah", "HalfCheetah-v5, sparse forward-progress reward (10 m levels)",
+                             level_size=10.0),
         # Ant-v5 without the 78 contact-force entries (27 observations, not 105): the paper's Ant (v2/v3
         # under mujoco-py >= 2.0) saw those entries as zeros, so leaving them out keeps the information
         # its agents had, and shrinks the nets' input and the demos fourfold.
