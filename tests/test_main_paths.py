@@ -130,6 +130,35 @@ def test_hypo_on_the_shipped_demos(tmp_path_factory, mujoco_hypo, domain, task):
     assert f"demo {refs['demo_normalized']:.1f}" in proc.stdout
 
 
+MUJOCO_TASKS = ("hopper", "walker2d", "halfcheetah", "ant")
+
+
+@pytest.mark.parametrize("task", [t for t in MUJOCO_TASKS if t != "hopper"])
+def test_hypo_on_every_mujoco_task_s_shipped_demos(tmp_path_factory, task):
+    """``--domain mujoco --task T`` finds T's own shipped references and demos (not Hopper's)."""
+    run_dir, _ = hypo_run(tmp_path_factory, "mujoco", "--task", task)
+    assert run_dir.name.startswith(f"mujoco-{task}-hypo-s0-")
+    refs = shipped_references("mujoco", task)
+    rows, summary, config = check_run_numbers(run_dir, refs)
+    check_shipped_demos("mujoco", task, config, summary, refs)
+    for key in HYPO_COLUMNS:
+        assert math.isfinite(rows[-1][key]), key
+
+
+@pytest.mark.parametrize("task", MUJOCO_TASKS)
+def test_every_mujoco_task_ships_a_partial_expert_from_its_expert_run(task):
+    """The data the issue asks for: random below the demos below the expert; a partial expert at about 25
+    normalized, an earlier checkpoint of the expert's own run (not a noised good policy); 10 demo
+    episodes; the command that remakes it."""
+    refs = shipped_references("mujoco", task)
+    assert refs["random"] < refs["demo"] < refs["expert"]
+    assert 15.0 <= refs["demo_normalized"] <= 35.0 and 15.0 <= refs["partial_expert_normalized"] <= 35.0
+    assert refs["partial_expert_step"] < refs["expert_step"]
+    assert refs["demo_episodes"] == 10 == len(dataset_returns(DATA / "mujoco" / task / "demos"))
+    assert refs["command"].startswith(f"python -m hypo_bench.demos --domain mujoco --task {task}")
+    assert (DATA / "mujoco" / task / "expert.pt").stat().st_size < 200_000
+
+
 def evaluate_here(policy_path, domain: str, task: str, seeds, env_config: dict | None = None):
     """Deterministic episodes of a saved policy from the given reset seeds, written here (not the
     harness's evaluation): the mean dense and sparse returns."""

@@ -117,3 +117,22 @@ def test_v5_info_keys_only_on_request():
     full = hypo_bench.make("mujoco", "hopper", full_info=True)
     full.reset(seed=0)
     assert "x_velocity" in full.step(full.action_space.sample())[4]
+
+
+def test_halfcheetah_levels_are_10_m_and_the_others_2_m():
+    """HalfCheetah's default levels are 10 m (2 m ones are not sparse for a robot that cannot fall)."""
+    cheetah = gym.make("hypo_bench/HalfCheetah-v0", reward="sparse")
+    cheetah.reset(seed=0)
+    assert _step_at(cheetah, 6.0)[1] == 0.0      # a 2 m level would have paid 3 here
+    assert _step_at(cheetah, 10.5)[1] == 1.0
+    assert _step_at(cheetah, 21.0)[1] == 1.0
+    for name in ("hopper", "walker2d", "ant"):
+        assert DOMAIN.tasks[name].config().level_size == 2.0, name
+    # a user's level size still wins
+    assert gym.make("hypo_bench/HalfCheetah-v0", level_size=2.0).unwrapped.level_size == 2.0
+
+
+def test_ant_observes_no_contact_forces_unless_asked():
+    assert gym.make("hypo_bench/Ant-v0").observation_space.shape == (27,)
+    asked = gym.make("hypo_bench/Ant-v0", v5_kwargs={"include_cfrc_ext_in_observation": True})
+    assert asked.observation_space.shape == (105,)
