@@ -56,7 +56,7 @@ class SparseLocomotionConfig:
     full_info: bool = sparse_setting(False)
     """Pass the v5 env's own info keys on (they cost about 13% of 8-env training speed)."""
     v5_kwargs: dict[str, Any] = field(default_factory=dict)
-    """Keyword arguments of the underlying Gymnasium v5 env (e.g. ``{'use_contact_forces': True}`` for Ant)."""
+    """Keyword arguments of the underlying Gymnasium v5 env (e.g. ``{'include_cfrc_ext_in_observation': True}`` puts Ant's contact forces back)."""
 
 
 class SparseLocomotionEnv(gym.Env):
@@ -215,9 +215,9 @@ DOMAIN = Domain(
         # 684k steps with them. With 10 m levels (or LOGO's indicator at 20 m) it stayed at 0 (module docstring).
         "halfcheetah": _task("halfcheetah", "HalfCheetah", "HalfCheetah-v5, sparse forward-progress reward (10 m levels)",
                              level_size=10.0),
-        # Ant-v5 without the 78 contact-force entries (27 observations, not 105): the paper's Ant (v2/v3
-        # under mujoco-py >= 2.0) saw those entries as zeros, so leaving them out keeps the information
-        # its agents had, and shrinks the nets' input and the demos fourfold.
+        # Ant-v5 without its 78 contact-force entries (27 observations, not 105): the paper's Ant was gym's
+        # v2 class, whose contact forces are all zeros under mujoco-py >= 2.0, so leaving them out most
+        # likely keeps the information its agents had, and shrinks the nets' input and the demos fourfold.
         "ant": _task("ant", "Ant", "Ant-v5 (no contact forces in the observation), sparse forward-progress reward",
                      v5_kwargs={"include_cfrc_ext_in_observation": False}),
     },
