@@ -56,7 +56,7 @@ class SparseLocomotionConfig:
     full_info: bool = sparse_setting(False)
     """Pass the v5 env's own info keys on (they cost about 13% of 8-env training speed)."""
     v5_kwargs: dict[str, Any] = field(default_factory=dict)
-    """Keyword arguments of the underlying Gymnasium v5 env (e.g. ``{'include_cfrc_ext_in_observation': True}`` puts Ant's contact forces back)."""
+    """Keyword arguments of the underlying v5 env (``{'include_cfrc_ext_in_observation': True}``: Ant's forces)."""
 
 
 class SparseLocomotionEnv(gym.Env):
@@ -213,8 +213,8 @@ DOMAIN = Domain(
         "walker2d": _task("walker2d", "Walker2d", "Walker2d-v5, sparse forward-progress reward"),
         # HalfCheetah cannot fall, so 2 m levels are not sparse there: sparse PPO reached 97.8 normalized at
         # 684k steps with them. With 10 m levels (or LOGO's indicator at 20 m) it stayed at 0 (module docstring).
-        "halfcheetah": _task("halfcheetah", "HalfCheetah", "HalfCheetah-v5, sparse forward-progress reward (10 m levels)",
-                             level_size=10.0),
+        "halfcheetah": _task("halfcheetah", "HalfCheetah",
+                             "HalfCheetah-v5, sparse forward-progress reward (10 m levels)", level_size=10.0),
         # Ant-v5 without its 78 contact-force entries (27 observations, not 105): the paper's Ant was gym's
         # v2 class, whose contact forces are all zeros under mujoco-py >= 2.0, so leaving them out most
         # likely keeps the information its agents had, and shrinks the nets' input and the demos fourfold.
