@@ -12,7 +12,7 @@ from domains.base import Domain, DomainError, ReferenceScores, Task
 
 __all__ = ["Domain", "DomainError", "ReferenceScores", "Task", "register_builtin"]
 
-BUILTIN = ("domains.mujoco", "domains.football", "domains.uav")
+BUILTIN = ("domains.mujoco", "domains.football", "domains.uav", "domains.driving")
 
 
 def register_builtin() -> list[str]:

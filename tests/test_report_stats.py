@@ -59,20 +59,28 @@ def test_offline_runs_are_told_apart_for_the_curves():
     assert _online("bc", {"online": True}) is True  # the run's own record wins
 
 
-def _synthetic(tmp_path, task, algo, seed, level, config=None):
-    """A finished run whose every evaluation scores ``level`` (so its last-10 mean is ``level``)."""
-    run = tmp_path / f"{task}-{algo}-s{seed}"
-    run.mkdir()
+def _synthetic(tmp_path, task, algo, seed, level, config=None, *, name=None, scores=None, demos=None, demo=27.5,
+               train=None):
+    """A finished run whose every evaluation scores ``level`` (so its last-10 mean is ``level``), or
+    ``scores``; ``demos`` is the run's record of its demo dataset (config.json and summary.json)."""
+    scores = [level] * 12 if scores is None else scores
+    run = tmp_path / (name or f"{task}-{algo}-s{seed}")
+    run.mkdir(parents=True)
     with open(run / "metrics.csv", "w", newline="") as fh:
         writer = csv.DictWriter(fh, ["step", "eval/normalized_score"])
         writer.writeheader()
-        for k in range(12):
-            writer.writerow({"step": 1000 * k, "eval/normalized_score": level})
-    summary = {"domain": "mujoco", "task": task, "algo": algo, "seed": seed, "reward": "sparse", "total_steps": 11000,
-               "final_normalized_score": level, "final_success_rate": 0.0, "steps_per_second": 1.0,
-               "references": {"demo_normalized": 27.5}, "demos": {"path": "x"}, "online": True}
+        for k, score in enumerate(scores):
+            writer.writerow({"step": 1000 * k, "eval/normalized_score": score})
+    summary = {"domain": "mujoco", "task": task, "algo": algo, "seed": seed, "reward": "sparse",
+               "total_steps": 1000 * (len(scores) - 1), "final_normalized_score": scores[-1],
+               "final_success_rate": 0.0, "steps_per_second": 1.0,
+               "references": {"random": 10.0, "expert": 110.0, "demo_normalized": demo},
+               "demos": demos or {"path": "x"}, "online": True}
     (run / "summary.json").write_text(json.dumps(summary))
-    (run / "config.json").write_text(json.dumps({"algo_config": config or {"lr": 1}, "train": {"seed": seed}}))
+    record = {"algo_config": config or {"lr": 1}, "train": {"seed": seed, **(train or {})}}
+    if demos:
+        record["demos"] = demos
+    (run / "config.json").write_text(json.dumps(record))
     return run
 
 
@@ -104,7 +112,10 @@ def test_aggregates_and_improvement_match_rliable_computed_directly(tmp_path):
     expected = np.mean([[1.0 if x > y else 0.5 if x == y else 0.0 for y in [0, 1, 2, 90]] for x in [80, 85, 90, 95]])
     assert improvement[("mujoco/hopper", "ppo")]["P(hypo > algo)"] == pytest.approx(expected)
     assert improvement[("mujoco/walker", "ppo")]["P(hypo > algo)"] == pytest.approx(1.0)
-    assert 0.0 <= improvement[("all 2 tasks", "ppo")]["low"] <= improvement[("all 2 tasks", "ppo")]["high"] <= 1.0
+    # Across tasks: the mean of the per-task probabilities (HYPO's walker runs all beat PPO's).
+    across = improvement[("all 2 tasks", "ppo")]
+    assert across["P(hypo > algo)"] == pytest.approx((expected + 1.0) / 2)
+    assert 0.0 <= across["low"] <= across["P(hypo > algo)"] <= across["high"] <= 1.0
     # The report folder holds all of it.
     report.write_report(groups, tmp_path / "report", [], "python -m hypo_bench.report x")
     for name in ("table.md", "scores.csv", "aggregates.csv", "improvement.csv", "curves.png", "profiles.png"):
@@ -135,8 +146,167 @@ def test_partial_and_empty_results_roots(tmp_path, capsys):
 
 
 def test_the_curve_band_is_rliables_interval_of_the_mean():
+    from rliable import library as rly
+
     stack = np.array([[0.0, 10.0], [10.0, 10.0], [20.0, 10.0]])
     low, high = report.curve_band(stack)
     assert 0.0 <= low[0] < 10.0 < high[0] <= 20.0  # spread at the first evaluation
     assert low[1] == high[1] == 10.0  # none at the second
     assert report.curve_band(stack[:1]) is None  # one run: no band
+    # rliable's stratified-bootstrap interval of the mean (seed 0, 500 resamples), not mean +- sd or min..max
+    # (with 6 runs the bootstrap rarely draws the same run six times: its interval is inside min..max).
+    stack = np.array([[0.0, 5.0], [10.0, 5.0], [20.0, 5.0], [30.0, 6.0], [40.0, 6.0], [50.0, 6.0]])
+    low, high = report.curve_band(stack)
+    np.random.seed(0)
+    _, interval = rly.get_interval_estimates({"c": stack}, lambda x: np.mean(x, axis=0), reps=500)
+    assert np.allclose(low, interval["c"][0]) and np.allclose(high, interval["c"][1])
+    assert np.all(stack.min(axis=0) < low) and np.all(high < stack.max(axis=0))
+    sd = stack.std(axis=0)
+    assert not np.allclose(low, stack.mean(axis=0) - sd)
+
+
+def test_the_plotted_band_is_the_curve_band(tmp_path, monkeypatch):
+    from matplotlib.axes import Axes
+
+    for seed, level in enumerate([0.0, 10.0, 20.0]):
+        _synthetic(tmp_path / "runs", "hopper", "hypo", seed, level)
+    groups = report.group_runs(report.find_runs([tmp_path / "runs"]))
+    drawn = []
+    original = Axes.fill_between
+
+    def spy(self, x, y1, y2=0, **kwargs):
+        drawn.append((np.asarray(y1, float), np.asarray(y2, float)))
+        return original(self, x, y1, y2, **kwargs)
+
+    monkeypatch.setattr(Axes, "fill_between", spy)
+    report.plot(groups, tmp_path / "curves.png")
+    low, high = report.curve_band(np.repeat([[0.0], [10.0], [20.0]], 12, axis=1))
+    assert len(drawn) == 1 and np.allclose(drawn[0][0], low) and np.allclose(drawn[0][1], high)
+
+
+def test_the_help_prints():
+    with pytest.raises(SystemExit) as done:
+        report.main(["--help"])
+    assert done.value.code == 0
+
+
+# ------------------------------------------------------------------------------------------ the demo study
+# Last-10 means by (algo, quality folder, demo episodes): one value per seed. GAIL has no 5-episode run at 50.
+STUDY = {("hypo", 10, 1): [20.0], ("hypo", 10, 5): [40.0, 46.0], ("hypo", 10, 20): [61.2],
+         ("hypo", 50, 1): [30.0], ("hypo", 50, 5): [55.0], ("hypo", 50, 20): [80.0],
+         ("gail", 10, 1): [5.0], ("gail", 10, 5): [12.0], ("gail", 10, 20): [25.0],
+         ("gail", 50, 1): [8.0], ("gail", 50, 20): [33.0]}
+# What a run records as its demos' normalized score: that of the episodes it used (its first N of 20), so
+# only the 20-episode runs record the dataset's own level (11.5 and 48.0).
+USED_DEMO = {(10, 1): 7.0, (10, 5): 9.0, (10, 20): 11.5, (50, 1): 44.0, (50, 5): 47.0, (50, 20): 48.0}
+
+
+def _study_run(tmp_path, algo, folder, episodes, seed, level, used_demo, config=None, train=None):
+    """A run of a demo study: its last 10 evaluations average ``level``, but its final one and the mean of
+    all of them do not (so a cell from the wrong column shows)."""
+    demos = {"path": str(tmp_path / "data" / "mujoco" / "hopper" / folder / "demos"), "episodes_used": episodes,
+             "episodes_available": 20}
+    scores = [0.0] * 3 + [level - 1.0] * 9 + [level + 9.0]
+    name = f"{algo}-{folder.replace('/', '-')}-n{episodes}-s{seed}"
+    return _synthetic(tmp_path / "runs", "hopper", algo, seed, level, config, name=name, scores=scores, demos=demos,
+                      demo=used_demo, train=train)
+
+
+def _study(tmp_path):
+    for (algo, quality, n), levels in STUDY.items():
+        for seed, level in enumerate(levels):
+            _study_run(tmp_path, algo, f"quality={quality}", n, seed, level, USED_DEMO[(quality, n)])
+    return tmp_path / "runs"
+
+
+def _markdown_rows(text):
+    """{(algo, quality): {column: cell}} of the Markdown table in ``text``."""
+    lines = [line for line in text.splitlines() if line.startswith("|")]
+    header = [c.strip() for c in lines[0].strip("|").split("|")]
+    rows = [dict(zip(header, (c.strip() for c in line.strip("|").split("|")), strict=True)) for line in lines[2:]]
+    return {(r["algo"], r["demo quality"]): r for r in rows}
+
+
+def test_demo_study_cells_are_the_hand_computed_means(tmp_path, capsys):
+    root = _study(tmp_path)
+    assert report.main([str(root)]) == 2  # the plain report refuses them: they differ in their demos
+    assert "different configs" in capsys.readouterr().err
+    assert report.main([str(root), "--demo-study"]) == 0
+    out = capsys.readouterr().out
+    assert "1 seed per cell" in out
+    rows = _markdown_rows(out)
+    cells = {key: {c: r[c] for c in ("1 ep.", "5 ep.", "20 ep.")} for key, r in rows.items()}
+    assert cells == {
+        ("hypo", "10"): {"1 ep.": "20.0 (n=1)", "5 ep.": "43.0 (n=2)", "20 ep.": "61.2 (n=1)"},
+        ("hypo", "50"): {"1 ep.": "30.0 (n=1)", "5 ep.": "55.0 (n=1)", "20 ep.": "80.0 (n=1)"},
+        ("gail", "10"): {"1 ep.": "5.0 (n=1)", "5 ep.": "12.0 (n=1)", "20 ep.": "25.0 (n=1)"},
+        ("gail", "50"): {"1 ep.": "8.0 (n=1)", "5 ep.": "-", "20 ep.": "33.0 (n=1)"},
+    }
+    # The dataset's own level: that recorded by the runs that used all 20 of its episodes.
+    assert {k: r["dataset's demo level"] for k, r in rows.items()} == {
+        ("hypo", "10"): "11.5", ("hypo", "50"): "48.0", ("gail", "10"): "11.5", ("gail", "50"): "48.0"}
+
+
+@pytest.mark.parametrize("change, named", [({"config": {"lr": 2}}, "algo_config.lr"),
+                                           ({"train": {"total_steps": 5}}, "train.total_steps")])
+def test_demo_study_refuses_runs_differing_in_more_than_the_demos(tmp_path, capsys, change, named):
+    root = _study(tmp_path)
+    _study_run(tmp_path, "hypo", "quality=50", 5, 1, 57.0, USED_DEMO[(50, 5)], **change)
+    assert report.main([str(root), "--demo-study"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "different configs" in err[0] and named in err[0] and "mujoco/hopper hypo" in err[0]
+    assert report.main([str(root), "--demo-study", "--allow-mixed"]) == 0
+
+
+def test_demo_study_writes_its_figure_and_csv(tmp_path, capsys):
+    from matplotlib import image
+
+    root = _study(tmp_path)
+    assert report.main([str(root), "--demo-study", "--out", str(tmp_path / "study")]) == 0
+    out = tmp_path / "study"
+    text = (out / "demo_study.md").read_text()
+    assert "![demo study](demo_study.png)" in text and "| hypo | 10 | 11.5 | 20.0 (n=1) | 43.0 (n=2) |" in text
+    with open(out / "demo_study.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == sum(len(v) for v in STUDY.values())
+    values = ("last10_normalized", "dataset_demo_normalized", "used_demos_normalized")
+    got = {(r["algo"], float(r["demo_quality"]), int(r["demo_episodes"]), int(r["seed"])):
+           tuple(round(float(r[c]), 6) for c in values) for r in rows}
+    assert got == {(a, q, n, seed): (level, USED_DEMO[(q, 20)], USED_DEMO[(q, n)])
+                   for (a, q, n), levels in STUDY.items() for seed, level in enumerate(levels)}
+    picture = image.imread(out / "demo_study.png")
+    assert picture.shape[1] == 2 * 450  # one panel (4.5 inches at 100 dpi) per quality
+    # What the panels draw: per quality, the demo level, and per algorithm the mean and the points per seed.
+    panels = report.plot_study(report.study_runs(report.find_runs([root])), tmp_path / "again.png")
+    assert [(p["quality"], p["demo"], p["counts"]) for p in panels] == [(10.0, 11.5, [1, 5, 20]),
+                                                                        (50.0, 48.0, [1, 5, 20])]
+    assert panels[0]["lines"]["hypo"] == {"episodes": [1, 5, 20], "mean": pytest.approx([20.0, 43.0, 61.2]),
+                                          "points": [[20.0], pytest.approx([40.0, 46.0]), [pytest.approx(61.2)]]}
+    assert panels[1]["lines"]["gail"]["episodes"] == [1, 20]
+
+
+def test_demo_study_quality_and_level_come_from_what_was_recorded(tmp_path, capsys):
+    # No run used every episode: the level is the dataset's own demo return (references.json, written by
+    # hypo_bench.demos) normalized with the runs' references (10 and 110): 100 * (40 - 10) / 100 = 30.
+    data = tmp_path / "data" / "mujoco" / "hopper"
+    (data / "mid").mkdir(parents=True)
+    (data / "mid" / "references.json").write_text(json.dumps({"selection": {"quality": 25}, "demo": 40.0,
+                                                              "demo_normalized": 33.3}))
+    # A moved dataset: its folder says 30, its record 50; the record wins.
+    (data / "moved" / "quality=30").mkdir(parents=True)
+    (data / "moved" / "quality=30" / "references.json").write_text(json.dumps({"selection": {"quality": 50}}))
+    _study_run(tmp_path, "hypo", "mid", 1, 0, 20.0, 17.0)
+    _study_run(tmp_path, "hypo", "mid", 5, 0, 30.0, 26.0)
+    _study_run(tmp_path, "hypo", "moved/quality=30", 5, 0, 40.0, 45.0)
+    assert report.main([str(tmp_path / "runs"), "--demo-study"]) == 0
+    rows = _markdown_rows(capsys.readouterr().out)
+    assert set(rows) == {("hypo", "25"), ("hypo", "50")}
+    assert rows[("hypo", "25")]["dataset's demo level"] == "30.0"
+    assert rows[("hypo", "50")]["dataset's demo level"] == "n/a"
+    assert (rows[("hypo", "25")]["1 ep."], rows[("hypo", "25")]["5 ep."]) == ("20.0 (n=1)", "30.0 (n=1)")
+
+
+def test_demo_study_needs_runs_with_demos(tmp_path, capsys):
+    _synthetic(tmp_path, "hopper", "ppo", 0, 5.0)  # records no dataset (demos.path "x" but no episode count)
+    assert report.main([str(tmp_path), "--demo-study"]) == 2
+    assert "no demo dataset recorded" in capsys.readouterr().err
