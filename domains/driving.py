@@ -22,16 +22,17 @@ Settings chosen by measurement (``benchmarks/driving_speed.py``; docs/driving.md
   arrival no random episode (0 of 50) and no constant action (0 of 25 each) succeeds, while a scripted
   gap-keeping driver arrives in 8 of 25: sparse, and reachable.
 * ``highway`` keeps highway-fast's 5 Hz simulation, 1 Hz policy, 30 s and 20 vehicles. The vehicle
-  count is the main speed knob (10 vehicles ran 1.5-2x faster, 50 about 3x slower), but with 10
+  count is the main speed knob (10 vehicles ran 1.4-2.1x faster, 50 about 3x slower), but with 10
   vehicles constant actions arrive sometimes (idle 2 of 25); 15 Hz simulation halves the speed.
   Random: sparse return -0.90, no episode with a positive sparse reward, 90% crashes, dense 9.06.
 * ``parking`` keeps highway-env's 15 Hz simulation, 5 Hz policy and no parked cars, with a 20 s time
   limit (100 steps; highway-env: 100 s, after which all 50 random episodes had crashed). Its step is
-  mostly highway-env's pandas observation (about 77% in a profile), so a 5 Hz simulation bought nothing
-  measurable. Random: sparse return -0.78, no success in 50, 78% crashes, dense -35.26.
-* Speed with random actions, one process, relative to raw Gymnasium Hopper-v5 in the same run
-  (median of 3, the machine shared with two trainings): parking 0.0176x Hopper, highway 0.0051x
-  (in a lighter-loaded single-repeat run: 206 and 46 steps/s beside Hopper's 11,817).
+  mostly highway-env's pandas observation (about 77% in a profile): the simulation frequency's effect on
+  speed stayed within the run-to-run noise. Random: sparse return -0.78, no success in 50, 78% crashes,
+  dense -35.26.
+* Speed with random actions, one process, on a shared machine, relative to raw Gymnasium Hopper-v5
+  measured in the same run: parking 98 steps/s, highway 24 beside Hopper's 6,019 (0.0124x and 0.0051x;
+  median of 3); over three runs parking 0.0124-0.0176x Hopper, highway 0.0039-0.0051x.
 
 Not measured yet: the dense PPO expert and sparse PPO on these tasks (``python -m hypo_bench.demos
 --domain driving`` makes the references, expert and demos). Braking all the time on ``highway`` scores
