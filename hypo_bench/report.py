@@ -128,16 +128,21 @@ def group_runs(runs: list[Path], allow_mixed: bool = False) -> dict[tuple[str, s
         algo = s["algo"] if s.get("reward") != "dense" else f"{s['algo']} (dense)"
         groups[(s["domain"], s["task"], algo)].append(data)
     if not allow_mixed:
-        for key, members in groups.items():
-            first = members[0]
-            for other in members[1:]:
-                diff = _differences(first["identity"], other["identity"])
-                if diff:
-                    raise HarnessError(
-                        f"{'/'.join(key[:2])} {key[2]}: runs with different configs in one aggregate "
-                        f"({first['path'].name} and {other['path'].name} differ in {', '.join(diff[:5])}); "
-                        f"report them apart, or pass --allow-mixed")
+        refuse_mixed(groups, "one aggregate")
     return dict(sorted(groups.items()))
+
+
+def refuse_mixed(groups: dict[tuple[str, str, str], list[dict[str, Any]]], what: str, also: str = "") -> None:
+    """One clear error if two runs of a group differ in their config identity (``what`` names the group)."""
+    for key, members in sorted(groups.items()):
+        first = members[0]
+        for other in members[1:]:
+            diff = _differences(first["identity"], other["identity"])
+            if diff:
+                raise HarnessError(
+                    f"{'/'.join(key[:2])} {key[2]}: runs with different configs in {what} "
+                    f"({first['path'].name} and {other['path'].name} differ in {', '.join(diff[:5])}{also}); "
+                    f"report them apart, or pass --allow-mixed")
 
 
 COMPACT = ("algo", "seeds", "steps", "passed demo + 25 (first step)", "last-10 mean per seed", "IQM [95% CI]",
@@ -510,15 +515,7 @@ def study_runs(runs: list[Path], allow_mixed: bool = False) -> list[dict[str, An
         by_algo: dict[tuple[str, str, str], list[dict[str, Any]]] = defaultdict(list)
         for r in out:
             by_algo[(r["domain"], r["task"], r["algo"])].append(r)
-        for key, members in sorted(by_algo.items()):
-            first = members[0]
-            for other in members[1:]:
-                diff = _differences(first["identity"], other["identity"])
-                if diff:
-                    raise HarnessError(
-                        f"{'/'.join(key[:2])} {key[2]}: runs with different configs in one demo study "
-                        f"({first['path'].name} and {other['path'].name} differ in {', '.join(diff[:5])}, not only "
-                        f"in their demos); report them apart, or pass --allow-mixed")
+        refuse_mixed(by_algo, "one demo study", ", not only in their demos")
     datasets = study_datasets(out)
     for r in out:
         r["quality"] = datasets[(r["domain"], r["task"], r["dataset"])]
