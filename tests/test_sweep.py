@@ -17,6 +17,7 @@ from conftest import ROOT
 
 from hypo_bench import sweep
 from hypo_bench.registry import HarnessError
+from hypo_bench.training import load_checkpoint
 
 # Dense PPO on the kinematic UAV: no demos, seconds per run.
 TINY = {"train.total_steps": 256, "train.num_envs": 2, "train.eval_episodes": 1, "train.tensorboard": False,
@@ -33,6 +34,11 @@ def _evals(run_dir: Path) -> list[tuple[str, ...]]:
         return [(r["step"], r["eval/dense_return"], r["losses/value_loss"]) for r in csv.DictReader(fh)]
 
 
+def _rows(run_dir: Path) -> list[dict[str, str]]:
+    with open(run_dir / "metrics.csv", newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
 def test_the_grid_expands_with_stable_names():
     specs = sweep.expand(_grid(vary={"learning_rate": [1e-3, 3e-4]}))
     assert len(specs) == 4 and len({s.name for s in specs}) == 4
@@ -40,6 +46,13 @@ def test_the_grid_expands_with_stable_names():
     assert specs[0].name.startswith("uav-corridor-ppo-s0-")
     assert sweep.expand(_grid(vary={"learning_rate": [1e-3, 3e-4]}))[0].name == specs[0].name  # deterministic
     assert sweep.RunSpec.from_dict(specs[0].to_dict()) == specs[0]
+
+
+def test_the_demo_study_names_every_dataset_and_count_apart():
+    # Runs that differ only in their demos must not share a folder (the second would be "skipped" as done).
+    specs = sweep.expand(sweep.PRESETS["demo-study"])
+    assert len(specs) == 3 * 3 * 4 and len({s.name for s in specs}) == len(specs)
+    assert len({(s.algo, s.demos, s.demo_episodes) for s in specs}) == len(specs)
 
 
 @pytest.mark.parametrize("grid, words", [
@@ -103,6 +116,38 @@ def test_a_failed_run_is_retried_then_reported(tmp_path, monkeypatch, capsys):
     assert "failed (boom)" in capsys.readouterr().err
 
 
+def test_the_command_retries_once_by_default_and_exits_1_naming_the_failed_runs(tmp_path, monkeypatch, capsys):
+    calls = []
+
+    def flaky(spec_data, root):
+        calls.append(spec_data["seed"])
+        name = sweep.RunSpec.from_dict(spec_data).name
+        if spec_data["seed"] == 1 or calls.count(0) == 1:
+            return {"name": name, "status": "failed", "error": "boom", "seconds": 0.0}
+        return {"name": name, "status": "done", "seconds": 0.1}
+
+    monkeypatch.setattr(sweep, "run_one", flaky)
+    argv = ["--tasks", "uav/corridor", "--algos", "ppo", "--seeds", "2", "--set", "env.backend=kinematic",
+            "--workers", "1", "--out", str(tmp_path)]
+    assert sweep.main(argv) == 1
+    assert calls == [0, 0, 1, 1]  # one retry each
+    specs = sweep.expand(sweep.grid_from_args(sweep.build_parser().parse_args(argv)))
+    out = capsys.readouterr().out.strip().splitlines()
+    assert out[-1] == f"sweep: 1 of 2 runs done in {tmp_path}; failed: {specs[1].name}"
+
+
+@pytest.mark.parametrize("backend", ["local", "ray"])
+def test_a_run_failing_in_a_worker_is_retried_then_reported(tmp_path, backend):
+    # A file where seed 1's run folder should be: that run fails in its worker, every time.
+    specs = sweep.expand(_grid())
+    (tmp_path / specs[1].name).write_text("in the way")
+    status = sweep.run_sweep(specs, tmp_path, backend=backend, workers=2, retries=1, quiet=True)
+    runs = {v["spec"]["seed"]: v for v in status["runs"].values()}
+    assert runs[0]["status"] == "done" and runs[0]["attempts"] == 1
+    assert runs[1]["status"] == "failed" and runs[1]["attempts"] == 2 and runs[1]["error"]
+    assert (status["done"], status["failed"]) == (1, 1)
+
+
 def test_a_killed_sweep_restarts_without_running_anything_twice(tmp_path):
     settings = {**TINY, "train.total_steps": 2048, "train.eval_every": 256}
     grid = tmp_path / "grid.toml"
@@ -122,12 +167,16 @@ def test_a_killed_sweep_restarts_without_running_anything_twice(tmp_path):
     proc.wait()
     assert (first / "summary.json").is_file() and not (second / "summary.json").is_file(), "killed too late"
     stamp = (first / "summary.json").stat().st_mtime_ns
+    kept = int(load_checkpoint(second / "checkpoints" / "last.pt")["rows"])
+    before = _rows(second)[:kept]
     done = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
     assert (first / "summary.json").stat().st_mtime_ns == stamp  # not run again
     steps = [int(s) for s, *_ in _evals(second)]
     assert steps == sorted(set(steps)) and steps[0] == 0 and steps[-1] == 2048  # no row twice, none missing
     assert len(steps) == 2048 // 256 + 1
+    # Resumed from its checkpoint, not started over: the rows it had logged (wall times and all) are kept.
+    assert kept >= 1 and _rows(second)[:kept] == before
 
 
 def tomllib_load(path: Path) -> dict:
