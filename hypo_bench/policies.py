@@ -40,8 +40,9 @@ def export_policy(checkpoint: dict[str, Any], path: Path, info: dict[str, Any]) 
     atomic_torch_save(state, path)
 
 
-def load_policy(path: Path) -> ActingPolicy:
+def load_policy(path: Path | str) -> ActingPolicy:
     """A policy that can ``act``, from a file written by :func:`export_policy` or a training checkpoint."""
+    path = Path(path)
     try:
         state = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as exc:

@@ -132,8 +132,9 @@ def atomic_torch_save(obj: Any, path: Path) -> None:
     atomic_write_bytes(path, buffer.getvalue())
 
 
-def load_checkpoint(path: Path) -> dict[str, Any]:
+def load_checkpoint(path: Path | str) -> dict[str, Any]:
     """Load a checkpoint written by :class:`Trainer`, or raise HarnessError naming the problem."""
+    path = Path(path)
     if not path.is_file():
         raise HarnessError(f"no checkpoint at {path}")
     try:

@@ -52,6 +52,8 @@ def test_the_plugin_trains_through_the_cli_on_every_domain(installed_plugin, dom
 
     policy = load_policy(run_dir / "checkpoints" / "last.pt")
     assert type(policy).__name__ == "Toy" and float(abs(policy.weights).sum()) > 0
+    # A path given as a string (as a script would) loads the same checkpoint.
+    assert (load_policy(str(run_dir / "checkpoints" / "last.pt")).weights == policy.weights).all()
 
 
 def test_an_undeclared_metric_is_an_error_not_a_silent_drop(installed_plugin, tmp_path, capsys):
