@@ -4,7 +4,9 @@ Two tasks over highway-env 1.12.2 (pinned), each a :class:`DrivingEnv` with a ty
 
 * ``parking`` (default): highway-env's ``parking-v0`` (continuous acceleration and steering). Sparse:
   +1 on the step the car is parked (highway-env's success test; the episode ends), -1 on a crash (the
-  episode ends), 0 otherwise. Dense: highway-env's own reward (weighted goal distance, -5 on a crash).
+  episode ends), 0 otherwise. Dense: highway-env's own reward (minus the weighted goal distance per step,
+  -5 on a crash), and a crash also costs the goal distance for every step left to the time limit: with
+  highway-env's reward alone a dense PPO expert learned to crash within 15 steps (-12.4, random -35.3).
 * ``highway``: highway-env's ``highway-fast-v0`` (5 discrete meta-actions) with an arrival: +1 once, on
   the step the car first gets 750 m past its start (a mean 25 m/s, its start speed, over the 30 s), -1
   on a crash (the episode ends); the arrival does not end the episode (the dense reward pays per step).
@@ -78,6 +80,9 @@ class ParkingConfig:
     """Sparse reward on the step the car is parked (highway-env's success test; the episode ends)."""
     crash_reward: float = sparse_setting(-1.0)
     """Sparse reward on the step the car hits a wall or a parked vehicle (the episode ends)."""
+    crash_charges_time_left: bool = True
+    """Dense reward: a crash also costs the steps left to the time limit at the crash step's goal distance,
+    so crashing never ends the episode cheaper than standing still (False: highway-env's reward as is)."""
     highway_config: dict[str, Any] = field(default_factory=dict)
     """Other keys of highway-env's ``ParkingEnv.default_config()``, passed to its ``configure()``."""
 
@@ -298,6 +303,10 @@ class DrivingEnv(gym.Env):
         if self.task == "parking":
             success = bool(base_info["is_success"]) and not crashed
             sparse = self.cfg.crash_reward if crashed else (self.cfg.success_reward if success else 0.0)
+            if crashed and self.cfg.crash_charges_time_left:
+                # highway-env's reward is negative every step, so without this a crash (-5 once) ends the
+                # episode cheaper than driving on: a dense PPO expert learned to hit a wall in 15 steps.
+                dense = float(dense) - info["goal_distance"] * max(self.max_episode_steps - self._elapsed, 0)
         else:
             sparse = 0.0
             if crashed:

@@ -106,8 +106,16 @@ def test_parking_crash_pays_minus_one_and_terminates():
     obs, reward, terminated, truncated, info = env.step(np.zeros(2, np.float32))
     assert reward == -1.0 and info["sparse_reward"] == -1.0 and info["crashed"] is True
     assert terminated and not truncated and info["is_success"] is False
-    # Dense: highway-env's own, the weighted goal distance and its -5 collision term.
-    assert info["dense_reward"] == pytest.approx(-info["goal_distance"] - 5.0)
+    # Dense: highway-env's own (the weighted goal distance and its -5 collision term), and the goal
+    # distance again for each of the 99 steps left of the 100-step limit.
+    assert info["dense_reward"] == pytest.approx(-info["goal_distance"] * 100 - 5.0)
+    # Charged as staying put: never cheaper than the rest of the episode at that distance.
+    env = DOMAIN.make("parking", reward="dense", crash_charges_time_left=False)
+    env.reset(seed=0)
+    car = _base(env).vehicle
+    car.position, car.heading, car.speed = np.array([0.0, 21.0]), np.pi / 2, 2.0
+    obs, reward, terminated, truncated, info = env.step(np.zeros(2, np.float32))
+    assert terminated and reward == pytest.approx(-info["goal_distance"] - 5.0)  # highway-env's as is
 
 
 def test_parking_crash_and_success_settings_change_the_sparse_reward_only():
@@ -121,7 +129,7 @@ def test_parking_crash_and_success_settings_change_the_sparse_reward_only():
     assert env.step(np.zeros(2, np.float32))[1] == -3.0
 
 
-def test_parking_dense_reward_is_highway_envs_own():
+def test_parking_dense_reward_is_highway_envs_own_but_for_a_crash():
     from highway_env.envs.parking_env import ParkingEnv
 
     ours = DOMAIN.make("parking", reward="dense")
@@ -130,10 +138,11 @@ def test_parking_dense_reward_is_highway_envs_own():
     o2, _ = ref.reset(seed=5)
     np.testing.assert_array_equal(o1, np.concatenate([o2[k] for k in GOAL_KEYS]).astype(np.float32))
     rng = np.random.default_rng(1)
-    for _ in range(20):
+    for t in range(20):
         a = rng.uniform(-1, 1, 2).astype(np.float32)
         s1, s2 = ours.step(a), ref.step(a)
-        assert s1[1] == pytest.approx(s2[1]) and s1[4]["dense_reward"] == pytest.approx(s2[1])
+        charge = s1[4]["goal_distance"] * (99 - t) if s1[4]["crashed"] else 0.0
+        assert s1[1] == pytest.approx(s2[1] - charge) and s1[4]["dense_reward"] == pytest.approx(s1[1])
         assert s1[2] == s2[2]
         if s1[2]:
             break
