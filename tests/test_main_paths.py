@@ -380,6 +380,8 @@ def test_a_demo_study_writes_one_dataset_per_quality_from_one_expert_run(tmp_pat
                       for k, v in refs[q]["selection"]["partial_expert"]["dense_returns"].items()}
         assert refs[q]["partial_expert_step"] == min(candidates, key=lambda k: (abs(candidates[k] - quality), k))
         assert (task_dir / f"quality={q}" / "demos").is_dir()
+        meta = json.loads((task_dir / f"quality={q}" / "demos" / "data" / "metadata.json").read_text())
+        assert meta["hypo_bench"]["quality_requested"] == quality  # its own quality, not --quality's default
     proc = run_cli("--domain", "football", "--steps", "128", "--num-envs", "2", "--set", "rollout_steps=64",
                    "--set", "guider_pretrain_steps=5", "--set", "train.eval_episodes=1", "--no-progress",
                    "--demos", str(task_dir / "quality=60" / "demos"), "--demo-episodes", "1",
