@@ -28,12 +28,12 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
-import time
 from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from _speed import hopper_rate, random_action_rate
 
 # (label, task, settings, draw a frame after every step)
 SPEED_SETTINGS: list[tuple[str, str, dict[str, Any], bool]] = [
@@ -80,33 +80,6 @@ def _quiet_highway_env() -> None:
     warnings.filterwarnings("ignore", message=".*out of date.*")  # merge-v0 and roundabout-v0 have a v1
 
 
-def random_action_rate(env: gym.Env, seconds: float, render: bool = False, warmup: int = 5) -> float:
-    """Steps/s of ``env`` under pre-drawn uniform-random actions, resets included; closes the env."""
-    env.reset(seed=0)
-    env.action_space.seed(0)
-    actions = [env.action_space.sample() for _ in range(1024)]
-    for i in range(warmup):
-        if any(env.step(actions[i])[2:4]):
-            env.reset()
-    n = 0
-    start = time.perf_counter()
-    while time.perf_counter() - start < seconds:
-        _, _, terminated, truncated, _ = env.step(actions[n % 1024])
-        if render:
-            env.render()
-        n += 1
-        if terminated or truncated:
-            env.reset()
-    rate = n / (time.perf_counter() - start)
-    env.close()
-    return rate
-
-
-def hopper_rate(seconds: float) -> float:
-    """Raw Gymnasium Hopper-v5 steps/s with random actions (resets included), for scale."""
-    return random_action_rate(gym.make("Hopper-v5"), seconds)
-
-
 def driving_env(task: str, render: bool = False, **settings: Any) -> gym.Env:
     from domains.driving import DOMAIN
 
@@ -124,7 +97,7 @@ def measure_speed(seconds: float, repeats: int) -> None:
     for _ in range(repeats):  # interleaved, and Hopper right before each row: the machine's load drifts
         for name, make, render in rows:
             hopper.append(hopper_rate(min(seconds, HOPPER_SECONDS)))
-            rate = random_action_rate(make(), seconds, render=render)
+            rate = random_action_rate(make(), seconds, warmup=5, render=render, check_every=1)[0]
             rates[name].append(rate)
             ratios[name].append(rate / hopper[-1])
     print(f"\nHopper-v5 raw: {statistics.median(hopper):,.0f} steps/s (median of {len(hopper)}, one before each "

@@ -17,46 +17,16 @@ from __future__ import annotations
 
 import argparse
 import os
-import time
 import timeit
 
 import numpy as np
-
-
-def random_action_rate(env, seconds: float, warmup: int = 50) -> tuple[float, float]:
-    """(steps/s, mean episode length) of ``env`` under pre-drawn uniform-random actions, resets
-    included; the env is closed afterwards."""
-    env.reset(seed=0)
-    env.action_space.seed(0)
-    actions = [env.action_space.sample() for _ in range(1024)]
-    for i in range(warmup):
-        if any(env.step(actions[i])[2:4]):
-            env.reset()
-    n = episodes = 0
-    start = time.perf_counter()
-    while time.perf_counter() - start < seconds:
-        for i in range(100):
-            _, _, terminated, truncated, _ = env.step(actions[(n + i) % 1024])
-            if terminated or truncated:
-                env.reset()
-                episodes += 1
-        n += 100
-    elapsed = time.perf_counter() - start
-    env.close()
-    return n / elapsed, n / max(episodes, 1)
+from _speed import hopper_rate, random_action_rate
 
 
 def env_rate(backend: str, seconds: float, **config) -> tuple[float, float]:
     from domains.uav import DOMAIN
 
     return random_action_rate(DOMAIN.make("corridor", reward="dense", backend=backend, **config), seconds)
-
-
-def hopper_rate(seconds: float) -> float:
-    """Raw Gymnasium Hopper-v5 steps/s with random actions (resets included), for scale."""
-    import gymnasium as gym
-
-    return random_action_rate(gym.make("Hopper-v5"), seconds)[0]
 
 
 def codec_costs(number: int = 20000) -> dict[str, float]:
