@@ -48,7 +48,7 @@ def write_dataset(
         )
         for i, ep in enumerate(episodes)
     ]
-    final = Path(dest)
+    final = Path(dest).resolve()  # Minari joins a relative MINARI_DATASETS_PATH onto itself
     final.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=final.parent) as tmp:
         previous = os.environ.get("MINARI_DATASETS_PATH")

@@ -363,9 +363,10 @@ def test_report_table_and_plot(tmp_path, mujoco_hypo):
 def test_a_demo_study_writes_one_dataset_per_quality_from_one_expert_run(tmp_path_factory):
     run_dir = expert_run(tmp_path_factory, "football")
     out = tmp_path_factory.mktemp("study")
-    proc = run_cli("--domain", "football", "--expert-run", str(run_dir), "--out", str(out), "--qualities", "10,60",
+    # --out relative to the working directory, as docs/demo-study.md writes it (data/study)
+    proc = run_cli("--domain", "football", "--expert-run", str(run_dir), "--out", out.name, "--qualities", "10,60",
                    "--episodes", "2", "--candidates", "4", "--candidate-episodes", "2", "--reference-episodes", "3",
-                   module="hypo_bench.demos")
+                   module="hypo_bench.demos", cwd=out.parent)
     assert proc.returncode == 0, proc.stderr[-3000:]
     task_dir = out / "football" / "breakthrough"
     refs = {q: json.loads((task_dir / f"quality={q}" / "references.json").read_text()) for q in ("10", "60")}
