@@ -347,7 +347,8 @@ def write_outputs(s: Setup, args: argparse.Namespace, chosen: Chosen, refs: Refe
         "source_checkpoint": None if chosen.partial_step is None else f"step_{int(chosen.partial_step):09d}.pt",
         "source_step": chosen.partial_step, "partial_expert_normalized_score": partial_norm,
         "demo_normalized_score": demo_norm, "demo_dense_return": demo_return, "collection_noise": args.noise,
-        "episodes": args.episodes, "quality_requested": None if args.policies else (chosen.selection or {}).get("quality", args.quality),
+        "episodes": args.episodes,
+        "quality_requested": None if args.policies else (chosen.selection or {}).get("quality", args.quality),
         "env_config": s.env_config, "seeds": {"noise": s.seeds["noise"], "episodes": s.seeds["demos"]},
         "command": s.command, "versions": s.versions,
     }

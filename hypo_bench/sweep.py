@@ -45,6 +45,11 @@ from hypo_bench.training import atomic_write_text
 GRID_KEYS = {"tasks", "algos", "seeds", "steps", "settings", "task_settings", "vary", "demos", "demo_episodes", "out",
              "retries"}
 
+def running_marker(root: Path, name: str) -> Path:
+    """The file that says run ``name`` left the queue and is training (a hidden file beside its folder)."""
+    return Path(root) / f".{name}.running"
+
+
 PRESETS: dict[str, dict[str, Any]] = {
     # Two cores, under 30 minutes: HYPO against its sparse-PPO control on the fast domains at short budgets.
     "quick": {"tasks": ["uav/corridor", "mujoco/hopper"], "algos": ["hypo", "ppo"], "seeds": [0, 1, 2],
@@ -163,9 +168,11 @@ def run_one(spec_data: dict[str, Any], root: str) -> dict[str, Any]:
     spec = RunSpec.from_dict(spec_data)
     run_dir = Path(root) / spec.name
     start = time.perf_counter()
+    marker = running_marker(Path(root), spec.name)  # tells the sweep this run left the queue
     try:
         if (run_dir / "summary.json").is_file():
             return {"name": spec.name, "status": "done", "skipped": True, "seconds": 0.0}
+        marker.touch()
         if (run_dir / "checkpoints" / "last.pt").is_file():
             plan, state = resume_plan(run_dir, progress=False)
             train(plan, run_dir=run_dir, resume_state=state)
@@ -183,6 +190,8 @@ def run_one(spec_data: dict[str, Any], root: str) -> dict[str, Any]:
         # not caught: it stops the sweep (the run resumes from its checkpoint next time).
         return {"name": spec.name, "status": "failed", "error": f"{type(exc).__name__}: {exc}",
                 "seconds": time.perf_counter() - start}
+    finally:
+        marker.unlink(missing_ok=True)
     return {"name": spec.name, "status": "done", "skipped": False, "seconds": time.perf_counter() - start}
 
 
@@ -204,7 +213,14 @@ class Progress:
     def count(self, state: str) -> int:
         return sum(1 for v in self.status.values() if v["status"] == state)
 
+    def refresh(self) -> None:
+        """Queued runs a worker has started (its marker under ``.running``) become ``running``."""
+        for name, v in self.status.items():
+            if v["status"] == "queued" and running_marker(self.root, name).is_file():
+                v["status"] = "running"
+
     def write(self) -> None:
+        self.refresh()
         atomic_write_text(self.root / "sweep.json", json.dumps(
             {"runs": self.status, "done": self.count("done"), "failed": self.count("failed"),
              "total": len(self.status)}, indent=2, default=str) + "\n")
@@ -216,8 +232,9 @@ class Progress:
         eta = ""
         if self.durations and left:
             eta = f", ETA {sum(self.durations) / len(self.durations) * left / max(1, self.workers) / 60:.0f} min"
+        self.refresh()
         print(f"sweep: {self.count('done')}/{len(self.status)} done, {self.count('running')} running, "
-              f"{self.count('failed')} failed{eta}", file=sys.stderr, flush=True)
+              f"{self.count('queued')} queued, {self.count('failed')} failed{eta}", file=sys.stderr, flush=True)
 
 
 def _ray_address_answers(address: str, timeout: float = 3.0) -> bool:
@@ -234,6 +251,8 @@ def run_sweep(specs: list[RunSpec], root: Path, backend: str = "local", workers:
               quiet: bool = False) -> dict[str, Any]:
     """Run ``specs`` into ``root``; returns the final ``sweep.json`` content."""
     root.mkdir(parents=True, exist_ok=True)
+    for stale in root.glob(".*.running"):  # markers a killed sweep left behind
+        stale.unlink(missing_ok=True)
     workers = workers or max(1, (os.cpu_count() or 1))
     progress = Progress(root, specs, workers, quiet)
     progress.write()
@@ -275,7 +294,7 @@ def run_sweep(specs: list[RunSpec], root: Path, backend: str = "local", workers:
                 except futures.process.BrokenProcessPool as exc:
                     raise HarnessError(f"the process pool broke (a worker died: {exc}); run the same command "
                                        f"again to continue (finished runs are kept)") from exc
-                progress.mark(spec.name, status="running")
+                progress.mark(spec.name, status="queued")
 
             for spec in queue:
                 submit(spec)
@@ -303,7 +322,7 @@ def run_sweep(specs: list[RunSpec], root: Path, backend: str = "local", workers:
             pending = {}
             for spec in queue:
                 pending[task.remote(spec.to_dict(), str(root.resolve()))] = spec
-                progress.mark(spec.name, status="running")
+                progress.mark(spec.name, status="queued")
             while pending:
                 ready, _ = ray.wait(list(pending), num_returns=1)
                 for ref in ready:
@@ -314,7 +333,7 @@ def run_sweep(specs: list[RunSpec], root: Path, backend: str = "local", workers:
                         outcome = {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "seconds": 0.0}
                     if finished(spec, outcome):
                         pending[task.remote(spec.to_dict(), str(root.resolve()))] = spec
-                        progress.mark(spec.name, status="running")
+                        progress.mark(spec.name, status="queued")
         finally:
             ray.shutdown()
     else:
