@@ -59,7 +59,7 @@ from domains.base import Domain, DomainError, Task, check_reward_setting, sparse
 GOAL_KEYS = ("observation", "achieved_goal", "desired_goal")
 
 # The typed fields that are highway-env config keys; highway_config may not set them again.
-_TYPED_KEYS = ("simulation_frequency", "policy_frequency", "duration", "vehicles_count")
+_TYPED_KEYS = ("simulation_frequency", "policy_frequency", "duration", "vehicles_count", "add_walls")
 
 
 @dataclass
@@ -76,6 +76,9 @@ class ParkingConfig:
     """Time limit in simulated seconds, a truncation (highway-env's parking: 100): 20 s are 100 steps at 5 Hz."""
     vehicles_count: int = 0
     """Parked vehicles in random spots (highway-env's parking: 0; its parking-parked-v0: 10)."""
+    add_walls: bool = False
+    """Walls around the lot (highway-env's parking: on). Off: with them a dense PPO expert crashed in every
+    evaluation episode up to 143k steps (highway-env issue #473: walls made the task much harder)."""
     success_reward: float = sparse_setting(1.0)
     """Sparse reward on the step the car is parked (highway-env's success test; the episode ends)."""
     crash_reward: float = sparse_setting(-1.0)
@@ -241,6 +244,8 @@ class DrivingEnv(gym.Env):
         base_config = {"simulation_frequency": int(cfg.simulation_frequency),
                        "policy_frequency": int(cfg.policy_frequency), "duration": float(cfg.duration),
                        "vehicles_count": int(cfg.vehicles_count)}
+        if task == "parking":
+            base_config["add_walls"] = bool(cfg.add_walls)
         base_config.update(cfg.highway_config)
         try:
             self._base = cls(config=base_config, render_mode=render_mode)

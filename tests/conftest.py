@@ -24,6 +24,17 @@ ALLOWED_SKIPS = Path(__file__).with_name("allowed_skips.txt")
 TINY = ["--num-envs", "2", "--set", "rollout_steps=64", "--set", "minibatch_size=64", "--set", "update_epochs=2",
         "--set", "train.eval_episodes=1", "--no-progress"]
 
+# Per built-in domain, the settings that keep a smoke run to seconds (every built-in domain has an entry:
+# tests/test_packaging.py checks, so a new domain joins every every-domain test or fails it).
+SMOKE_DOMAIN_ARGS: dict[str, list[str]] = {
+    "mujoco": [],
+    "football": [],
+    "uav": ["--set", "env.backend=kinematic"],  # untrained policies hover to the time limit; JSBSim is slow
+    "driving": [],
+}
+SMOKE_DOMAIN_ENV: dict[str, dict] = {"uav": {"backend": "kinematic"}}
+"""The same settings as ``make`` keyword arguments."""
+
 
 def free_port() -> int:
     """A UDP port on the loopback that was free a moment ago."""
@@ -63,6 +74,34 @@ def tiny_demos(tmp_path_factory) -> Path:
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     return root / "mujoco" / "hopper"
+
+
+@pytest.fixture(scope="session")
+def smoke_demos(tmp_path_factory):
+    """``smoke_demos(domain)``: the CLI arguments that give a smoke run demos and references: none where
+    the domain's default task ships its data, else ``--demos`` with a tiny dataset the real pipeline
+    makes (so a domain whose data is not made yet still runs every algorithm)."""
+    from hypo_bench import registry as reg
+
+    made: dict[str, list[str]] = {}
+
+    def get(domain: str) -> list[str]:
+        if domain not in made:
+            task = reg.get_domain(domain).default_task
+            if (reg.DATA_DIR / domain / task / "demos").is_dir():
+                made[domain] = []
+            else:
+                root, runs = tmp_path_factory.mktemp(f"{domain}_data"), tmp_path_factory.mktemp(f"{domain}_runs")
+                proc = run_cli("--domain", domain, "--steps", "1024", "--out", str(root), "--runs", str(runs),
+                               "--eval-every", "512", "--eval-every-early", "256", "--eval-early-until", "512",
+                               "--candidates", "2", "--candidate-episodes", "1", "--reference-episodes", "2",
+                               "--episodes", "2", *SMOKE_DOMAIN_ARGS[domain], module="hypo_bench.demos")
+                assert proc.returncode == 0, proc.stderr[-3000:]
+                (demos,) = root.glob(f"{domain}/{task}/**/demos")
+                made[domain] = ["--demos", str(demos)]
+        return made[domain]
+
+    return get
 
 
 # ------------------------------------------------------------------------------------------ skip policy

@@ -9,12 +9,13 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import SMOKE_DOMAIN_ARGS
 
 from hypo_bench import registry as reg
 from hypo_bench import run as run_cli
 
 PLUGIN = Path(__file__).parent / "plugins" / "toy_algo"
-DOMAINS = {"mujoco": [], "football": [], "uav": ["--set", "env.backend=kinematic"]}
+DOMAINS = SMOKE_DOMAIN_ARGS
 
 
 @pytest.fixture(scope="module")

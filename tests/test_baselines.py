@@ -10,6 +10,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from conftest import SMOKE_DOMAIN_ARGS, SMOKE_DOMAIN_ENV
 
 from agents.bc import BC, BCConfig
 from agents.gail import GAIL, GAILConfig, discriminator_loss, gail_reward
@@ -203,12 +204,13 @@ def test_the_second_critic_bootstraps_from_the_true_final_observation():
 
 
 # ------------------------------------------------------------------------------------------ the learner core
-@pytest.mark.parametrize("domain", ["mujoco", "football", "uav"])
-def test_every_learner_shares_the_core_on_every_domain(domain):
+@pytest.mark.parametrize("domain", sorted(SMOKE_DOMAIN_ARGS))
+def test_every_learner_shares_the_core_on_every_domain(domain, smoke_demos):
     from hypo_bench.plan import make_plan
 
-    env = {"env.backend": "kinematic"} if domain == "uav" else {}
-    configs = {algo: make_plan(domain, algo=algo, settings=env).ctx.algo_config
+    env = {f"env.{k}": v for k, v in SMOKE_DOMAIN_ENV.get(domain, {}).items()}
+    demos = (smoke_demos(domain) or [None, None])[1]
+    configs = {algo: make_plan(domain, algo=algo, settings=env, demos=demos).ctx.algo_config
                for algo in ("ppo", "gail", "pofd", "logo", "hypo")}
     for key in LEARNER_CORE:
         values = {algo: getattr(c, key) for algo, c in configs.items() if hasattr(c, key)}
@@ -232,12 +234,9 @@ TINY_ALGO = {
     "logo": ["--set", "rollout_steps=32", "--set", "critic_iters=2", "--set", "cg_iters=2"],
     "bc": ["--set", "steps_per_update=10"],
 }
-DOMAIN_ARGS = {"mujoco": [], "football": [], "uav": ["--set", "env.backend=kinematic"]}
-
-
-@pytest.mark.parametrize("domain", sorted(DOMAIN_ARGS))
+@pytest.mark.parametrize("domain", sorted(SMOKE_DOMAIN_ARGS))
 @pytest.mark.parametrize("algo", sorted(TINY_ALGO))
-def test_every_algorithm_runs_on_every_domain_through_the_cli(tmp_path, algo, domain):
+def test_every_algorithm_runs_on_every_domain_through_the_cli(tmp_path, algo, domain, smoke_demos):
     import json
 
     from hypo_bench import run as run_cli
@@ -246,7 +245,8 @@ def test_every_algorithm_runs_on_every_domain_through_the_cli(tmp_path, algo, do
     steps = "20" if algo == "bc" else "128"
     code = run_cli.main(["--domain", domain, "--algo", algo, "--steps", steps, "--num-envs", "2",
                          "--set", "train.eval_episodes=1", "--set", "train.tensorboard=false", "--no-progress",
-                         *TINY_ALGO[algo], *DOMAIN_ARGS[domain], "--out", str(tmp_path)])
+                         *TINY_ALGO[algo], *SMOKE_DOMAIN_ARGS[domain], *smoke_demos(domain),
+                         "--out", str(tmp_path)])
     assert code == 0
     (run_dir,) = tmp_path.iterdir()
     summary = json.loads((run_dir / "summary.json").read_text())
@@ -259,7 +259,7 @@ def test_every_algorithm_runs_on_every_domain_through_the_cli(tmp_path, algo, do
     import hypo_bench
 
     policy = load_policy(run_dir / "checkpoints" / "last.pt")
-    env = hypo_bench.make(domain, **({"backend": "kinematic"} if domain == "uav" else {}))
+    env = hypo_bench.make(domain, **SMOKE_DOMAIN_ENV.get(domain, {}))
     obs, _ = env.reset(seed=0)
     env.close()
     action = policy.act(np.asarray(obs, np.float32)[None], deterministic=True).actions

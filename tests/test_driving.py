@@ -98,7 +98,7 @@ def test_parking_success_pays_plus_one_and_terminates():
 
 
 def test_parking_crash_pays_minus_one_and_terminates():
-    env = DOMAIN.make("parking", reward="sparse")
+    env = DOMAIN.make("parking", reward="sparse", add_walls=True)
     env.reset(seed=0)
     car = _base(env).vehicle
     car.position = np.array([0.0, 21.0])  # on the top wall (walls at y = +-21 m)
@@ -110,7 +110,7 @@ def test_parking_crash_pays_minus_one_and_terminates():
     # distance again for each of the 99 steps left of the 100-step limit.
     assert info["dense_reward"] == pytest.approx(-info["goal_distance"] * 100 - 5.0)
     # Charged as staying put: never cheaper than the rest of the episode at that distance.
-    env = DOMAIN.make("parking", reward="dense", crash_charges_time_left=False)
+    env = DOMAIN.make("parking", reward="dense", crash_charges_time_left=False, add_walls=True)
     env.reset(seed=0)
     car = _base(env).vehicle
     car.position, car.heading, car.speed = np.array([0.0, 21.0]), np.pi / 2, 2.0
@@ -119,7 +119,7 @@ def test_parking_crash_pays_minus_one_and_terminates():
 
 
 def test_parking_crash_and_success_settings_change_the_sparse_reward_only():
-    env = DOMAIN.make("parking", reward="sparse", crash_reward=-3.0, success_reward=2.0)
+    env = DOMAIN.make("parking", reward="sparse", crash_reward=-3.0, success_reward=2.0, add_walls=True)
     env.reset(seed=0)
     _park(env)
     assert env.step(np.zeros(2, np.float32))[1] == 2.0
@@ -133,7 +133,7 @@ def test_parking_dense_reward_is_highway_envs_own_but_for_a_crash():
     from highway_env.envs.parking_env import ParkingEnv
 
     ours = DOMAIN.make("parking", reward="dense")
-    ref = ParkingEnv(config={"duration": 20})
+    ref = ParkingEnv(config={"duration": 20, "add_walls": False})
     o1, _ = ours.reset(seed=5)
     o2, _ = ref.reset(seed=5)
     np.testing.assert_array_equal(o1, np.concatenate([o2[k] for k in GOAL_KEYS]).astype(np.float32))
@@ -270,9 +270,13 @@ def test_typed_fields_and_highway_config_reach_highway_env():
     assert len(_base(env).road.network.graph["0"]["1"]) == 4  # four lanes were built
     assert len(_base(env).road.vehicles) == 1 + 7
     assert env.unwrapped.max_episode_steps == 10
-    parking = DOMAIN.make("parking", highway_config={"add_walls": False})
+    parking = DOMAIN.make("parking", highway_config={"screen_width": 300})
     parking.reset(seed=0)
+    assert _base(parking).config["screen_width"] == 300
     assert _base(parking).config["add_walls"] is False and not _base(parking).road.objects[1:]  # goal only
+    walled = DOMAIN.make("parking", add_walls=True)
+    walled.reset(seed=0)
+    assert _base(walled).config["add_walls"] is True and len(_base(walled).road.objects) == 1 + 4  # goal, 4 walls
 
 
 def test_highway_config_parses_from_the_command_line():

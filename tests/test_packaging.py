@@ -144,3 +144,17 @@ def test_license_is_an_spdx_expression_and_rliable_imports():
     text = (ROOT / "pyproject.toml").read_text()
     assert re.search(r'^license = "MIT"$', text, re.M)
     from rliable import library, metrics  # noqa: F401  (arch 7 with pandas 3 broke this import)
+
+
+def test_every_built_in_domain_has_smoke_settings():
+    """The every-domain smoke tests iterate over conftest.SMOKE_DOMAIN_ARGS: a built-in domain missing
+    there would silently drop out of them."""
+    from conftest import SMOKE_DOMAIN_ARGS
+
+    from hypo_bench import registry as reg
+
+    built_in = {name for name, dist in (
+        (entry.name, entry.dist.name if entry.dist else None)
+        for entry in metadata.entry_points(group=reg.DOMAIN_GROUP)) if dist == reg.PROJECT}
+    assert built_in >= {"mujoco", "football", "uav", "driving"}
+    assert set(SMOKE_DOMAIN_ARGS) == built_in
