@@ -60,7 +60,8 @@ HOPPER_SECONDS = 3.0
 
 # (task, label, settings) for the random-policy references; trivial and scripted policies run on each too
 RANDOM_SETTINGS: list[tuple[str, str, dict[str, Any]]] = [
-    ("parking", "default: duration 20 s", {}),
+    ("parking", "default: duration 20 s, no walls", {}),
+    ("parking", "add_walls=True (highway-env's)", {"add_walls": True}),
     ("parking", "duration=100 (highway-env's)", {"duration": 100.0}),
     ("parking", "vehicles_count=10", {"vehicles_count": 10}),
     ("highway", "default: 20 vehicles, sim 5 Hz", {}),
@@ -194,14 +195,17 @@ HEADER = (f"{'task: policy (setting)':<56} {'eps':>4} {'sparse':>7} {'any>0':>6}
 ACTION_NAMES = ("LANE_LEFT", "IDLE", "LANE_RIGHT", "FASTER", "SLOWER")
 
 
-def measure_random(episodes: int) -> None:
+def measure_random(episodes: int, tasks: tuple[str, ...] = ("parking", "highway")) -> None:
     _quiet_highway_env()
     print(f"\n{HEADER}")
     few = max(episodes // 2, 1)
     for task, label, settings in RANDOM_SETTINGS:
+        if task not in tasks:
+            continue
         policies: list[tuple[str, Policy, int]] = [("random", random_policy, episodes)]
         if task == "parking":
             policies.append(("full throttle straight", constant(np.array([1.0, 0.0], np.float32)), few))
+            policies.append(("standing still", constant(np.zeros(2, np.float32)), few))
         else:
             policies += [(f"always {name}", constant(a), few) for a, name in enumerate(ACTION_NAMES)]
             policies.append(("scripted driver", scripted_driver, few))
@@ -258,6 +262,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3, help="rounds of the speed table (each measures every row)")
     parser.add_argument("--episodes", type=int, default=50, help="random-policy episodes per row (others: half)")
     parser.add_argument("--parts", default="speed,random,candidates")
+    parser.add_argument("--tasks", default="parking,highway", help="tasks of the random part")
     args = parser.parse_args()
     from importlib import metadata
 
@@ -268,7 +273,7 @@ def main() -> None:
     if "speed" in parts:
         measure_speed(args.seconds, args.repeats)
     if "random" in parts:
-        measure_random(args.episodes)
+        measure_random(args.episodes, tuple(args.tasks.split(",")))
     if "candidates" in parts:
         measure_candidates(args.episodes)
 

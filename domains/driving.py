@@ -28,18 +28,19 @@ Settings chosen by measurement (``benchmarks/driving_speed.py``; docs/driving.md
   vehicles constant actions arrive sometimes (idle 2 of 25); 15 Hz simulation halves the speed.
   Random: sparse return -0.90, no episode with a positive sparse reward, 90% crashes, dense 9.06.
 * ``parking`` keeps highway-env's 15 Hz simulation, 5 Hz policy and no parked cars, with a 20 s time
-  limit (100 steps; highway-env: 100 s, after which all 50 random episodes had crashed). Its step is
+  limit (100 steps; highway-env: 100 s, after which all 50 random episodes had crashed) and no walls
+  (``add_walls``; highway-env: walls, which a dense PPO expert learned to crash into). Its step is
   mostly highway-env's pandas observation (about 77% in a profile): the simulation frequency's effect on
-  speed stayed within the run-to-run noise. Random: sparse return -0.78, no success in 50, 78% crashes,
-  dense -35.26.
+  speed stayed within the run-to-run noise. Random (50 episodes): no success, dense -53.35; standing
+  still -43.77.
 * Speed with random actions, one process, on a shared machine, relative to raw Gymnasium Hopper-v5
   measured in the same run: parking 98 steps/s, highway 24 beside Hopper's 6,019 (0.0124x and 0.0051x;
   median of 3); over three runs parking 0.0124-0.0176x Hopper, highway 0.0039-0.0051x.
 
-Not measured yet: the dense PPO expert and sparse PPO on these tasks (``python -m hypo_bench.demos
---domain driving`` makes the references, expert and demos). Braking all the time on ``highway`` scores
-21.42 dense (no crash, no arrival) against random's 9.06, and driving into a wall on ``parking`` scores
--12.50 against random's -35.26: highway-env's dense rewards favour those (docs/driving.md).
+Not made yet: the references, expert and demos. Our dense PPO expert does not park within 250k steps
+(about 30 minutes here; dense -31.6 at 252k, better than standing still, no parked car in 160
+evaluation episodes but one): docs/driving.md has the three runs. Braking all the time on ``highway``
+scores 21.42 dense (no crash, no arrival) against random's 9.06: highway-env's dense reward favours it.
 """
 
 from __future__ import annotations
