@@ -438,7 +438,7 @@ def write_report(groups: dict[tuple[str, str, str], list[dict[str, Any]]], out: 
                 writer.writerows(rows)
     plot(groups, out / "curves.png")
     has_profiles = plot_profiles(groups, out / "profiles.png")
-    lines = [f"Made by `{command}`.", ""]
+    lines = [f"Made by `{command}`.", ""] + provenance_lines([r["path"] for rs in groups.values() for r in rs])
     if partial:
         lines += [f"**Partial**: {len(partial)} run(s) unfinished and left out: "
                   + ", ".join(p.name for p in partial[:10]) + ("..." if len(partial) > 10 else ""), ""]
@@ -672,6 +672,38 @@ STUDY_COLUMNS = ("task", "algo", "demo_quality", "dataset_demo_normalized", "dem
 """demo_study.csv: one row per run."""
 
 
+def provenance_lines(run_dirs: list[Path]) -> list[str]:
+    """What the runs ran on, from their own records: budgets (``summary.json``), library versions and
+    project commits (``config.json``); a value that differs between runs is listed with its counts."""
+    budgets: dict[int, int] = {}
+    versions: dict[str, dict[str, int]] = {}
+    for run in run_dirs:
+        try:
+            summary = json.loads((run / "summary.json").read_text())
+            config = json.loads((run / "config.json").read_text())
+        except (OSError, json.JSONDecodeError):
+            continue
+        if summary.get("total_steps") is not None:
+            budgets[int(summary["total_steps"])] = budgets.get(int(summary["total_steps"]), 0) + 1
+        for key, value in (config.get("versions") or {}).items():
+            if key != "project_dirty":
+                versions.setdefault(key, {})
+                versions[key][str(value)] = versions[key].get(str(value), 0) + 1
+
+    def listed(counts: dict, fmt=str) -> str:
+        if len(counts) == 1:
+            return fmt(next(iter(counts)))
+        return ", ".join(f"{fmt(k)} ({n} runs)" for k, n in sorted(counts.items()))
+
+    lines = [f"Runs: {len(run_dirs)}; env steps per run: {listed(budgets, lambda k: f'{k:,}')}."] if budgets else []
+    if versions:
+        commit = versions.pop("project_commit", None)
+        lines.append("Versions (each run's config.json): "
+                     + ", ".join(f"{k} {listed(v)}" for k, v in versions.items()) + "."
+                     + (f" Project commit: {listed({c[:8]: n for c, n in commit.items()})}." if commit else ""))
+    return lines + [""] if lines else []
+
+
 def write_study(runs: list[dict[str, Any]], out: Path, partial: list[Path], command: str) -> None:
     """The demo study's report folder: demo_study.md (the table and the figure), demo_study.csv (one row
     per run) and demo_study.png."""
@@ -686,7 +718,7 @@ def write_study(runs: list[dict[str, Any]], out: Path, partial: list[Path], comm
             writer.writerow([f"{r['domain']}/{r['task']}", r["algo"], q["target"], q["level"], r["episodes"],
                              r["seed"], r["last"], r["used_demo_normalized"], r["dataset"], r["path"].name])
     plot_study(runs, out / "demo_study.png")
-    lines = [f"Made by `{command}`.", ""]
+    lines = [f"Made by `{command}`.", ""] + provenance_lines([r["path"] for r in ordered])
     if partial:
         lines += [f"**Partial**: {len(partial)} run(s) unfinished and left out: "
                   + ", ".join(p.name for p in partial[:10]) + ("..." if len(partial) > 10 else ""), ""]

@@ -266,6 +266,7 @@ def test_demo_study_writes_its_figure_and_csv(tmp_path, capsys):
     out = tmp_path / "study"
     text = (out / "demo_study.md").read_text()
     assert "![demo study](demo_study.png)" in text and "| hypo | 10 | 11.5 | 20.0 (n=1) | 43.0 (n=2) |" in text
+    assert f"Runs: {sum(len(v) for v in STUDY.values())}; env steps per run: 12,000." in text
     with open(out / "demo_study.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     assert len(rows) == sum(len(v) for v in STUDY.values())
@@ -310,3 +311,19 @@ def test_demo_study_needs_runs_with_demos(tmp_path, capsys):
     _synthetic(tmp_path, "hopper", "ppo", 0, 5.0)  # records no dataset (demos.path "x" but no episode count)
     assert report.main([str(tmp_path), "--demo-study"]) == 2
     assert "no demo dataset recorded" in capsys.readouterr().err
+
+
+def test_reports_say_the_budget_versions_and_commit_the_runs_recorded(tmp_path, capsys):
+    # A table must say what it was made with: the budget and versions come from the runs' own records,
+    # and a value that differs between runs is listed with its counts, not hidden.
+    for seed, torch_version in enumerate(("2.13.0+cpu", "2.13.0+cpu", "2.12.0")):
+        run = _synthetic(tmp_path / "runs", "hopper", "hypo", seed, 50.0)
+        record = json.loads((run / "config.json").read_text())
+        record["versions"] = {"torch": torch_version, "mujoco": "4.1.0", "project_commit": "abcdef0123456789",
+                              "project_dirty": False}
+        (run / "config.json").write_text(json.dumps(record))
+    assert report.main([str(tmp_path / "runs"), "--out", str(tmp_path / "out")]) == 0
+    text = (tmp_path / "out" / "table.md").read_text()
+    assert "Runs: 3; env steps per run: 11,000." in text
+    assert "torch 2.12.0 (1 runs), 2.13.0+cpu (2 runs), mujoco 4.1.0." in text
+    assert "Project commit: abcdef01." in text and "dirty" not in text
