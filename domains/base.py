@@ -137,6 +137,9 @@ class Domain:
     """Env steps a run trains for when no budget is given."""
     budgets: Mapping[str, int] = field(default_factory=dict)
     """Per-algorithm overrides of ``default_budget`` (keyed by algorithm name; offline: gradient steps)."""
+    task_budgets: Mapping[str, int] = field(default_factory=dict)
+    """Per-task overrides of ``default_budget`` for the learners without an entry in ``budgets`` (keyed by
+    task name), e.g. a task that needs longer."""
     expert_budget: int | None = None
     """Env steps of the dense-reward expert (``--reward dense``, the demo pipeline); None: ``default_budget``."""
     eval_every: int | None = None
@@ -154,6 +157,9 @@ class Domain:
     def __post_init__(self) -> None:
         if self.default_task not in self.tasks:
             raise DomainError(f"domain {self.name!r}: default task {self.default_task!r} not in tasks")
+        unknown = sorted(set(self.task_budgets) - set(self.tasks))
+        if unknown:
+            raise DomainError(f"domain {self.name!r}: task_budgets names unknown task(s) {', '.join(unknown)}")
 
     def task(self, name: str | None = None) -> Task:
         """The named task (the default if ``name`` is None)."""
@@ -167,11 +173,14 @@ class Domain:
         """Build one task's environment."""
         return self.task(task).make(reward=reward, **config)
 
-    def budget(self, algo: str, reward: str = "sparse") -> int:
-        """Default budget of ``algo`` on this domain (the expert's for the dense reward)."""
+    def budget(self, algo: str, reward: str = "sparse", task: str | None = None) -> int:
+        """Default budget of ``algo`` on ``task`` (None: the default task) of this domain; the dense
+        expert's for the dense reward."""
         if reward == "dense" and self.expert_budget is not None:
             return int(self.expert_budget)
-        return int(self.budgets.get(algo, self.default_budget))
+        if algo in self.budgets:
+            return int(self.budgets[algo])
+        return int(self.task_budgets.get(task or self.default_task, self.default_budget))
 
     def register(self) -> None:
         """Register every task with Gymnasium."""

@@ -82,9 +82,9 @@ def cli_command(domain: str, task: str, algo: str, settings: Mapping[str, Any], 
     return command
 
 
-def domain_train_layer(domain: Domain, algo_name: str) -> dict[str, Any]:
-    """The domain's preset for the loop: its budget for the algorithm and its evaluation settings."""
-    return {"total_steps": domain.budget(algo_name), "eval_every": domain.eval_every or 0,
+def domain_train_layer(domain: Domain, algo_name: str, task: str | None = None) -> dict[str, Any]:
+    """The domain's preset for the loop: its budget for the algorithm on the task, its evaluation settings."""
+    return {"total_steps": domain.budget(algo_name, task=task), "eval_every": domain.eval_every or 0,
             **dict(domain.train_settings)}
 
 
@@ -117,10 +117,10 @@ def make_plan(domain: str, task: str | None = None, algo: str | None = None, *,
     algo_name = algo or DEFAULT_ALGO
     algo_class = reg.get_algorithm(algo_name)
     algo_layer, train_layer, env_layer = split_settings(settings or {})
-    train = apply_layer(TrainConfig(), domain_train_layer(dom, algo_name), f"{dom.name} loop preset")
+    train = apply_layer(TrainConfig(), domain_train_layer(dom, algo_name, tsk.name), f"{dom.name} loop preset")
     train = apply_layer(train, train_layer, "train")
     if "total_steps" not in train_layer and train.reward != "sparse":
-        train = dataclasses.replace(train, total_steps=dom.budget(algo_name, train.reward))
+        train = dataclasses.replace(train, total_steps=dom.budget(algo_name, train.reward, tsk.name))
     algo_config = apply_layer(algo_class.config_class(), learner_core_layer(dom, algo_class, train.reward),
                               f"{dom.name} learner core")
     algo_config = apply_layer(algo_config, dom.algo_settings.get(algo_name, {}), f"{dom.name} preset for {algo_name}")

@@ -77,6 +77,7 @@ def list_registered() -> str:
             lines.append(f"    {mark} {task_name:<16} {task.gym_id:<34} {task.description}")
         budgets = ", ".join(f"{a}={domain.budget(a):,}" for a in sorted(r.algorithms))
         budgets += f"; dense expert={domain.budget('ppo', 'dense'):,}"
+        budgets += "".join(f"; on {t}: {b:,}" for t, b in sorted(domain.task_budgets.items()))
         lines.append(f"      default budgets: {budgets}")
     lines.append("algorithms:")
     for name, cls in sorted(r.algorithms.items()):

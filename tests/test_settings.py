@@ -132,3 +132,19 @@ def test_a_run_without_references_does_not_print_them(tmp_path, capsys):
                          "--set", "env.max_episode_steps=50", "--out", str(tmp_path)]) == 0
     line = capsys.readouterr().out.splitlines()[-1]
     assert "normalized score n/a" in line and "no references" in line and "expert 100.0" not in line
+
+
+def test_a_task_budget_applies_to_that_task_only_and_not_to_per_algorithm_budgets():
+    from domains.base import Domain, DomainError
+    from domains.mujoco import DOMAIN
+
+    domain = dataclasses.replace(DOMAIN, task_budgets={"walker2d": 3_000_000})
+    assert domain.budget("hypo", task="walker2d") == domain.budget("ppo", task="walker2d") == 3_000_000
+    assert domain.budget("hypo", task="hopper") == domain.budget("hypo") == 2_000_000  # the default task
+    assert domain.budget("bc", task="walker2d") == 50_000  # BC's budget is gradient steps, its own
+    assert domain.budget("ppo", "dense", task="walker2d") == 1_000_000  # the dense expert's
+    with pytest.raises(DomainError, match="unknown task"):
+        Domain(name="x", tasks=DOMAIN.tasks, default_task="hopper", task_budgets={"hoper": 1})
+    # make_plan reads the task's budget.
+    for task, steps in (("walker2d", DOMAIN.task_budgets.get("walker2d", 2_000_000)), ("hopper", 2_000_000)):
+        assert make_plan("mujoco", task, "ppo").train.total_steps == steps
