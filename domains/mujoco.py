@@ -222,9 +222,11 @@ DOMAIN = Domain(
                      v5_kwargs={"include_cfrc_ext_in_observation": False}),
     },
     default_task="hopper",
-    # Every learner trains 2M steps (BC: 50k gradient steps); the dense expert 1M.
+    # Every learner trains 2M steps (BC: 50k gradient steps), 3M on Walker2d; the dense expert 1M. Walker2d's
+    # HYPO was still rising at 2M (3 seeds: IQM 87.5) and reached 90.9 at 3M, with sparse PPO at 0 there too.
     default_budget=2_000_000,
     budgets={"bc": 50_000},
+    task_budgets={"walker2d": 3_000_000},
     expert_budget=1_000_000,
     # The learning rate decays linearly to 0 over the budget for every on-policy learner here: measured on
     # HYPO/Hopper (5 seeds, 2M), the last-10 mean rose from 83.3 to 87.0 IQM (the constant rate peaked

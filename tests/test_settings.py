@@ -146,5 +146,5 @@ def test_a_task_budget_applies_to_that_task_only_and_not_to_per_algorithm_budget
     with pytest.raises(DomainError, match="unknown task"):
         Domain(name="x", tasks=DOMAIN.tasks, default_task="hopper", task_budgets={"hoper": 1})
     # make_plan reads the task's budget.
-    for task, steps in (("walker2d", DOMAIN.task_budgets.get("walker2d", 2_000_000)), ("hopper", 2_000_000)):
+    for task, steps in (("walker2d", 3_000_000), ("hopper", 2_000_000)):
         assert make_plan("mujoco", task, "ppo").train.total_steps == steps
