@@ -38,6 +38,16 @@ from hypo_bench.registry import HarnessError
 from hypo_bench.training import LAST_EVALUATIONS
 
 
+def save_png(fig: Any, path: Path) -> None:
+    """Write ``fig`` to ``path`` as a PNG in one write (no half-written figure) and close it."""
+    import matplotlib.pyplot as plt
+
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png")
+    plt.close(fig)
+    path.write_bytes(buffer.getvalue())
+
+
 def find_runs(paths: list[Path]) -> list[Path]:
     """Run folders (holding ``summary.json`` and ``metrics.csv``) below ``paths``."""
     runs = []
@@ -263,10 +273,7 @@ def plot(groups: dict[tuple[str, str, str], list[dict[str, Any]]], path: Path) -
         ax.grid(alpha=0.3)
         ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png")
-    plt.close(fig)
-    path.write_bytes(buffer.getvalue())
+    save_png(fig, path)
 
 
 # ------------------------------------------------------------------------------------------ rliable statistics
@@ -399,10 +406,7 @@ def plot_profiles(groups: dict[tuple[str, str, str], list[dict[str, Any]]], path
                                          ylabel=r"fraction of runs with score > $\tau$")
     ax.legend([a.upper() for a in profiles], loc="upper right")
     fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png")
-    plt.close(fig)
-    path.write_bytes(buffer.getvalue())
+    save_png(fig, path)
     return True
 
 
@@ -660,10 +664,7 @@ def plot_study(runs: list[dict[str, Any]], path: Path) -> list[dict[str, Any]]:
             ax.legend(loc="best", fontsize=8)
             panels.append(panel)
     fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png")
-    plt.close(fig)
-    path.write_bytes(buffer.getvalue())
+    save_png(fig, path)
     return panels
 
 
