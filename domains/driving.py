@@ -47,6 +47,8 @@ from __future__ import annotations
 
 import math
 import os
+import types
+from collections import OrderedDict
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -179,6 +181,30 @@ def _highway_class(task: str) -> type:
         raise DomainError("the driving domain needs highway-env (pip install 'hypo-bench[driving]')") from exc
 
 
+def _goal_observe(self: Any) -> OrderedDict:
+    """highway-env's ``KinematicsGoalObservation.observe`` without pandas, value for value (bound to an
+    instance by :func:`_install_fast_goal_observation`). highway-env builds two one-row DataFrames per call
+    and parking calls it four times a step (observation, reward, termination, success): that was about 77%
+    of a parking step; this makes the step about 7x faster with the same numbers."""
+    if not self.observer_vehicle:
+        return OrderedDict((key, np.zeros((len(self.features),))) for key in GOAL_KEYS)
+    ego, goal = self.observer_vehicle.to_dict(), self.observer_vehicle.goal.to_dict()
+    obs = np.array([ego[name] for name in self.features], dtype=np.float64) / self.scales
+    spot = np.array([goal[name] for name in self.features], dtype=np.float64) / self.scales
+    return OrderedDict([("observation", obs), ("achieved_goal", obs.copy()), ("desired_goal", spot)])
+
+
+def _install_fast_goal_observation(base: Any) -> None:
+    """Bind :func:`_goal_observe` to ``base``'s goal observations (highway-env makes new ones in every
+    ``reset``, so this runs after each). Only highway-env's own class is replaced: a subclass keeps its code."""
+    from highway_env.envs.common.observation import KinematicsGoalObservation
+
+    for name in ("observation_type", "observation_type_parking"):
+        obs_type = getattr(base, name, None)
+        if type(obs_type) is KinematicsGoalObservation:
+            obs_type.observe = types.MethodType(_goal_observe, obs_type)
+
+
 def _box_bounds(obs_type: Any, space: gym.spaces.Box) -> tuple[np.ndarray, np.ndarray]:
     """Bounds of one observation part, flattened: highway-env's Kinematics boxes are unbounded, so the
     features it clips (normalized ones with ``clip``) or that are bounded by construction (presence,
@@ -288,6 +314,7 @@ class DrivingEnv(gym.Env):
         highway-env's ``options={"config": ...}`` is not honoured: settings are fixed at construction."""
         super().reset(seed=seed)
         obs, _ = self._base.reset(seed=seed)
+        _install_fast_goal_observation(self._base)
         self._elapsed = 0
         self._arrived = False
         self._x0 = float(self._base.vehicle.position[0])

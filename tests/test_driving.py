@@ -247,6 +247,39 @@ def test_parking_observation_is_observation_achieved_desired_in_order():
     assert env.observation_space.contains(obs)
 
 
+def test_parking_fast_observation_equals_highway_envs_and_survives_reset(monkeypatch):
+    """The pandas-free goal observation gives highway-env's own numbers (every part, every step, over
+    episode ends), and is in place after every reset (highway-env rebuilds its observation objects)."""
+    from highway_env.envs.common.observation import KinematicsGoalObservation
+
+    env = DOMAIN.make("parking", reward="dense")
+    rng = np.random.default_rng(0)
+    env.reset(seed=5)
+    compared = 0
+    for step in range(150):  # past the 100-step time limit: a reset in between
+        _, _, terminated, truncated, _ = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
+        for name in ("observation_type", "observation_type_parking"):
+            obs_type = getattr(_base(env), name)
+            fast, slow = obs_type.observe(), KinematicsGoalObservation.observe(obs_type)
+            assert list(fast) == list(slow) == list(GOAL_KEYS)
+            for key in GOAL_KEYS:
+                assert fast[key].dtype == slow[key].dtype and np.array_equal(fast[key], slow[key]), (step, key)
+            compared += 1
+        if terminated or truncated:
+            env.reset(seed=6 + step)
+    assert compared == 300
+
+    import pandas as pd
+
+    def no_pandas(*args, **kwargs):
+        raise AssertionError("pandas used in a parking step")
+
+    env.reset(seed=7)  # highway-env's reset rebuilds the observations (and observes with pandas); steps must not
+    monkeypatch.setattr(pd.DataFrame, "from_records", no_pandas)
+    for _ in range(5):
+        env.step(np.array([0.3, -0.2], np.float32))
+
+
 def test_highway_observation_is_the_kinematics_table_row_by_row():
     env = DOMAIN.make("highway")
     obs, _ = env.reset(seed=4)
