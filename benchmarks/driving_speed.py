@@ -87,11 +87,13 @@ def driving_env(task: str, render: bool = False, **settings: Any) -> gym.Env:
     return DOMAIN.make(task, reward="dense", render_mode="rgb_array" if render else None, **settings)
 
 
-def measure_speed(seconds: float, repeats: int) -> None:
+def measure_speed(seconds: float, repeats: int, tasks: tuple[str, ...] = ("parking", "highway")) -> None:
     _quiet_highway_env()
     rows = [(f"{task}: {label}", lambda t=task, s=settings, r=render: driving_env(t, r, **s), render)
-            for label, task, settings, render in SPEED_SETTINGS]
-    rows += [(f"raw highway-env {i} (gymnasium.make)", lambda i=i: gym.make(i), False) for i in RAW_IDS]
+            for label, task, settings, render in SPEED_SETTINGS if task in tasks]
+    # the raw envs (the adapter's overhead; the discrete candidates go with highway)
+    raw = [i for i in RAW_IDS if ("parking" if i == "parking-v0" else "highway") in tasks]
+    rows += [(f"raw highway-env {i} (gymnasium.make)", lambda i=i: gym.make(i), False) for i in raw]
     rates: dict[str, list[float]] = {name: [] for name, _, _ in rows}
     ratios: dict[str, list[float]] = {name: [] for name, _, _ in rows}
     hopper: list[float] = []
@@ -262,7 +264,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3, help="rounds of the speed table (each measures every row)")
     parser.add_argument("--episodes", type=int, default=50, help="random-policy episodes per row (others: half)")
     parser.add_argument("--parts", default="speed,random,candidates")
-    parser.add_argument("--tasks", default="parking,highway", help="tasks of the random part")
+    parser.add_argument("--tasks", default="parking,highway", help="tasks of the speed and random parts")
     args = parser.parse_args()
     from importlib import metadata
 
@@ -271,7 +273,7 @@ def main() -> None:
           f"{metadata.version('highway-env')}, gymnasium {gym.__version__}, numpy {np.__version__}")
     parts = args.parts.split(",")
     if "speed" in parts:
-        measure_speed(args.seconds, args.repeats)
+        measure_speed(args.seconds, args.repeats, tuple(args.tasks.split(",")))
     if "random" in parts:
         measure_random(args.episodes, tuple(args.tasks.split(",")))
     if "candidates" in parts:

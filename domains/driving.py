@@ -37,10 +37,16 @@ Settings chosen by measurement (``benchmarks/driving_speed.py``; docs/driving.md
   measured in the same run: parking 98 steps/s, highway 24 beside Hopper's 6,019 (0.0124x and 0.0051x;
   median of 3); over three runs parking 0.0124-0.0176x Hopper, highway 0.0039-0.0051x.
 
-Not made yet: the references, expert and demos. Our dense PPO expert does not park within 250k steps
-(about 30 minutes here; dense -31.6 at 252k, better than standing still, no parked car in 160
-evaluation episodes but one): docs/driving.md has the three runs. Braking all the time on ``highway``
-scores 21.42 dense (no crash, no arrival) against random's 9.06: highway-env's dense reward favours it.
+* Parking's step builds highway-env's goal observation without pandas (:func:`_goal_observe`, the same
+  numbers): about 7x faster, so a dense PPO expert trains 1M steps in 17 minutes here.
+
+Shipped data (``parking``, ``python -m hypo_bench.demos --domain driving --task parking --expert-run RUN``
+on a 1M-step dense PPO run; the command is in its ``references.json``): random -51.5, expert -17.6 (it
+reaches the spot in 50 of 50 episodes and parks in 24: the other 26 stand in the spot facing the wrong
+way, which highway-env's success test rejects and its dense reward charges little), demos at 20.4
+normalized (the partial expert never comes within 3 m of the spot). docs/driving.md has the runs.
+Braking all the time on ``highway`` scores 21.42 dense (no crash, no arrival) against random's 9.06:
+highway-env's dense reward favours it.
 """
 
 from __future__ import annotations

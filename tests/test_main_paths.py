@@ -112,7 +112,8 @@ def mujoco_hypo(tmp_path_factory):
     return hypo_run(tmp_path_factory, "mujoco")
 
 
-@pytest.mark.parametrize("domain, task", [("uav", "corridor"), ("football", "breakthrough"), ("mujoco", "hopper")])
+@pytest.mark.parametrize("domain, task", [("uav", "corridor"), ("football", "breakthrough"), ("mujoco", "hopper"),
+                                          ("driving", "parking")])
 def test_hypo_on_the_shipped_demos(tmp_path_factory, mujoco_hypo, domain, task):
     """``python -m hypo_bench.run --domain D``: HYPO, the default task, the shipped demos and references."""
     run_dir, proc = mujoco_hypo if domain == "mujoco" else hypo_run(tmp_path_factory, domain)
@@ -145,18 +146,18 @@ def test_hypo_on_every_mujoco_task_s_shipped_demos(tmp_path_factory, task):
         assert math.isfinite(rows[-1][key]), key
 
 
-@pytest.mark.parametrize("task", MUJOCO_TASKS)
-def test_every_mujoco_task_ships_a_partial_expert_from_its_expert_run(task):
-    """The data the issue asks for: random below the demos below the expert; a partial expert at about 25
+@pytest.mark.parametrize("domain, task", [*(("mujoco", t) for t in MUJOCO_TASKS), ("driving", "parking")])
+def test_each_pipeline_task_ships_a_partial_expert_from_its_expert_run(domain, task):
+    """The data the issues ask for: random below the demos below the expert; a partial expert at about 25
     normalized, an earlier checkpoint of the expert's own run (not a noised good policy); 10 demo
     episodes; the command that remakes it."""
-    refs = shipped_references("mujoco", task)
+    refs = shipped_references(domain, task)
     assert refs["random"] < refs["demo"] < refs["expert"]
     assert 15.0 <= refs["demo_normalized"] <= 35.0 and 15.0 <= refs["partial_expert_normalized"] <= 35.0
     assert refs["partial_expert_step"] < refs["expert_step"]
-    assert refs["demo_episodes"] == 10 == len(dataset_returns(DATA / "mujoco" / task / "demos"))
-    assert refs["command"].startswith(f"python -m hypo_bench.demos --domain mujoco --task {task}")
-    assert (DATA / "mujoco" / task / "expert.pt").stat().st_size < 200_000
+    assert refs["demo_episodes"] == 10 == len(dataset_returns(DATA / domain / task / "demos"))
+    assert refs["command"].startswith(f"python -m hypo_bench.demos --domain {domain} --task {task}")
+    assert (DATA / domain / task / "expert.pt").stat().st_size < 200_000
 
 
 def evaluate_here(policy_path, domain: str, task: str, seeds, env_config: dict | None = None):
