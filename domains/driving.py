@@ -29,16 +29,13 @@ Settings chosen by measurement (``benchmarks/driving_speed.py``; docs/driving.md
   Random: sparse return -0.90, no episode with a positive sparse reward, 90% crashes, dense 9.06.
 * ``parking`` keeps highway-env's 15 Hz simulation, 5 Hz policy and no parked cars, with a 20 s time
   limit (100 steps; highway-env: 100 s, after which all 50 random episodes had crashed) and no walls
-  (``add_walls``; highway-env: walls, which a dense PPO expert learned to crash into). Its step is
-  mostly highway-env's pandas observation (about 77% in a profile): the simulation frequency's effect on
-  speed stayed within the run-to-run noise. Random (50 episodes): no success, dense -53.35; standing
-  still -43.77.
+  (``add_walls``; highway-env: walls, which a dense PPO expert learned to crash into). Random (50
+  episodes): no success, dense -53.35; standing still -43.77.
 * Speed with random actions, one process, on a shared machine, relative to raw Gymnasium Hopper-v5
-  measured in the same run: parking 98 steps/s, highway 24 beside Hopper's 6,019 (0.0124x and 0.0051x;
-  median of 3); over three runs parking 0.0124-0.0176x Hopper, highway 0.0039-0.0051x.
-
-* Parking's step builds highway-env's goal observation without pandas (:func:`_goal_observe`, the same
-  numbers): about 7x faster, so a dense PPO expert trains 1M steps in 17 minutes here.
+  measured in the same run: highway 24 steps/s beside Hopper's 6,019 (0.0051x; median of 3; over three
+  runs 0.0039-0.0051x). Parking builds highway-env's goal observation without pandas
+  (:func:`_goal_observe`, the same numbers): 0.20x Hopper against raw ``parking-v0``'s 0.0135x in one
+  run (before: 0.0124-0.0176x, as raw), 7.3x back to back; a dense PPO expert trains 1M steps in 17 min.
 
 Shipped data (``parking``, ``python -m hypo_bench.demos --domain driving --task parking --expert-run RUN``
 on a 1M-step dense PPO run; the command is in its ``references.json``): random -51.5, expert -17.6 (it
