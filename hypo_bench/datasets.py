@@ -36,10 +36,12 @@ def write_dataset(
     import minari
     from minari.data_collector import EpisodeBuffer
 
+    observation_space = _storage_space(env.observation_space)
+    obs_dtype = getattr(observation_space, "dtype", None)
     buffers = [
         EpisodeBuffer(
             id=i,
-            observations=list(ep["observations"]),
+            observations=list(np.asarray(ep["observations"], dtype=obs_dtype)),
             actions=list(ep["actions"]),
             rewards=list(ep["rewards"]),
             terminations=list(ep["terminations"]),
@@ -60,6 +62,7 @@ def write_dataset(
                     dataset_id=f"{DATASET_NAMESPACE}/{dataset_name}",
                     buffer=buffers,
                     env=env,
+                    observation_space=observation_space,
                     algorithm_name="hypo_bench.demos (partial PPO expert)",
                     ref_min_score=refs.random,
                     ref_max_score=refs.expert,
@@ -79,6 +82,15 @@ def write_dataset(
             shutil.rmtree(final)
         os.replace(staging, final)
     return final
+
+
+def _storage_space(space: gym.Space) -> gym.Space:
+    """The observation space a dataset is stored with: a float64 box becomes float32 (same shape
+    and bounds). Learners read observations as float32 (:func:`load_demos`), so float64 storage
+    only doubled the shipped files (MuJoCo's 1,000-step episodes) without changing a number."""
+    if isinstance(space, gym.spaces.Box) and space.dtype == np.float64:
+        return gym.spaces.Box(space.low.astype(np.float32), space.high.astype(np.float32), dtype=np.float32)
+    return space
 
 
 def _dataset_data_dir(path: Path) -> Path:

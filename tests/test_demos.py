@@ -117,3 +117,21 @@ def test_cli_bad_demo_input(tmp_path, tiny_demos):
         assert proc.returncode == 2, proc.stderr[-2000:]
         lines = [x for x in proc.stderr.splitlines() if x.strip()]
         assert len(lines) == 1 and needle in lines[0], proc.stderr
+
+
+def test_float64_observations_are_stored_as_float32_and_load_the_same(tmp_path):
+    """MuJoCo observes float64; the file keeps float32, which is what every learner reads."""
+    import h5py
+
+    env = gym.make("hypo_bench/Hopper-v0", reward="dense")
+    assert env.observation_space.dtype == np.float64
+    episodes = _episodes(2)
+    for ep in episodes:
+        ep["observations"] = ep["observations"].astype(np.float64) + 1e-9  # below float32's resolution
+    path = write_dataset(tmp_path / "demos", "f64-demos-v0", episodes, env, ReferenceScores(0.0, 1.0), {})
+    with h5py.File(path / "data" / "main_data.hdf5", "r") as fh:
+        assert fh["episode_0"]["observations"].dtype == np.float32
+    assert json.loads(dataset_metadata(path)["observation_space"])["dtype"] == "float32"
+    demos, _ = load_demos(path, env.observation_space, env.action_space)
+    expected = np.concatenate([ep["observations"][:-1] for ep in episodes]).astype(np.float32)
+    np.testing.assert_array_equal(demos.observations, expected)
