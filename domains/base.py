@@ -142,6 +142,8 @@ class Domain:
     task name), e.g. a task that needs longer."""
     expert_budget: int | None = None
     """Env steps of the dense-reward expert (``--reward dense``, the demo pipeline); None: ``default_budget``."""
+    expert_task_budgets: Mapping[str, int] = field(default_factory=dict)
+    """Per-task overrides of ``expert_budget`` (keyed by task name), e.g. a task whose expert needs longer."""
     eval_every: int | None = None
     """Env steps between evaluations; None lets the harness choose from the budget."""
     algo_settings: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
@@ -157,9 +159,10 @@ class Domain:
     def __post_init__(self) -> None:
         if self.default_task not in self.tasks:
             raise DomainError(f"domain {self.name!r}: default task {self.default_task!r} not in tasks")
-        unknown = sorted(set(self.task_budgets) - set(self.tasks))
-        if unknown:
-            raise DomainError(f"domain {self.name!r}: task_budgets names unknown task(s) {', '.join(unknown)}")
+        for field_name in ("task_budgets", "expert_task_budgets"):
+            unknown = sorted(set(getattr(self, field_name)) - set(self.tasks))
+            if unknown:
+                raise DomainError(f"domain {self.name!r}: {field_name} names unknown task(s) {', '.join(unknown)}")
 
     def task(self, name: str | None = None) -> Task:
         """The named task (the default if ``name`` is None)."""
@@ -176,8 +179,10 @@ class Domain:
     def budget(self, algo: str, reward: str = "sparse", task: str | None = None) -> int:
         """Default budget of ``algo`` on ``task`` (None: the default task) of this domain; the dense
         expert's for the dense reward."""
-        if reward == "dense" and self.expert_budget is not None:
-            return int(self.expert_budget)
+        if reward == "dense":
+            expert = self.expert_task_budgets.get(task or self.default_task, self.expert_budget)
+            if expert is not None:
+                return int(expert)
         if algo in self.budgets:
             return int(self.budgets[algo])
         return int(self.task_budgets.get(task or self.default_task, self.default_budget))

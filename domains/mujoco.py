@@ -9,11 +9,12 @@ Two sparse modes (DESIGN 2.1):
 
 The dense reward is the v5 env's own. ``x0`` is the x position right after reset.
 
-HalfCheetah's levels are 10 m, not 2 m: it cannot fall, so a random policy drifts far enough to reach
+HalfCheetah's levels are 20 m, not 2 m: it cannot fall, so a random policy drifts far enough to reach
 a 2 m level in 25% of its episodes (20 episodes) and sparse PPO with 2 m levels learned to run (97.8
-normalized at 684k steps). With 10 m levels, and with LOGO's indicator at 20 m, a random policy never
-scored and sparse PPO stayed at 0 through 1M steps (seed 0; -0.5 at 1M in both). The levels keep
-HYPO's reward form on all four tasks; 10 m is the smallest size measured that is sparse.
+normalized at 684k steps). Sparse PPO also learned 5 m (seed 0), 10 m (2 of 5 seeds) and 15 m levels
+(seed 1). With 20 m levels no sparse PPO seed measured learned (seeds 0-4),
+while the demos (a partial expert running about 65 m in an episode) reach three levels, so HYPO's
+reward form is kept on all four tasks at the smallest size measured that is sparse (docs/mujoco.md).
 """
 
 from __future__ import annotations
@@ -211,10 +212,10 @@ DOMAIN = Domain(
     tasks={
         "hopper": _task("hopper", "Hopper", "Hopper-v5, sparse forward-progress reward"),
         "walker2d": _task("walker2d", "Walker2d", "Walker2d-v5, sparse forward-progress reward"),
-        # HalfCheetah cannot fall, so 2 m levels are not sparse there: sparse PPO reached 97.8 normalized at
-        # 684k steps with them. With 10 m levels (or LOGO's indicator at 20 m) it stayed at 0 (module docstring).
+        # HalfCheetah cannot fall, so short levels are not sparse there: sparse PPO learned 2, 5, 10 and 15 m
+        # levels on some seeds, 20 m levels on none (module docstring).
         "halfcheetah": _task("halfcheetah", "HalfCheetah",
-                             "HalfCheetah-v5, sparse forward-progress reward (10 m levels)", level_size=10.0),
+                             "HalfCheetah-v5, sparse forward-progress reward (20 m levels)", level_size=20.0),
         # Ant-v5 without its 78 contact-force entries (27 observations, not 105): the paper's Ant was gym's
         # v2 class, whose contact forces are all zeros under mujoco-py >= 2.0, so leaving them out most
         # likely keeps the information its agents had, and shrinks the nets' input and the demos fourfold.
@@ -228,6 +229,9 @@ DOMAIN = Domain(
     budgets={"bc": 50_000},
     task_budgets={"walker2d": 3_000_000},
     expert_budget=1_000_000,
+    # HalfCheetah's dense PPO at 1M runs 1,871 (110 m); at 5M seed 1 reaches 4,726 (276 m). Seed 0 stays
+    # near 2,000 from 1M to 5M (a gait it does not leave), so the shipped expert is seed 1's.
+    expert_task_budgets={"halfcheetah": 5_000_000},
     # The learning rate decays linearly to 0 over the budget for every on-policy learner here: measured on
     # HYPO/Hopper (5 seeds, 2M), the last-10 mean rose from 83.3 to 87.0 IQM (the constant rate peaked
     # near 88 at 0.8-1.3M and drifted down). Not on football (3 seeds: IQM 69.7 vs 72.4) nor the UAV (one

@@ -278,7 +278,7 @@ def choose_from_run(s: Setup, args: argparse.Namespace, qualities: list[float] |
         if not (run_dir / "metrics.csv").is_file():
             raise HarnessError(f"{run_dir} is not a run folder")
     else:
-        steps = int(args.steps) if args.steps else s.domain.budget("ppo", "dense")
+        steps = int(args.steps) if args.steps else s.domain.budget("ppo", "dense", task=s.task.name)
         if steps <= 0:
             raise HarnessError(f"the budget must be positive, got {steps}")
         run_dir = train_expert(s.domain, s.task, steps, args.seed, Path(args.runs), args.eval_early_until,

@@ -119,13 +119,14 @@ def test_v5_info_keys_only_on_request():
     assert "x_velocity" in full.step(full.action_space.sample())[4]
 
 
-def test_halfcheetah_levels_are_10_m_and_the_others_2_m():
-    """HalfCheetah's default levels are 10 m (2 m ones are not sparse for a robot that cannot fall)."""
+def test_halfcheetah_levels_are_20_m_and_the_others_2_m():
+    """HalfCheetah's default levels are 20 m (shorter ones are not sparse for a robot that cannot fall)."""
     cheetah = gym.make("hypo_bench/HalfCheetah-v0", reward="sparse")
     cheetah.reset(seed=0)
-    assert _step_at(cheetah, 6.0)[1] == 0.0      # a 2 m level would have paid 3 here
-    assert _step_at(cheetah, 10.5)[1] == 1.0
-    assert _step_at(cheetah, 21.0)[1] == 1.0
+    assert _step_at(cheetah, 12.0)[1] == 0.0     # a 2 m level would have paid 6 here, a 10 m one 1
+    assert _step_at(cheetah, 20.5)[1] == 1.0
+    assert _step_at(cheetah, 39.0)[1] == 0.0
+    assert _step_at(cheetah, 41.0)[1] == 1.0
     for name in ("hopper", "walker2d", "ant"):
         assert DOMAIN.tasks[name].config().level_size == 2.0, name
     # a user's level size still wins

@@ -145,6 +145,13 @@ def test_a_task_budget_applies_to_that_task_only_and_not_to_per_algorithm_budget
     assert domain.budget("ppo", "dense", task="walker2d") == 1_000_000  # the dense expert's
     with pytest.raises(DomainError, match="unknown task"):
         Domain(name="x", tasks=DOMAIN.tasks, default_task="hopper", task_budgets={"hoper": 1})
+    # An expert's per-task budget applies to the dense reward on that task only.
+    domain = dataclasses.replace(DOMAIN, expert_task_budgets={"halfcheetah": 5_000_000})
+    assert domain.budget("ppo", "dense", task="halfcheetah") == 5_000_000
+    assert domain.budget("ppo", "dense", task="walker2d") == domain.budget("ppo", "dense") == 1_000_000
+    assert domain.budget("ppo", task="halfcheetah") == 2_000_000
+    with pytest.raises(DomainError, match="expert_task_budgets names unknown task"):
+        Domain(name="x", tasks=DOMAIN.tasks, default_task="hopper", expert_task_budgets={"cheetah": 1})
     # make_plan reads the task's budget.
     for task, steps in (("walker2d", 3_000_000), ("hopper", 2_000_000)):
         assert make_plan("mujoco", task, "ppo").train.total_steps == steps
