@@ -158,6 +158,14 @@ def test_each_pipeline_task_ships_a_partial_expert_from_its_expert_run(domain, t
     assert refs["demo_episodes"] == 10 == len(dataset_returns(DATA / domain / task / "demos"))
     assert refs["command"].startswith(f"python -m hypo_bench.demos --domain {domain} --task {task}")
     assert (DATA / domain / task / "expert.pt").stat().st_size < 200_000
+    # The expert trained for the domain's expert budget on this task (a preset, e.g. HalfCheetah's 5M),
+    # so the data and `python -m hypo_bench.run --reward dense` agree on what an expert is.
+    from hypo_bench.registry import get_domain
+
+    run_command = (refs.get("source_run_command") or "").split()
+    if "--steps" in run_command:
+        budget = get_domain(domain).budget("ppo", "dense", task=task)
+        assert int(run_command[run_command.index("--steps") + 1]) == budget, run_command
 
 
 def evaluate_here(policy_path, domain: str, task: str, seeds, env_config: dict | None = None):
