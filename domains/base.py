@@ -179,13 +179,14 @@ class Domain:
     def budget(self, algo: str, reward: str = "sparse", task: str | None = None) -> int:
         """Default budget of ``algo`` on ``task`` (None: the default task) of this domain; the dense
         expert's for the dense reward."""
+        task = task or self.default_task
         if reward == "dense":
-            expert = self.expert_task_budgets.get(task or self.default_task, self.expert_budget)
+            expert = self.expert_task_budgets.get(task, self.expert_budget)
             if expert is not None:
                 return int(expert)
         if algo in self.budgets:
             return int(self.budgets[algo])
-        return int(self.task_budgets.get(task or self.default_task, self.default_budget))
+        return int(self.task_budgets.get(task, self.default_budget))
 
     def register(self) -> None:
         """Register every task with Gymnasium."""

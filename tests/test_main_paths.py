@@ -25,6 +25,7 @@ import pytest
 import torch
 from conftest import ROOT, TINY, only_run_dir, run_cli
 
+from hypo_bench.registry import get_domain
 from hypo_bench.training import evaluation_seed
 
 DATA = ROOT / "hypo_bench" / "data"
@@ -160,8 +161,6 @@ def test_each_pipeline_task_ships_a_partial_expert_from_its_expert_run(domain, t
     assert (DATA / domain / task / "expert.pt").stat().st_size < 200_000
     # The expert trained for the domain's expert budget on this task (a preset, e.g. HalfCheetah's 5M),
     # so the data and `python -m hypo_bench.run --reward dense` agree on what an expert is.
-    from hypo_bench.registry import get_domain
-
     run_command = (refs.get("source_run_command") or "").split()
     if "--steps" in run_command:
         budget = get_domain(domain).budget("ppo", "dense", task=task)
@@ -172,7 +171,6 @@ def evaluate_here(policy_path, domain: str, task: str, seeds, env_config: dict |
     """Deterministic episodes of a saved policy from the given reset seeds, written here (not the
     harness's evaluation): the mean dense and sparse returns."""
     from hypo_bench.policies import load_policy
-    from hypo_bench.registry import get_domain
 
     policy = load_policy(policy_path)
     spec = get_domain(domain).task(task)
