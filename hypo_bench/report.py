@@ -34,6 +34,8 @@ from typing import Any
 
 import numpy as np
 
+from domains.base import ReferenceScores
+from hypo_bench import registry as reg
 from hypo_bench.registry import HarnessError
 from hypo_bench.training import LAST_EVALUATIONS
 
@@ -62,7 +64,7 @@ def find_runs(paths: list[Path]) -> list[Path]:
     return runs
 
 
-def _load(run: Path) -> dict[str, Any]:
+def _load(run: Path, renormalize: bool = False) -> dict[str, Any]:
     try:
         summary = json.loads((run / "summary.json").read_text())
         with open(run / "metrics.csv", newline="") as fh:
@@ -73,6 +75,8 @@ def _load(run: Path) -> dict[str, Any]:
     scores = np.array([float(r["eval/normalized_score"] or "nan") for r in rows])
     if len(rows) == 0:
         raise HarnessError(f"run folder {run} has no evaluations")
+    if renormalize:
+        scores = renormalize_run(run, summary, scores)
     demo = (summary.get("references") or {}).get("demo_normalized")
     passed = None
     if demo is not None:
@@ -80,6 +84,46 @@ def _load(run: Path) -> dict[str, Any]:
         passed = int(steps[above[0]]) if len(above) else None
     return {"summary": summary, "steps": steps, "scores": scores, "path": run,
             "last": float(np.mean(scores[-LAST_EVALUATIONS:])), "passed_step": passed}
+
+
+def renormalize_run(run: Path, summary: dict[str, Any], scores: np.ndarray) -> np.ndarray:
+    """``scores`` and the summary's normalized numbers re-expressed against the task's current shipped
+    references instead of the ones the run recorded (a run made before its task's data was remade reads
+    on today's scale). Normalizing is affine in the dense return, so the map is exact. The demo line of
+    a run that learned from a dataset is that dataset's, rescaled; of one that learned from none, the
+    current data's. The summary is updated in place and keeps the recorded references as
+    ``renormalized_from``."""
+    recorded = summary.get("references") or {}
+    if recorded.get("random") is None or recorded.get("expert") is None:
+        raise HarnessError(f"{run.name}: no references recorded in summary.json, so it cannot be renormalized")
+    env_config = (_config_record(run).get("train") or {}).get("env_config") or {}
+    domain = reg.get_domain(summary["domain"])
+    task = reg.get_task(domain, summary["task"])
+    current = reg.references(domain.name, task, env_config)
+    if current is None:
+        raise HarnessError(f"{run.name}: {summary['domain']}/{summary['task']} has no references to renormalize to")
+    old = ReferenceScores(random=float(recorded["random"]), expert=float(recorded["expert"]))
+
+    def rescale(normalized: Any) -> Any:
+        if normalized is None:
+            return None
+        return current.normalize(old.random + float(normalized) / 100.0 * (old.expert - old.random))
+
+    for key in ("final_normalized_score", "last_normalized_score"):
+        if key in summary:
+            summary[key] = rescale(summary[key])
+    demos = summary.get("demos") or {}
+    demo = rescale(recorded.get("demo_normalized"))
+    if not demos.get("path"):
+        # A run that learned from no dataset (PPO) drew the task's demo line: today's data's line, then.
+        shipped_demo = reg.reference_info(domain.name, task, env_config).get("demo")
+        demo = current.normalize(float(shipped_demo)) if shipped_demo is not None else demo
+    if demos.get("normalized_score") is not None:
+        demos["normalized_score"] = demo if not demos.get("path") else rescale(demos["normalized_score"])
+    summary["references"] = {**recorded, "random": current.random, "expert": current.expert,
+                             "demo_normalized": demo}
+    summary["renormalized_from"] = {"random": old.random, "expert": old.expert}
+    return np.array([rescale(x) for x in scores])
 
 
 DEMO_MARGIN = 25.0
@@ -127,13 +171,22 @@ def _differences(a: Any, b: Any, prefix: str = "") -> list[str]:
     return [] if a == b else [prefix.rstrip(".")]
 
 
-def group_runs(runs: list[Path], allow_mixed: bool = False) -> dict[tuple[str, str, str], list[dict[str, Any]]]:
-    """Runs by (domain, task, algorithm); runs of one group with different configs are refused unless
-    ``allow_mixed`` (an aggregate over them would mix two experiments)."""
+def _scale(summary: dict[str, Any]) -> list[Any]:
+    """The references a run's normalized scores are on: runs on two scales (e.g. before and after their
+    task's data was remade) cannot share an aggregate."""
+    refs = summary.get("references") or {}
+    return [refs.get("random"), refs.get("expert")]
+
+
+def group_runs(runs: list[Path], allow_mixed: bool = False,
+               renormalize: bool = False) -> dict[tuple[str, str, str], list[dict[str, Any]]]:
+    """Runs by (domain, task, algorithm); runs of one group with different configs or references are
+    refused unless ``allow_mixed`` (an aggregate over them would mix two experiments or two scales).
+    ``renormalize``: every run against its task's current shipped references (:func:`renormalize_run`)."""
     groups: dict[tuple[str, str, str], list[dict[str, Any]]] = defaultdict(list)
     for run in runs:
-        data = _load(run)
-        data["identity"] = config_identity(run)
+        data = _load(run, renormalize)
+        data["identity"] = {**config_identity(run), "references": _scale(data["summary"])}
         s = data["summary"]
         algo = s["algo"] if s.get("reward") != "dense" else f"{s['algo']} (dense)"
         groups[(s["domain"], s["task"], algo)].append(data)
@@ -443,6 +496,13 @@ def write_report(groups: dict[tuple[str, str, str], list[dict[str, Any]]], out: 
     plot(groups, out / "curves.png")
     has_profiles = plot_profiles(groups, out / "profiles.png")
     lines = [f"Made by `{command}`.", ""] + provenance_lines([r["path"] for rs in groups.values() for r in rs])
+    rescaled = sorted({(d, t, json.dumps(r["summary"]["renormalized_from"]), json.dumps(r["summary"]["references"]))
+                       for (d, t, _), rs in groups.items() for r in rs if r["summary"].get("renormalized_from")})
+    for d, t, old, new in rescaled:
+        old_refs, new_refs = json.loads(old), json.loads(new)
+        lines += [f"Renormalized: {d}/{t} runs recorded random {old_refs['random']:,.1f} and expert "
+                  f"{old_refs['expert']:,.1f}; read here against the current {new_refs['random']:,.1f} and "
+                  f"{new_refs['expert']:,.1f}.", ""]
     if partial:
         lines += [f"**Partial**: {len(partial)} run(s) unfinished and left out: "
                   + ", ".join(p.name for p in partial[:10]) + ("..." if len(partial) > 10 else ""), ""]
@@ -507,7 +567,7 @@ def study_runs(runs: list[Path], allow_mixed: bool = False) -> list[dict[str, An
         if not demos.get("path") or demos.get("episodes_used") is None:
             raise HarnessError(f"{run.name}: no demo dataset recorded (demos.path and demos.episodes_used in "
                                f"config.json); a demo study reports runs that learned from demos")
-        identity = config_identity(run)
+        identity = {**config_identity(run), "references": _scale(data["summary"])}
         identity.pop("demos", None)
         refs = s.get("references") or {}
         out.append({**data, "identity": identity, "domain": s["domain"], "task": s["task"],
@@ -745,6 +805,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, help="write a report folder here (table.md, CSVs, curves, profiles)")
     p.add_argument("--allow-mixed", action="store_true",
                    help="aggregate runs of one task and algorithm even if their configs differ")
+    p.add_argument("--renormalize", action="store_true",
+                   help="normalize every run against its task's current shipped references, not the ones it "
+                        "recorded (runs made before the task's data was remade)")
     p.add_argument("--demo-study", action="store_true",
                    help="a demo count/quality study: scores by (task, algo, demo quality, demo episodes); the runs "
                         "of one algorithm may differ only in their demos; --out writes demo_study.md/.csv/.png")
@@ -768,7 +831,9 @@ def main(argv: list[str] | None = None) -> int:
                 write_study(study, args.out, partial, command)
                 print(f"demo study: {args.out / 'demo_study.md'}")
             return 0
-        groups = group_runs(runs, allow_mixed=args.allow_mixed)
+        if args.renormalize and args.demo_study:
+            raise HarnessError("--renormalize is for the runs table, not --demo-study")
+        groups = group_runs(runs, allow_mixed=args.allow_mixed, renormalize=args.renormalize)
         print(table(groups, markdown=args.markdown, compact=args.compact))
         if args.plot:
             plot(groups, args.plot)

@@ -132,6 +132,41 @@ def test_mixed_configs_are_refused_unless_asked(tmp_path, capsys):
     assert report.main([str(tmp_path), "--allow-mixed"]) == 0
 
 
+def test_runs_on_two_scales_are_refused_and_renormalize_puts_them_on_the_current_one(tmp_path, capsys, monkeypatch):
+    from domains.base import ReferenceScores
+
+    # Same config, but seed 1 was made after the task's data was remade: its references differ.
+    _synthetic(tmp_path, "hopper", "hypo", 0, 50.0, scores=[50.0] * 11 + [60.0], demo=27.5)
+    newer = _synthetic(tmp_path, "hopper", "hypo", 1, 20.0, demo=27.5)
+    summary = json.loads((newer / "summary.json").read_text())
+    summary["references"].update(random=0.0, expert=200.0)
+    (newer / "summary.json").write_text(json.dumps(summary))
+    assert report.main([str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "differ in references" in err[0]
+    assert report._load(tmp_path / "hopper-hypo-s0")["passed_step"] == 11_000  # 60 >= 27.5 + 25
+    # Against current references random 0, expert 200 (by hand): seed 0's x on random 10 / expert 110 is
+    # a dense return of 10 + x, so (10 + x) / 2: its last-10 mean 51 reads 30.5, its final 60 reads 35;
+    # its demo line 27.5 reads 18.75, and 35 < 18.75 + 25, so it no longer passes. Seed 1 stays at 20.
+    # A PPO run learned from no dataset: its demo line becomes the current data's (demo 50 dense: 25).
+    _synthetic(tmp_path, "hopper", "ppo", 0, 5.0, demos={"normalized_score": 27.5, "source": "shipped references"})
+    monkeypatch.setattr(report.reg, "references", lambda *args, **kwargs: ReferenceScores(0.0, 200.0))
+    monkeypatch.setattr(report.reg, "reference_info", lambda *args, **kwargs: {"random": 0.0, "expert": 200.0,
+                                                                                "demo": 50.0})
+    groups = report.group_runs(report.find_runs([tmp_path]), renormalize=True)
+    (ppo,) = groups[("mujoco", "hopper", "ppo")]
+    assert ppo["last"] == pytest.approx(7.5) and ppo["summary"]["references"]["demo_normalized"] == 25.0
+    old, new = groups[("mujoco", "hopper", "hypo")]
+    assert old["last"] == pytest.approx(30.5) and new["last"] == pytest.approx(20.0)
+    assert old["summary"]["final_normalized_score"] == pytest.approx(35.0)
+    assert old["summary"]["references"]["demo_normalized"] == pytest.approx(18.75)
+    assert old["summary"]["renormalized_from"] == {"random": 10.0, "expert": 110.0}
+    assert old["passed_step"] is None
+    assert report.main([str(tmp_path), "--renormalize", "--markdown", "--out", str(tmp_path / "rep")]) == 0
+    assert "Renormalized: mujoco/hopper runs recorded random 10.0 and expert 110.0" in \
+        (tmp_path / "rep" / "table.md").read_text()
+
+
 def test_partial_and_empty_results_roots(tmp_path, capsys):
     assert report.main([str(tmp_path)]) == 2
     assert "no finished run folders" in capsys.readouterr().err
