@@ -10,7 +10,9 @@ and at which step each first did; the final normalized score (mean, min..max); t
 rate, the mean steps/s and the budget. Everything is computed from ``metrics.csv``. ``--plot``
 draws the mean normalized-score curve of each group with its 95% stratified-bootstrap band
 (rliable), plus the demo and expert lines, as in the paper's figures; ``--out`` writes a report
-folder with rliable's aggregates, probabilities of improvement and performance profiles.
+folder with rliable's aggregates, probabilities of improvement and performance profiles. Runs
+normalized against other references than their group's (made before the task's data was remade) are
+refused; ``--renormalize`` reads every run against its task's current shipped references.
 
     python -m hypo_bench.report runs/demo-study --demo-study [--out DIR]
 
@@ -500,6 +502,8 @@ def write_report(groups: dict[tuple[str, str, str], list[dict[str, Any]]], out: 
                        for (d, t, _), rs in groups.items() for r in rs if r["summary"].get("renormalized_from")})
     for d, t, old, new in rescaled:
         old_refs, new_refs = json.loads(old), json.loads(new)
+        if (old_refs["random"], old_refs["expert"]) == (new_refs["random"], new_refs["expert"]):
+            continue
         lines += [f"Renormalized: {d}/{t} runs recorded random {old_refs['random']:,.1f} and expert "
                   f"{old_refs['expert']:,.1f}; read here against the current {new_refs['random']:,.1f} and "
                   f"{new_refs['expert']:,.1f}.", ""]
