@@ -16,10 +16,11 @@ normalized at 684k steps). Sparse PPO also learned 5 m (seed 0), 10 m (2 of 5 se
 while the demos (a partial expert running about 65 m in an episode) reach three levels, so HYPO's
 reward form is kept on all four tasks at the smallest size measured that is sparse (docs/mujoco.md).
 
-Ant keeps 2 m levels. A random policy reaches one in 10% of episodes and sparse PPO collects levels
-there, but at a gait that falls: it scores at the demo level (19.3 normalized, 3 seeds), far below
-HYPO's 95.0. Larger levels cost HYPO more than they cost PPO: with 3 m levels HYPO's IQM is 80.1 (3 seeds)
-while one PPO seed still learns to collect levels; with 5 m levels PPO collects none, and HYPO drops to 67.5.
+Ant keeps 2 m levels. A random policy reaches one in 10% of episodes and sparse PPO collects a few
+levels there at a costly gait: it scores near 0 normalized (3 seeds, the 2M expert's data), far
+below HYPO. Larger levels cost HYPO more than they cost PPO (measured on Ant's first data, a 1M
+expert's): with 3 m levels HYPO's IQM fell from 95.0 to 80.1 (3 seeds) while one PPO seed still
+learned to collect levels; with 5 m levels PPO collected none, and HYPO dropped to 67.5.
 """
 
 from __future__ import annotations
