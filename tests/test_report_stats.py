@@ -165,6 +165,14 @@ def test_runs_on_two_scales_are_refused_and_renormalize_puts_them_on_the_current
     assert report.main([str(tmp_path), "--renormalize", "--markdown", "--out", str(tmp_path / "rep")]) == 0
     assert "Renormalized: mujoco/hopper runs recorded random 10.0 and expert 110.0" in \
         (tmp_path / "rep" / "table.md").read_text()
+    # A run that recorded no references cannot be put on another scale: one error line, exit 2.
+    bare = tmp_path / "bare"
+    bare.mkdir()
+    _run(bare, "a", [27.0, 60.0])
+    capsys.readouterr()
+    assert report.main([str(bare), "--renormalize"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no references recorded" in err[0]
 
 
 def test_partial_and_empty_results_roots(tmp_path, capsys):
