@@ -116,12 +116,15 @@ def renormalize_run(run: Path, summary: dict[str, Any], scores: np.ndarray) -> n
             summary[key] = rescale(summary[key])
     demos = summary.get("demos") or {}
     demo = rescale(recorded.get("demo_normalized"))
-    if not demos.get("path"):
+    if demos.get("path"):
+        demos["normalized_score"] = rescale(demos.get("normalized_score"))
+    else:
         # A run that learned from no dataset (PPO) drew the task's demo line: today's data's line, then.
         shipped_demo = reg.reference_info(domain.name, task, env_config).get("demo")
-        demo = current.normalize(float(shipped_demo)) if shipped_demo is not None else demo
-    if demos.get("normalized_score") is not None:
-        demos["normalized_score"] = demo if not demos.get("path") else rescale(demos["normalized_score"])
+        if shipped_demo is not None:
+            demo = current.normalize(float(shipped_demo))
+        if "normalized_score" in demos:
+            demos["normalized_score"] = demo
     summary["references"] = {**recorded, "random": current.random, "expert": current.expert,
                              "demo_normalized": demo}
     summary["renormalized_from"] = {"random": old.random, "expert": old.expert}
@@ -498,15 +501,15 @@ def write_report(groups: dict[tuple[str, str, str], list[dict[str, Any]]], out: 
     plot(groups, out / "curves.png")
     has_profiles = plot_profiles(groups, out / "profiles.png")
     lines = [f"Made by `{command}`.", ""] + provenance_lines([r["path"] for rs in groups.values() for r in rs])
-    rescaled = sorted({(d, t, json.dumps(r["summary"]["renormalized_from"]), json.dumps(r["summary"]["references"]))
-                       for (d, t, _), rs in groups.items() for r in rs if r["summary"].get("renormalized_from")})
-    for d, t, old, new in rescaled:
-        old_refs, new_refs = json.loads(old), json.loads(new)
-        if (old_refs["random"], old_refs["expert"]) == (new_refs["random"], new_refs["expert"]):
-            continue
-        lines += [f"Renormalized: {d}/{t} runs recorded random {old_refs['random']:,.1f} and expert "
-                  f"{old_refs['expert']:,.1f}; read here against the current {new_refs['random']:,.1f} and "
-                  f"{new_refs['expert']:,.1f}.", ""]
+    rescaled: dict[tuple[str, str, float, float], dict[str, Any]] = {}
+    for (d, t, _), rs in groups.items():
+        for r in rs:
+            old, new = r["summary"].get("renormalized_from"), r["summary"]["references"]
+            if old and (old["random"], old["expert"]) != (new["random"], new["expert"]):
+                rescaled[(d, t, old["random"], old["expert"])] = new
+    for (d, t, old_random, old_expert), new in sorted(rescaled.items()):
+        lines += [f"Renormalized: {d}/{t} runs recorded random {old_random:,.1f} and expert {old_expert:,.1f}; "
+                  f"read here against the current {new['random']:,.1f} and {new['expert']:,.1f}.", ""]
     if partial:
         lines += [f"**Partial**: {len(partial)} run(s) unfinished and left out: "
                   + ", ".join(p.name for p in partial[:10]) + ("..." if len(partial) > 10 else ""), ""]
