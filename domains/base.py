@@ -144,6 +144,9 @@ class Domain:
     """Env steps of the dense-reward expert (``--reward dense``, the demo pipeline); None: ``default_budget``."""
     expert_task_budgets: Mapping[str, int] = field(default_factory=dict)
     """Per-task overrides of ``expert_budget`` (keyed by task name), e.g. a task whose expert needs longer."""
+    expert_task_seeds: Mapping[str, int] = field(default_factory=dict)
+    """Training seed of the dense expert per task when ``hypo_bench.demos`` is given no ``--seed`` (else 0),
+    e.g. a task where seed 0's expert settles on a weak gait."""
     eval_every: int | None = None
     """Env steps between evaluations; None lets the harness choose from the budget."""
     algo_settings: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
@@ -159,7 +162,7 @@ class Domain:
     def __post_init__(self) -> None:
         if self.default_task not in self.tasks:
             raise DomainError(f"domain {self.name!r}: default task {self.default_task!r} not in tasks")
-        for field_name in ("task_budgets", "expert_task_budgets"):
+        for field_name in ("task_budgets", "expert_task_budgets", "expert_task_seeds"):
             unknown = sorted(set(getattr(self, field_name)) - set(self.tasks))
             if unknown:
                 raise DomainError(f"domain {self.name!r}: {field_name} names unknown task(s) {', '.join(unknown)}")
@@ -187,6 +190,10 @@ class Domain:
         if algo in self.budgets:
             return int(self.budgets[algo])
         return int(self.task_budgets.get(task, self.default_budget))
+
+    def expert_seed(self, task: str | None = None) -> int:
+        """Training seed of the dense expert on ``task`` (None: the default task) when none is given."""
+        return int(self.expert_task_seeds.get(task or self.default_task, 0))
 
     def register(self) -> None:
         """Register every task with Gymnasium."""

@@ -236,10 +236,12 @@ DOMAIN = Domain(
     task_budgets={"walker2d": 3_000_000},
     expert_budget=1_000_000,
     # HalfCheetah's dense PPO at 1M runs 1,871 (110 m); at 5M seed 1 reaches 4,726 (276 m). Seed 0 stays
-    # near 2,000 from 1M to 5M (a gait it does not leave), so the shipped expert is seed 1's.
+    # near 2,000 from 1M to 5M (a gait it does not leave), so the shipped expert is seed 1's, and
+    # `hypo_bench.demos --task halfcheetah` without --seed trains seed 1.
     # Ant's 1M expert ran 2,214 (90 m), and dense PPO kept rising: seed 0's best checkpoint of 2M (1.72M)
     # runs 4,846 (228 m), which is shipped.
     expert_task_budgets={"halfcheetah": 5_000_000, "ant": 2_000_000},
+    expert_task_seeds={"halfcheetah": 1},
     # The learning rate decays linearly to 0 over the budget for every on-policy learner here: measured on
     # HYPO/Hopper (5 seeds, 2M), the last-10 mean rose from 83.3 to 87.0 IQM (the constant rate peaked
     # near 88 at 0.8-1.3M and drifted down). Not on football (3 seeds: IQM 69.7 vs 72.4) nor the UAV (one

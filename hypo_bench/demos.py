@@ -145,7 +145,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--steps", type=float, default=None, help="expert training budget (default: the domain's expert budget)"
     )
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=None,
+                   help="the expert's training seed and the base of the evaluation seeds (default: the evaluation "
+                        "seeds' base 0, and the task's expert seed preset for training, 0 unless the domain names one)")
     p.add_argument("--quality", type=float, default=25.0, help="normalized score of the partial expert (default 25)")
     p.add_argument("--qualities", metavar="Q1,Q2,...",
                    help="a demo study: one dataset per quality, all from the same expert run, into "
@@ -228,7 +230,7 @@ def setup(args: argparse.Namespace) -> Setup:
     env = task.make(reward="dense", **env_config)
     space = env.action_space
     env.close()
-    seed0 = 10_000 + 101 * args.seed
+    seed0 = 10_000 + 101 * (args.seed or 0)
     command = "python -m hypo_bench.demos " + shlex.join(sys.argv[1:]) if sys.argv[1:] else None
     return Setup(domain, task, env_config, reg.task_data_dir(domain.name, task, env_config, root=data_root),
                  space, {k: seed0 + v for k, v in SEED_OFFSETS.items()}, command, provenance.versions())
@@ -281,7 +283,8 @@ def choose_from_run(s: Setup, args: argparse.Namespace, qualities: list[float] |
         steps = int(args.steps) if args.steps else s.domain.budget("ppo", "dense", task=s.task.name)
         if steps <= 0:
             raise HarnessError(f"the budget must be positive, got {steps}")
-        run_dir = train_expert(s.domain, s.task, steps, args.seed, Path(args.runs), args.eval_early_until,
+        seed = s.domain.expert_seed(s.task.name) if args.seed is None else args.seed
+        run_dir = train_expert(s.domain, s.task, steps, seed, Path(args.runs), args.eval_early_until,
                                args.eval_every_early, args.eval_every, s.env_config)
     ckpts = _checkpoints(run_dir)
     logged = _logged_returns(run_dir)

@@ -135,3 +135,29 @@ def test_float64_observations_are_stored_as_float32_and_load_the_same(tmp_path):
     demos, _ = load_demos(path, env.observation_space, env.action_space)
     expected = np.concatenate([ep["observations"][:-1] for ep in episodes]).astype(np.float32)
     np.testing.assert_array_equal(demos.observations, expected)
+
+
+def test_the_expert_trains_on_the_tasks_seed_preset_unless_a_seed_is_given(monkeypatch, tmp_path):
+    """HalfCheetah's seed-0 expert settles on a weak gait (domains/mujoco.py), so the bare command must
+    train seed 1, the shipped expert's, while the evaluation seeds keep their base (the shipped data's)."""
+    from hypo_bench import demos
+
+    trained: list[int] = []
+
+    class Stop(Exception):
+        pass
+
+    def fake_train_expert(domain, task, steps, seed, *rest):
+        trained.append(seed)
+        raise Stop
+
+    monkeypatch.setattr(demos, "train_expert", fake_train_expert)
+    cases = ((["--task", "halfcheetah"], 1, 10_000), (["--task", "halfcheetah", "--seed", "0"], 0, 10_000),
+             (["--task", "hopper"], 0, 10_000), (["--task", "hopper", "--seed", "2"], 2, 10_202))
+    for argv, seed, seed0 in cases:
+        args = demos.build_parser().parse_args(["--domain", "mujoco", *argv, "--out", str(tmp_path)])
+        s = demos.setup(args)
+        assert s.seeds["random"] == seed0
+        with pytest.raises(Stop):
+            demos.choose_from_run(s, args)
+        assert trained[-1] == seed, argv

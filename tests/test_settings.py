@@ -155,3 +155,13 @@ def test_a_task_budget_applies_to_that_task_only_and_not_to_per_algorithm_budget
     # make_plan reads the task's budget.
     for task, steps in (("walker2d", 3_000_000), ("hopper", 2_000_000)):
         assert make_plan("mujoco", task, "ppo").train.total_steps == steps
+
+
+def test_an_expert_seed_preset_names_known_tasks_and_defaults_to_0():
+    from domains.base import Domain, DomainError
+    from domains.mujoco import DOMAIN
+
+    assert DOMAIN.expert_seed("halfcheetah") == 1
+    assert DOMAIN.expert_seed("ant") == DOMAIN.expert_seed() == 0
+    with pytest.raises(DomainError, match="expert_task_seeds names unknown task"):
+        Domain(name="x", tasks=DOMAIN.tasks, default_task="hopper", expert_task_seeds={"cheetah": 1})
