@@ -18,7 +18,8 @@ reward form is kept on all four tasks at the smallest size measured that is spar
 
 Ant keeps 2 m levels. A random policy reaches one in 10% of episodes and sparse PPO collects a few
 levels there at a costly gait: it scores near 0 normalized (3 seeds, the 2M expert's data), far
-below HYPO. Larger levels cost HYPO more than they cost PPO (measured on Ant's first data, a 1M
+below HYPO. Given 3M steps, one PPO seed of 3 learns to run on them (42.4; HYPO 83.4 IQM), so Ant's
+budget stays 2M. Larger levels cost HYPO more than they cost PPO (measured on Ant's first data, a 1M
 expert's): with 3 m levels HYPO's IQM fell from 95.0 to 80.1 (3 seeds) while one PPO seed still
 learned to collect levels; with 5 m levels PPO collected none, and HYPO dropped to 67.5.
 """
@@ -231,6 +232,7 @@ DOMAIN = Domain(
     default_task="hopper",
     # Every learner trains 2M steps (BC: 50k gradient steps), 3M on Walker2d; the dense expert 1M. Walker2d's
     # HYPO was still rising at 2M (3 seeds: IQM 87.5) and reached 90.9 at 3M, with sparse PPO at 0 there too.
+    # Ant's HYPO rose too (65.5 at 2M, 83.4 at 3M), but its sparse PPO learned to run at 3M on 1 seed of 3.
     default_budget=2_000_000,
     budgets={"bc": 50_000},
     task_budgets={"walker2d": 3_000_000},
