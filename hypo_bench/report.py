@@ -753,10 +753,14 @@ def provenance_lines(run_dirs: list[Path]) -> list[str]:
             continue
         if summary.get("total_steps") is not None:
             budgets[int(summary["total_steps"])] = budgets.get(int(summary["total_steps"]), 0) + 1
-        for key, value in (config.get("versions") or {}).items():
-            if key != "project_dirty":
-                versions.setdefault(key, {})
-                versions[key][str(value)] = versions[key].get(str(value), 0) + 1
+        recorded = dict(config.get("versions") or {})
+        dirty = recorded.pop("project_dirty", None)
+        if recorded.get("project_commit"):
+            # A run made from an edited tree did not run its commit's code: say so beside the commit.
+            recorded["project_commit"] = recorded["project_commit"][:8] + (" with uncommitted changes" if dirty else "")
+        for key, value in recorded.items():
+            versions.setdefault(key, {})
+            versions[key][str(value)] = versions[key].get(str(value), 0) + 1
 
     def listed(counts: dict, fmt=str) -> str:
         if len(counts) == 1:
@@ -768,7 +772,7 @@ def provenance_lines(run_dirs: list[Path]) -> list[str]:
         commit = versions.pop("project_commit", None)
         lines.append("Versions (each run's config.json): "
                      + ", ".join(f"{k} {listed(v)}" for k, v in versions.items()) + "."
-                     + (f" Project commit: {listed({c[:8]: n for c, n in commit.items()})}." if commit else ""))
+                     + (f" Project commit: {listed(commit)}." if commit else ""))
     return lines + [""] if lines else []
 
 

@@ -369,4 +369,17 @@ def test_reports_say_the_budget_versions_and_commit_the_runs_recorded(tmp_path, 
     text = (tmp_path / "out" / "table.md").read_text()
     assert "Runs: 3; env steps per run: 11,000." in text
     assert "torch 2.12.0 (1 runs), 2.13.0+cpu (2 runs), mujoco 4.1.0." in text
-    assert "Project commit: abcdef01." in text and "dirty" not in text
+    assert "Project commit: abcdef01." in text and "dirty" not in text and "uncommitted" not in text
+
+
+def test_a_run_made_from_an_edited_tree_is_reported_as_not_its_commit(tmp_path):
+    # The suite's Hopper runs recorded commit 5218d6d2 and an edited tree (the code committed next);
+    # the report listed "5218d6d2 (5 runs)", so the runs read as that commit's and did not reproduce from it.
+    for seed, dirty in enumerate((True, False, None)):
+        run = _synthetic(tmp_path / "runs", "hopper", "hypo", seed, 50.0)
+        record = json.loads((run / "config.json").read_text())
+        record["versions"] = {"mujoco": "4.1.0", "project_commit": "abcdef0123456789", "project_dirty": dirty}
+        (run / "config.json").write_text(json.dumps(record))
+    assert report.main([str(tmp_path / "runs"), "--out", str(tmp_path / "out")]) == 0
+    text = (tmp_path / "out" / "table.md").read_text()
+    assert "Project commit: abcdef01 (2 runs), abcdef01 with uncommitted changes (1 runs)." in text
