@@ -59,6 +59,16 @@ PRESETS: dict[str, dict[str, Any]] = {
     "paper-mujoco": {"tasks": ["mujoco/hopper", "mujoco/walker2d", "mujoco/halfcheetah", "mujoco/ant"],
                      "algos": ["hypo", "ppo", "bc", "gail", "pofd", "logo"], "seeds": list(range(10)),
                      "steps": 6_000_000, "out": "runs/paper-mujoco"},
+    # The README's MuJoCo suite table: HYPO against its sparse-PPO control, each task at its own budget
+    # (Walker2d 3M, the others 2M). Hopper's HYPO row has seeds 3 and 4 too:
+    #   python -m hypo_bench.sweep --preset mujoco-suite --tasks mujoco/hopper --algos hypo --seeds 3,4
+    "mujoco-suite": {"tasks": ["mujoco/hopper", "mujoco/walker2d", "mujoco/halfcheetah", "mujoco/ant"],
+                     "algos": ["hypo", "ppo"], "seeds": [0, 1, 2], "out": "runs/readme"},
+    # The README's baselines tables: every algorithm on Hopper, football and the UAV at their budgets
+    # (the same root as the suite: the Hopper runs both tables share run once).
+    "baselines": {"tasks": ["mujoco/hopper", "football/breakthrough", "uav/corridor"],
+                  "algos": ["hypo", "ppo", "bc", "gail", "pofd", "logo"], "seeds": [0, 1, 2],
+                  "out": "runs/readme"},
     # The demo count and quality study (Figure 5) on Hopper: HYPO, GAIL and LOGO from 1, 5, 10 and 20
     # episodes of partial experts at 10, 25 and 50 normalized, all from one expert run; make the data first:
     #   python -m hypo_bench.demos --domain mujoco --task hopper --expert-run RUN --qualities 10,25,50 \

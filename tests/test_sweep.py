@@ -216,3 +216,22 @@ def test_the_progress_line_tells_running_from_queued_runs(tmp_path, monkeypatch,
     monkeypatch.setattr(hypo_bench.plan, "train", lambda *a, **k: 1 / 0)
     assert sweep.run_one(specs[2].to_dict(), str(tmp_path))["status"] == "failed"
     assert not list(tmp_path.glob(".*.running"))
+
+
+@pytest.mark.parametrize("preset", ["mujoco-suite", "baselines"])
+def test_the_readme_presets_run_what_the_readme_commands_run(preset):
+    # The README's tables name a bare command per run (python -m hypo_bench.run --domain D --task T
+    # --algo A --seed S) and a preset that makes them all: a preset that set a budget or any other
+    # setting would make runs that differ from the commands the tables cite.
+    from hypo_bench import run
+    from hypo_bench.plan import make_plan
+
+    specs = sweep.expand(sweep.PRESETS[preset])
+    assert {s.seed for s in specs} == {0, 1, 2}
+    for spec in {(s.domain, s.task, s.algo): s for s in specs if s.seed == 1}.values():
+        args = run.build_parser().parse_args(["--domain", spec.domain, "--task", spec.task, "--algo", spec.algo,
+                                              "--seed", "1", "--no-progress"])
+        bare = make_plan(args.domain, args.task, args.algo, settings=run.cli_settings(args))
+        swept = make_plan(spec.domain, spec.task, spec.algo,
+                          settings={**dict(spec.settings), "train.seed": spec.seed, "train.progress": False})
+        assert (swept.train, swept.ctx.algo_config) == (bare.train, bare.ctx.algo_config), spec.name
