@@ -12,9 +12,10 @@ The dense reward is the v5 env's own. ``x0`` is the x position right after reset
 HalfCheetah's levels are 20 m, not 2 m: it cannot fall, so a random policy drifts far enough to reach
 a 2 m level in 25% of its episodes (20 episodes) and sparse PPO with 2 m levels learned to run (97.8
 normalized at 684k steps). Sparse PPO also learned 5 m (seed 0), 10 m (2 of 5 seeds) and 15 m levels
-(seed 1). With 20 m levels no sparse PPO seed measured learned (seeds 0-4),
-while the demos (a partial expert running about 65 m in an episode) reach three levels, so HYPO's
-reward form is kept on all four tasks at the smallest size measured that is sparse (docs/mujoco.md).
+(seed 1). With 20 m levels sparse PPO learned on 1 seed of the 8 measured (today's code: seed 0 of
+0-2, which reaches HYPO's 3 levels by 1.84M), while the demos (a partial expert running about 65 m in
+an episode) reach three levels, so HYPO's reward form is kept on all four tasks at the smallest size
+measured that is sparse on most seeds; HalfCheetah is the suite's weakest sparse task (docs/mujoco.md).
 
 Ant keeps 2 m levels. A random policy reaches one in 10% of episodes and sparse PPO collects a few
 levels there at a costly gait: it scores near 0 normalized (3 seeds, the 2M expert's data), far
@@ -231,7 +232,8 @@ DOMAIN = Domain(
     },
     default_task="hopper",
     # Every learner trains 2M steps (BC: 50k gradient steps), 3M on Walker2d; the dense expert 1M. Walker2d's
-    # HYPO was still rising at 2M (3 seeds: IQM 87.5) and reached 90.9 at 3M, with sparse PPO at 0 there too.
+    # HYPO was still rising at 2M (3 seeds: IQM 87.5) and higher at 3M (85.5 on today's code; 90.9 in the
+    # runs of an edited tree that first measured it), with sparse PPO at 0 there too.
     # Ant's HYPO rose too (65.5 at 2M, 83.4 at 3M), but its sparse PPO learned to run at 3M on 1 seed of 3.
     default_budget=2_000_000,
     budgets={"bc": 50_000},
@@ -246,8 +248,8 @@ DOMAIN = Domain(
     expert_task_seeds={"halfcheetah": 1},
     # The learning rate decays linearly to 0 over the budget for every on-policy learner here: measured on
     # HYPO/Hopper (5 seeds, 2M), the last-10 mean rose from 83.3 to 87.0 IQM (the constant rate peaked
-    # near 88 at 0.8-1.3M and drifted down). Not on football (3 seeds: IQM 69.7 vs 72.4) nor the UAV (one
-    # seed of 3 failed with it).
+    # near 88 at 0.8-1.3M and drifted down; the 87.0 runs were an edited tree's, today's code gives 86.5).
+    # Not on football (3 seeds: IQM 69.7 vs 72.4) nor the UAV (one seed of 3 failed with it).
     learner_settings={"anneal_lr": True},
     # 5 episodes swing by several normalized points from start states alone; 10 halve that.
     train_settings={"eval_episodes": 10},
