@@ -33,7 +33,7 @@ import sys
 import time
 import tomllib
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from agents.base import AlgorithmError
 from domains.base import DomainError
@@ -41,6 +41,9 @@ from hypo_bench import registry as reg
 from hypo_bench.config import parse_pairs
 from hypo_bench.registry import HarnessError
 from hypo_bench.training import atomic_write_text
+
+if TYPE_CHECKING:  # plan imports the training stack; a sweep's parent process does not need it
+    from hypo_bench.plan import Plan
 
 GRID_KEYS = {"tasks", "algos", "seeds", "steps", "settings", "task_settings", "vary", "demos", "demo_episodes", "out",
              "retries"}
@@ -103,6 +106,15 @@ class RunSpec:
     def to_dict(self) -> dict[str, Any]:
         return {**dataclasses.asdict(self), "settings": [list(kv) for kv in self.settings]}
 
+    def plan(self) -> Plan:
+        """The run's :class:`hypo_bench.plan.Plan`: its settings layer, its seed, no progress bar (a
+        sweep prints its own progress line)."""
+        from hypo_bench.plan import make_plan
+
+        return make_plan(self.domain, self.task, self.algo,
+                         settings={**dict(self.settings), "train.seed": self.seed, "train.progress": False},
+                         demos=self.demos, demo_episodes=self.demo_episodes)
+
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> RunSpec:
         return cls(**{**data, "settings": tuple(tuple(kv) for kv in data["settings"])})
@@ -154,8 +166,6 @@ def expand(grid: dict[str, Any]) -> list[RunSpec]:
 def validate(specs: list[RunSpec]) -> None:
     """Plan the first seed of every distinct configuration: unknown keys, wrong types, missing demos
     fail here, before anything runs."""
-    from hypo_bench.plan import make_plan
-
     seen = set()
     for spec in specs:
         key = dataclasses.replace(spec, seed=0)
@@ -163,8 +173,7 @@ def validate(specs: list[RunSpec]) -> None:
             continue
         seen.add(key)
         try:
-            make_plan(spec.domain, spec.task, spec.algo, settings={**dict(spec.settings), "train.seed": spec.seed},
-                      demos=spec.demos, demo_episodes=spec.demo_episodes)
+            spec.plan()
         except HarnessError as exc:
             raise HarnessError(f"grid run {spec.name}: {exc}") from exc
 
@@ -173,7 +182,7 @@ def validate(specs: list[RunSpec]) -> None:
 def run_one(spec_data: dict[str, Any], root: str) -> dict[str, Any]:
     """Train one run of a sweep into ``root``: skipped if finished, resumed if interrupted. Never raises:
     the outcome is returned (this runs in pool workers and Ray tasks)."""
-    from hypo_bench.plan import make_plan, resume_plan, train, write_config
+    from hypo_bench.plan import resume_plan, train, write_config
 
     spec = RunSpec.from_dict(spec_data)
     run_dir = Path(root) / spec.name
@@ -189,9 +198,7 @@ def run_one(spec_data: dict[str, Any], root: str) -> dict[str, Any]:
         else:
             if run_dir.exists():  # started but never reached its first checkpoint: nothing to keep
                 shutil.rmtree(run_dir)
-            plan = make_plan(spec.domain, spec.task, spec.algo,
-                             settings={**dict(spec.settings), "train.seed": spec.seed, "train.progress": False},
-                             demos=spec.demos, demo_episodes=spec.demo_episodes)
+            plan = spec.plan()
             run_dir.mkdir(parents=True)
             write_config(run_dir, plan)
             train(plan, run_dir=run_dir)

@@ -232,6 +232,5 @@ def test_the_readme_presets_run_what_the_readme_commands_run(preset):
         args = run.build_parser().parse_args(["--domain", spec.domain, "--task", spec.task, "--algo", spec.algo,
                                               "--seed", "1", "--no-progress"])
         bare = make_plan(args.domain, args.task, args.algo, settings=run.cli_settings(args))
-        swept = make_plan(spec.domain, spec.task, spec.algo,
-                          settings={**dict(spec.settings), "train.seed": spec.seed, "train.progress": False})
+        swept = spec.plan()
         assert (swept.train, swept.ctx.algo_config) == (bare.train, bare.ctx.algo_config), spec.name
