@@ -137,3 +137,15 @@ def test_ant_observes_no_contact_forces_unless_asked():
     assert gym.make("hypo_bench/Ant-v0").observation_space.shape == (27,)
     asked = gym.make("hypo_bench/Ant-v0", v5_kwargs={"include_cfrc_ext_in_observation": True})
     assert asked.observation_space.shape == (105,)
+
+
+def test_hypo_uses_the_non_negative_pu_loss_on_mujoco_only():
+    """MuJoCo's HYPO default is the nnPU discriminator loss; football and the UAV keep the plain one,
+    and a user's setting still wins."""
+    from hypo_bench.plan import make_plan
+
+    for task in DOMAIN.tasks:
+        assert make_plan("mujoco", task, "hypo").ctx.algo_config.nnpu is True, task
+    assert make_plan("mujoco", "hopper", "hypo", settings={"nnpu": "false"}).ctx.algo_config.nnpu is False
+    assert make_plan("football", None, "hypo").ctx.algo_config.nnpu is False
+    assert make_plan("uav", None, "hypo").ctx.algo_config.nnpu is False
