@@ -232,9 +232,9 @@ DOMAIN = Domain(
     },
     default_task="hopper",
     # Every learner trains 2M steps (BC: 50k gradient steps), 3M on Walker2d; the dense expert 1M. Walker2d's
-    # HYPO was still rising at 2M (3 seeds: IQM 87.5) and higher at 3M (85.5 on today's code; 90.9 in the
-    # runs of an edited tree that first measured it), with sparse PPO at 0 there too.
-    # Ant's HYPO rose too (65.5 at 2M, 83.4 at 3M), but its sparse PPO learned to run at 3M on 1 seed of 3.
+    # HYPO was still rising at 2M, and sparse PPO stays at 0 at 3M (today's default at 3M: IQM 90.3, 3 seeds).
+    # Ant's HYPO rose too (plain PU loss: 65.5 at 2M, 83.4 at 3M), but its sparse PPO learned to run at 3M on
+    # 1 seed of 3.
     default_budget=2_000_000,
     budgets={"bc": 50_000},
     task_budgets={"walker2d": 3_000_000},
