@@ -137,6 +137,10 @@ def expand(grid: dict[str, Any]) -> list[RunSpec]:
     seeds = list(range(seeds)) if isinstance(seeds, int) and not isinstance(seeds, bool) else _as_list(seeds)
     if not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds):
         raise HarnessError(f"grid key 'seeds' must be a count or a list of integers, got {grid.get('seeds')!r}")
+    if not seeds:
+        # A count of 0 is what `--seeds 0` says; a sweep of no runs that exits 0 hides the mistake.
+        raise HarnessError(f"grid key 'seeds' gives no seeds ({grid.get('seeds')!r}): a count is how many "
+                           "(seeds = 1: seed 0 alone), a list names them (seeds = [0, 4]; --seeds 0,4)")
     shared = dict(grid.get("settings") or {})
     if not isinstance(shared, dict) or not isinstance(grid.get("vary") or {}, dict):
         raise HarnessError("grid keys 'settings' and 'vary' must be tables (key = value)")

@@ -59,6 +59,8 @@ def test_the_demo_study_names_every_dataset_and_count_apart():
     ({"tasks": ["uav"], "algo": ["ppo"]}, ["'algo'", "algos"]),
     ({"tasks": ["nowhere"]}, ["'nowhere'"]),
     ({"tasks": ["uav"], "seeds": "three"}, ["seeds"]),
+    ({"tasks": ["uav"], "seeds": 0}, ["gives no seeds", "seeds = 1"]),   # what `--seeds 0` meant: no runs
+    ({"tasks": ["uav"], "seeds": []}, ["gives no seeds"]),
 ])
 def test_bad_grids_are_one_clear_error(grid, words):
     with pytest.raises(HarnessError) as err:
