@@ -251,10 +251,10 @@ DOMAIN = Domain(
     # near 88 at 0.8-1.3M and drifted down; the 87.0 runs were an edited tree's, today's code gives 86.5).
     # Not on football (3 seeds: IQM 69.7 vs 72.4) nor the UAV (one seed of 3 failed with it).
     learner_settings={"anneal_lr": True},
-    # HYPO's discriminator uses the non-negative PU loss here (one setting for all four tasks). Measured on
-    # clean commits, 3 seeds each at the task's budget, mean of the per-seed last-10 scores against the plain PU loss on
-    # the same seeds: Hopper 88.6 vs 86.3, Walker2d 90.3 vs 85.5, HalfCheetah 28.7 vs 28.2, Ant 71.2 vs 65.5
-    # (results/mujoco-nnpu, docs/mujoco.md). Football and the UAV keep the authors' plain loss.
+    # HYPO's discriminator uses the non-negative PU loss here (one setting for all four tasks): the mean
+    # last-10 score against the plain PU loss on the same 3 seeds, each task at its budget, is Hopper 88.6
+    # vs 86.3 (5 seeds: IQM 89.5 vs 86.5), Walker2d 90.3 vs 85.5, HalfCheetah 28.7 vs 28.2, Ant 71.2 vs 65.5
+    # (results/mujoco-suite against results/mujoco-suite-pu). Other domains keep the authors' plain loss.
     algo_settings={"hypo": {"nnpu": True}},
     # 5 episodes swing by several normalized points from start states alone; 10 halve that.
     train_settings={"eval_episodes": 10},
