@@ -12,9 +12,14 @@ Importing the package registers every domain's tasks with Gymnasium under ``hypo
 
 from __future__ import annotations
 
-from typing import Any
+# Before anything loads numpy: the same BLAS kernels on every x86-64 CPU (hypo_bench/kernels.py).
+from hypo_bench.kernels import pin_openblas_core
 
-import gymnasium as gym
+pin_openblas_core()
+
+from typing import Any  # noqa: E402
+
+import gymnasium as gym  # noqa: E402
 
 __version__ = "0.1.0"
 __all__ = ["make", "domains", "algorithms", "make_plan", "train", "__version__"]

@@ -14,6 +14,8 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
+from hypo_bench.kernels import cpu_model, openblas_core
+
 # Distributions whose versions shape the numbers (simulators, the learning stack, the data format).
 RECORDED_PACKAGES = (
     "torch", "numpy", "gymnasium", "mujoco", "jsbsim", "pymavlink", "numba", "pettingzoo",
@@ -52,8 +54,9 @@ def project_commit(root: Path = PROJECT_ROOT) -> dict[str, Any]:
 
 
 def versions() -> dict[str, Any]:
-    """Python, the machine, every package in :data:`RECORDED_PACKAGES`, and the project's commit."""
-    record: dict[str, Any] = {"python": platform.python_version(), "machine": platform.machine()}
+    """Python, the machine and CPU, numpy's BLAS kernels, every package in :data:`RECORDED_PACKAGES`, the commit."""
+    record: dict[str, Any] = {"python": platform.python_version(), "machine": platform.machine(),
+                              "cpu": cpu_model(), "openblas_core": openblas_core()}
     record.update({name: package_version(name) for name in RECORDED_PACKAGES})
     record["hypo_bench"] = package_version("hypo-bench")
     record.update({f"project_{k}": v for k, v in project_commit().items()})
