@@ -17,6 +17,8 @@ from pathlib import Path
 
 import pytest
 
+import hypo_bench  # noqa: F401  (pins numpy's BLAS kernels before any test module loads numpy: hypo_bench/kernels.py)
+
 ROOT = Path(__file__).resolve().parents[1]
 ALLOWED_SKIPS = Path(__file__).with_name("allowed_skips.txt")
 
