@@ -18,10 +18,9 @@ an episode) reach three levels, so HYPO's reward form is kept on all four tasks 
 measured that is sparse on most seeds; HalfCheetah is the suite's weakest sparse task (docs/mujoco.md).
 
 Ant keeps 2 m levels. A random policy reaches one in 10% of episodes and sparse PPO collects a few
-levels there at a costly gait: it scores near 0 normalized at 2M (3 seeds, the 2M expert's data), far
-below HYPO. Ant's budget is 3M, as Walker2d's, because HYPO is still rising at 2M; given 3M steps one
-sparse PPO seed of 3 learns to run on the levels (42.4; IQM 13.2, none past Demo + 25), as one of 3 does on
-HalfCheetah at 2M (docs/mujoco.md). Larger levels cost HYPO more than they cost PPO (measured on Ant's first data, a 1M
+levels there at a costly gait: it scores near 0 normalized (3 seeds, the 2M expert's data), far
+below HYPO. Given 3M steps, one PPO seed of 3 learns to run on them (42.4; HYPO 83.4 IQM), so Ant's
+budget stays 2M. Larger levels cost HYPO more than they cost PPO (measured on Ant's first data, a 1M
 expert's): with 3 m levels HYPO's IQM fell from 95.0 to 80.1 (3 seeds) while one PPO seed still
 learned to collect levels; with 5 m levels PPO collected none, and HYPO dropped to 67.5.
 """
@@ -232,13 +231,13 @@ DOMAIN = Domain(
                      v5_kwargs={"include_cfrc_ext_in_observation": False}),
     },
     default_task="hopper",
-    # Every learner trains 2M steps (BC: 50k gradient steps), 3M on Walker2d and Ant; the dense expert 1M.
-    # Walker2d's HYPO was still rising at 2M, and sparse PPO stays at 0 at 3M (today's default at 3M: IQM
-    # 90.3, 3 seeds). Ant's HYPO is still rising at 2M too (nnPU: 71.2 at 2M; seed 0 86.1 at 3M); its sparse
-    # PPO at 3M learned to run on 1 seed of 3 (IQM 13.2, none past Demo + 25), as HalfCheetah's does at 2M.
+    # Every learner trains 2M steps (BC: 50k gradient steps), 3M on Walker2d; the dense expert 1M. Walker2d's
+    # HYPO was still rising at 2M, and sparse PPO stays at 0 at 3M (today's default at 3M: IQM 90.3, 3 seeds).
+    # Ant's HYPO rose too (plain PU loss: 65.5 at 2M, 83.4 at 3M), but its sparse PPO learned to run at 3M on
+    # 1 seed of 3.
     default_budget=2_000_000,
     budgets={"bc": 50_000},
-    task_budgets={"walker2d": 3_000_000, "ant": 3_000_000},
+    task_budgets={"walker2d": 3_000_000},
     expert_budget=1_000_000,
     # HalfCheetah's dense PPO at 1M runs 1,871 (110 m); at 5M seed 1 reaches 4,726 (276 m). Seed 0 stays
     # near 2,000 from 1M to 5M (a gait it does not leave), so the shipped expert is seed 1's, and

@@ -63,7 +63,7 @@ PRESETS: dict[str, dict[str, Any]] = {
                      "algos": ["hypo", "ppo", "bc", "gail", "pofd", "logo"], "seeds": list(range(10)),
                      "steps": 6_000_000, "out": "runs/paper-mujoco"},
     # The README's MuJoCo suite table: HYPO against its sparse-PPO control, each task at its own budget
-    # (Walker2d and Ant 3M, the others 2M). Hopper's HYPO row has seeds 3 and 4 too:
+    # (Walker2d 3M, the others 2M). Hopper's HYPO row has seeds 3 and 4 too:
     #   python -m hypo_bench.sweep --preset mujoco-suite --tasks mujoco/hopper --algos hypo --seeds 3,4
     "mujoco-suite": {"tasks": ["mujoco/hopper", "mujoco/walker2d", "mujoco/halfcheetah", "mujoco/ant"],
                      "algos": ["hypo", "ppo"], "seeds": [0, 1, 2], "out": "runs/readme"},

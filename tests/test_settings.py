@@ -153,7 +153,7 @@ def test_a_task_budget_applies_to_that_task_only_and_not_to_per_algorithm_budget
     with pytest.raises(DomainError, match="expert_task_budgets names unknown task"):
         Domain(name="x", tasks=DOMAIN.tasks, default_task="hopper", expert_task_budgets={"cheetah": 1})
     # make_plan reads the task's budget.
-    for task, steps in (("walker2d", 3_000_000), ("ant", 3_000_000), ("hopper", 2_000_000)):
+    for task, steps in (("walker2d", 3_000_000), ("hopper", 2_000_000)):
         assert make_plan("mujoco", task, "ppo").train.total_steps == steps
 
 
