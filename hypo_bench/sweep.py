@@ -28,8 +28,10 @@ import json
 import multiprocessing
 import os
 import shutil
+import signal
 import socket
 import sys
+import threading
 import time
 import tomllib
 from pathlib import Path
@@ -183,6 +185,32 @@ def validate(specs: list[RunSpec]) -> None:
 
 
 # ------------------------------------------------------------------------------------------ one run
+_active_run = threading.Event()
+"""Set while this process trains a sweep's run (read by the pool workers' parent watch)."""
+
+
+def stop_with_parent(parent_pid: int, poll_seconds: float = 1.0, grace_seconds: float = 120.0) -> None:
+    """Pool-worker initializer: when the sweep process is gone, stop this worker.
+
+    A killed sweep's workers otherwise train their runs to the end, unseen (seen: two orphaned runs
+    shared the cores for 1 h 49 min). A worker in a run gets SIGTERM, which the training loop takes
+    at its next update (the run resumes from its last checkpoint, saved at every evaluation, when the
+    same sweep command is given again); then, or at once if idle, the worker exits.
+    """
+
+    def watch() -> None:
+        while os.getppid() == parent_pid:
+            time.sleep(poll_seconds)
+        if _active_run.is_set():
+            os.kill(os.getpid(), signal.SIGTERM)
+            deadline = time.monotonic() + grace_seconds
+            while _active_run.is_set() and time.monotonic() < deadline:
+                time.sleep(0.1)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="stop-with-parent", daemon=True).start()
+
+
 def run_one(spec_data: dict[str, Any], root: str) -> dict[str, Any]:
     """Train one run of a sweep into ``root``: skipped if finished, resumed if interrupted. Never raises:
     the outcome is returned (this runs in pool workers and Ray tasks)."""
@@ -192,6 +220,7 @@ def run_one(spec_data: dict[str, Any], root: str) -> dict[str, Any]:
     run_dir = Path(root) / spec.name
     start = time.perf_counter()
     marker = running_marker(Path(root), spec.name)  # tells the sweep this run left the queue
+    _active_run.set()
     try:
         if (run_dir / "summary.json").is_file():
             return {"name": spec.name, "status": "done", "skipped": True, "seconds": 0.0}
@@ -213,6 +242,7 @@ def run_one(spec_data: dict[str, Any], root: str) -> dict[str, Any]:
                 "seconds": time.perf_counter() - start}
     finally:
         marker.unlink(missing_ok=True)
+        _active_run.clear()
     return {"name": spec.name, "status": "done", "skipped": False, "seconds": time.perf_counter() - start}
 
 
@@ -306,7 +336,8 @@ def run_sweep(specs: list[RunSpec], root: Path, backend: str = "local", workers:
                 progress.mark(spec.name, status="running")
     elif backend == "local":
         context = multiprocessing.get_context("spawn")  # no forked torch or simulator state
-        with futures.ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        with futures.ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=stop_with_parent,
+                                         initargs=(os.getpid(),)) as pool:
             pending = {}
 
             def submit(spec: RunSpec) -> None:

@@ -181,6 +181,62 @@ def test_a_killed_sweep_restarts_without_running_anything_twice(tmp_path):
     assert kept >= 1 and _rows(second)[:kept] == before
 
 
+def _children(pid: int) -> list[int]:
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def test_the_workers_of_a_killed_sweep_stop_and_keep_a_checkpoint(tmp_path):
+    # Without the workers' parent watch they train on, unseen, after the sweep is killed.
+    settings = {**TINY, "train.total_steps": 10_000_000, "train.eval_every": 1_000_000}
+    grid = tmp_path / "grid.toml"
+    lines = [f'"{k}" = {json.dumps(v)}' for k, v in settings.items()]
+    grid.write_text('tasks = ["uav/corridor"]\nalgos = ["ppo"]\nseeds = 2\n[settings]\n' + "\n".join(lines) + "\n")
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "hypo_bench.sweep", "--grid", str(grid), "--out", str(out), "--workers", "2"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    runs = [out / s.name for s in sweep.expand(tomllib_load(grid))]
+    workers: list[int] = []
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and not all((r / "metrics.csv").is_file() for r in runs):
+            time.sleep(0.1)
+        assert all((r / "metrics.csv").is_file() for r in runs), "the runs did not start"
+        workers = [pid for pid in _children(proc.pid)
+                   if "spawn_main" in Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace")]
+        assert len(workers) == 2
+        proc.kill()  # the sweep alone, as `kill PID` or an out-of-memory kill does
+        proc.wait()
+        deadline = time.time() + 30
+        while time.time() < deadline and any(_alive(pid) for pid in workers):
+            time.sleep(0.1)
+        assert not any(_alive(pid) for pid in workers), "the workers outlived their sweep"
+        assert all((r / "checkpoints" / "last.pt").is_file() for r in runs)
+        assert not any((r / "summary.json").is_file() for r in runs)
+    finally:  # nothing left running if the test fails
+        for pid in [*workers, *_children(proc.pid)]:
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)
+        if proc.poll() is None:
+            proc.kill()
+
+
 def tomllib_load(path: Path) -> dict:
     import tomllib
 
