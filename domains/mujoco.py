@@ -233,8 +233,8 @@ DOMAIN = Domain(
     default_task="hopper",
     # Every learner trains 2M steps (BC: 50k gradient steps), 3M on Walker2d; the dense expert 1M. Walker2d's
     # HYPO was still rising at 2M, and sparse PPO stays at 0 at 3M (today's default at 3M: IQM 90.3, 3 seeds).
-    # Ant's HYPO rose too (plain PU loss: 65.5 at 2M, 83.4 at 3M), but its sparse PPO learned to run at 3M on
-    # 1 seed of 3.
+    # Ant's HYPO rose too (plain PU loss: 65.5 at 2M, 83.4 at 3M; the nnPU default: 71.2 at 2M, 78.2 at 3M),
+    # but its sparse PPO learned to run at 3M on 1 seed of 3.
     default_budget=2_000_000,
     budgets={"bc": 50_000},
     task_budgets={"walker2d": 3_000_000},
