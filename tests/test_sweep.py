@@ -150,17 +150,21 @@ def test_a_run_failing_in_a_worker_is_retried_then_reported(tmp_path, backend):
     assert (status["done"], status["failed"]) == (1, 1)
 
 
-def test_a_killed_sweep_restarts_without_running_anything_twice(tmp_path):
-    settings = {**TINY, "train.total_steps": 2048, "train.eval_every": 256}
+def _start_sweep(tmp_path: Path, settings: dict, workers: int) -> tuple[subprocess.Popen, list[Path], list[str]]:
+    """A two-run sweep of ``settings`` started as its own process group: (the process, its run folders, the command)."""
     grid = tmp_path / "grid.toml"
     lines = [f'"{k}" = {json.dumps(v)}' for k, v in settings.items()]
     grid.write_text('tasks = ["uav/corridor"]\nalgos = ["ppo"]\nseeds = 2\n[settings]\n' + "\n".join(lines) + "\n")
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "hypo_bench.sweep", "--grid", str(grid), "--out", str(out), "--workers", "1"]
+    cmd = [sys.executable, "-m", "hypo_bench.sweep", "--grid", str(grid), "--out", str(out), "--workers", str(workers)]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
-    specs = sweep.expand(tomllib_load(grid))
-    first, second = (out / s.name for s in specs)
+    return proc, [out / spec.name for spec in sweep.expand(tomllib_load(grid))], cmd
+
+
+def test_a_killed_sweep_restarts_without_running_anything_twice(tmp_path):
+    settings = {**TINY, "train.total_steps": 2048, "train.eval_every": 256}
+    proc, (first, second), cmd = _start_sweep(tmp_path, settings, workers=1)
     deadline = time.time() + 120
     while time.time() < deadline and not ((first / "summary.json").is_file()
                                           and (second / "checkpoints" / "last.pt").is_file()):
@@ -204,14 +208,7 @@ def _alive(pid: int) -> bool:
 def test_the_workers_of_a_killed_sweep_stop_and_keep_a_checkpoint(tmp_path):
     # Without the workers' parent watch they train on, unseen, after the sweep is killed.
     settings = {**TINY, "train.total_steps": 10_000_000, "train.eval_every": 1_000_000}
-    grid = tmp_path / "grid.toml"
-    lines = [f'"{k}" = {json.dumps(v)}' for k, v in settings.items()]
-    grid.write_text('tasks = ["uav/corridor"]\nalgos = ["ppo"]\nseeds = 2\n[settings]\n' + "\n".join(lines) + "\n")
-    out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "hypo_bench.sweep", "--grid", str(grid), "--out", str(out), "--workers", "2"]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
-    runs = [out / s.name for s in sweep.expand(tomllib_load(grid))]
+    proc, runs, _ = _start_sweep(tmp_path, settings, workers=2)
     workers: list[int] = []
     try:
         deadline = time.time() + 120
