@@ -187,6 +187,8 @@ def validate(specs: list[RunSpec]) -> None:
 # ------------------------------------------------------------------------------------------ one run
 _active_run = threading.Event()
 """Set while this process trains a sweep's run (read by the pool workers' parent watch)."""
+_orphaned = threading.Event()
+"""Set by the parent watch when the sweep is gone: a run queued to this worker must not start."""
 
 
 def stop_with_parent(parent_pid: int, poll_seconds: float = 1.0, grace_seconds: float = 120.0) -> None:
@@ -195,12 +197,14 @@ def stop_with_parent(parent_pid: int, poll_seconds: float = 1.0, grace_seconds: 
     A killed sweep's workers otherwise train their runs to the end, unseen (seen: two orphaned runs
     shared the cores for 1 h 49 min). A worker in a run gets SIGTERM, which the training loop takes
     at its next update (the run resumes from its last checkpoint, saved at every evaluation, when the
-    same sweep command is given again); then, or at once if idle, the worker exits.
+    same sweep command is given again); then, or at once if idle, the worker exits, and a run the
+    pool had already queued to it does not start.
     """
 
     def watch() -> None:
         while os.getppid() == parent_pid:
             time.sleep(poll_seconds)
+        _orphaned.set()
         if _active_run.is_set():
             os.kill(os.getpid(), signal.SIGTERM)
             deadline = time.monotonic() + grace_seconds
@@ -219,6 +223,8 @@ def run_one(spec_data: dict[str, Any], root: str) -> dict[str, Any]:
     spec = RunSpec.from_dict(spec_data)
     run_dir = Path(root) / spec.name
     start = time.perf_counter()
+    if _orphaned.is_set():  # the sweep is gone: the next sweep command runs what it had queued here
+        os._exit(1)
     marker = running_marker(Path(root), spec.name)  # tells the sweep this run left the queue
     _active_run.set()
     try:

@@ -150,11 +150,14 @@ def test_a_run_failing_in_a_worker_is_retried_then_reported(tmp_path, backend):
     assert (status["done"], status["failed"]) == (1, 1)
 
 
-def _start_sweep(tmp_path: Path, settings: dict, workers: int) -> tuple[subprocess.Popen, list[Path], list[str]]:
-    """A two-run sweep of ``settings`` started as its own process group: (the process, its run folders, the command)."""
+def _start_sweep(tmp_path: Path, settings: dict, workers: int,
+                 seeds: int = 2) -> tuple[subprocess.Popen, list[Path], list[str]]:
+    """A sweep of ``seeds`` runs of ``settings`` started as its own process group: (the process, its run
+    folders, the command)."""
     grid = tmp_path / "grid.toml"
     lines = [f'"{k}" = {json.dumps(v)}' for k, v in settings.items()]
-    grid.write_text('tasks = ["uav/corridor"]\nalgos = ["ppo"]\nseeds = 2\n[settings]\n' + "\n".join(lines) + "\n")
+    grid.write_text(f'tasks = ["uav/corridor"]\nalgos = ["ppo"]\nseeds = {seeds}\n[settings]\n'
+                    + "\n".join(lines) + "\n")
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "hypo_bench.sweep", "--grid", str(grid), "--out", str(out), "--workers", str(workers)]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
@@ -208,7 +211,10 @@ def _alive(pid: int) -> bool:
 def test_the_workers_of_a_killed_sweep_stop_and_keep_a_checkpoint(tmp_path):
     # Without the workers' parent watch they train on, unseen, after the sweep is killed.
     settings = {**TINY, "train.total_steps": 10_000_000, "train.eval_every": 1_000_000}
-    proc, runs, _ = _start_sweep(tmp_path, settings, workers=2)
+    # Three runs on two workers: the third is already queued to a worker when the sweep is killed, and
+    # must not start (a worker that took it would train on, unseen).
+    proc, all_runs, _ = _start_sweep(tmp_path, settings, workers=2, seeds=3)
+    runs, queued = all_runs[:2], all_runs[2]
     workers: list[int] = []
     try:
         deadline = time.time() + 120
@@ -226,6 +232,7 @@ def test_the_workers_of_a_killed_sweep_stop_and_keep_a_checkpoint(tmp_path):
         assert not any(_alive(pid) for pid in workers), "the workers outlived their sweep"
         assert all((r / "checkpoints" / "last.pt").is_file() for r in runs)
         assert not any((r / "summary.json").is_file() for r in runs)
+        assert not queued.exists()
     finally:  # nothing left running if the test fails
         for pid in [*workers, *_children(proc.pid)]:
             if _alive(pid):
