@@ -22,6 +22,7 @@ set is kept. This module imports nothing that loads numpy.
 from __future__ import annotations
 
 import ctypes
+import functools
 import glob
 import os
 import platform
@@ -30,7 +31,8 @@ from pathlib import Path
 
 PINNED_CORE = "Haswell"
 """The kernels every x86-64 CPU with AVX2 and FMA can run (Intel since 2013, AMD since 2015)."""
-NEEDED_FLAGS = frozenset({"avx2", "fma"})
+NEEDED_FLAGS = {"Haswell": frozenset({"avx2", "fma"}), "SkylakeX": frozenset({"avx2", "fma", "avx512f"})}
+"""The CPU flags each x86-64 kernel set needs (the two the project's numbers were made with)."""
 UNKNOWN = "unknown"
 
 
@@ -57,6 +59,13 @@ def cpu_model(cpuinfo: Path = Path("/proc/cpuinfo")) -> str:
     return platform.processor() or UNKNOWN
 
 
+def can_run(core: str, machine: str | None = None, flags: frozenset[str] | None = None) -> bool:
+    """Whether this CPU (or the given ``machine`` and ``flags``) can run OpenBLAS's ``core`` kernels."""
+    if (machine or platform.machine()).lower() not in ("x86_64", "amd64"):
+        return False
+    return NEEDED_FLAGS[core] <= (cpu_flags() if flags is None else flags)
+
+
 def pin_openblas_core(environ: MutableMapping[str, str] = os.environ, machine: str | None = None,
                       flags: frozenset[str] | None = None) -> str | None:
     """Set ``OPENBLAS_CORETYPE`` to :data:`PINNED_CORE` on an x86-64 CPU that can run it.
@@ -66,16 +75,18 @@ def pin_openblas_core(environ: MutableMapping[str, str] = os.environ, machine: s
     """
     if environ.get("OPENBLAS_CORETYPE"):
         return environ["OPENBLAS_CORETYPE"]
-    if (machine or platform.machine()).lower() not in ("x86_64", "amd64"):
-        return None
-    if not NEEDED_FLAGS <= (cpu_flags() if flags is None else flags):
+    if not can_run(PINNED_CORE, machine, flags):
         return None
     environ["OPENBLAS_CORETYPE"] = PINNED_CORE
     return PINNED_CORE
 
 
+@functools.cache
 def openblas_core() -> str:
-    """The kernels numpy's OpenBLAS runs in this process (it loads numpy), or ``"unknown"``."""
+    """The kernels numpy's OpenBLAS runs in this process (it loads numpy), or ``"unknown"``.
+
+    Cached: OpenBLAS chooses once, when it loads.
+    """
     import numpy
 
     pattern = os.path.join(os.path.dirname(os.path.dirname(numpy.__file__)), "numpy.libs", "*openblas*")

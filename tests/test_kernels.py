@@ -5,7 +5,6 @@ and that the shipped experts give their recorded returns to every digit on this 
 from __future__ import annotations
 
 import os
-import platform
 import subprocess
 import sys
 
@@ -29,6 +28,8 @@ def test_the_pin_is_haswell_on_x86_with_avx2_and_keeps_a_users_choice():
         env = {}
         assert kernels.pin_openblas_core(env, machine=machine, flags=flags) is None
         assert env == {}
+    assert kernels.can_run("SkylakeX", machine="x86_64", flags=AVX2 | {"avx512f"})
+    assert not kernels.can_run("SkylakeX", machine="x86_64", flags=AVX2)
 
 
 def test_the_cpu_flags_and_model_are_read_from_cpuinfo(tmp_path):
@@ -40,8 +41,7 @@ def test_the_cpu_flags_and_model_are_read_from_cpuinfo(tmp_path):
 
 
 def _expected_core() -> str | None:
-    pinnable = platform.machine().lower() in ("x86_64", "amd64") and kernels.NEEDED_FLAGS <= kernels.cpu_flags()
-    return kernels.PINNED_CORE if pinnable else None
+    return kernels.PINNED_CORE if kernels.can_run(kernels.PINNED_CORE) else None
 
 
 def test_a_process_that_imports_the_harness_runs_the_pinned_kernels():
@@ -84,11 +84,6 @@ print(openblas_core(), repr(float(np.mean(result.dense_returns))), repr(refs["ex
 """
 
 
-def _runnable(core: str) -> bool:
-    needs = {"Haswell": kernels.NEEDED_FLAGS, "SkylakeX": kernels.NEEDED_FLAGS | {"avx512f"}}[core]
-    return platform.machine().lower() in ("x86_64", "amd64") and needs <= kernels.cpu_flags()
-
-
 def _replay(task: str, core: str | None) -> tuple[str, float, float]:
     env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_CORETYPE"}
     if core is not None:
@@ -99,7 +94,7 @@ def _replay(task: str, core: str | None) -> tuple[str, float, float]:
 
 
 # Only the kernels this CPU can run (an x86-64 CPU without AVX-512 replays Ant's alone).
-@pytest.mark.parametrize("task", [t for t, core in MADE_UNDER.items() if _runnable(core)])
+@pytest.mark.parametrize("task", [t for t, core in MADE_UNDER.items() if kernels.can_run(core)])
 def test_a_shipped_expert_replays_its_recorded_score_under_the_kernels_it_was_made_with(task):
     core, replayed, recorded = _replay(task, MADE_UNDER[task])
     assert core == MADE_UNDER[task]
@@ -108,7 +103,8 @@ def test_a_shipped_expert_replays_its_recorded_score_under_the_kernels_it_was_ma
 
 def test_the_harness_replays_ants_expert_under_the_pin_without_being_told():
     # Without the pin an AVX-512 CPU takes SkylakeX's kernels, and Ant's expert runs 4,943.88, not 4,845.57.
+    if _expected_core() is None:  # nothing is pinned here (tests/test_kernels.py's first test: the rule)
+        return
     core, replayed, recorded = _replay("ant", None)
-    if _expected_core() is not None:
-        assert core == kernels.PINNED_CORE
-        assert replayed == recorded
+    assert core == kernels.PINNED_CORE
+    assert replayed == recorded
