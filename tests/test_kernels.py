@@ -5,6 +5,7 @@ and that the shipped experts give their recorded returns to every digit on this 
 from __future__ import annotations
 
 import os
+import platform
 import subprocess
 import sys
 
@@ -41,7 +42,9 @@ def test_the_cpu_flags_and_model_are_read_from_cpuinfo(tmp_path):
 
 
 def _expected_core() -> str | None:
-    return kernels.PINNED_CORE if kernels.can_run(kernels.PINNED_CORE) else None
+    # Written out here, not read from kernels.can_run, so that a wrong rule there fails the tests below.
+    pinnable = platform.machine().lower() in ("x86_64", "amd64") and {"avx2", "fma"} <= kernels.cpu_flags()
+    return "Haswell" if pinnable else None
 
 
 def test_a_process_that_imports_the_harness_runs_the_pinned_kernels():
