@@ -280,6 +280,23 @@ def test_the_progress_line_tells_running_from_queued_runs(tmp_path, monkeypatch,
     assert not list(tmp_path.glob(".*.running"))
 
 
+def test_the_dense_core_preset_trains_the_sparse_learners_core_on_the_dense_reward():
+    # The README's dense-core table reads as "HYPO's learner, told the dense reward": its runs must
+    # resolve every core field to what the sparse learners get on that task, and only the reward apart.
+    # A core value changed in agents.ppo.LEARNER_CORE (or a domain's learner settings) without the
+    # preset would make that table another learner's.
+    from hypo_bench.plan import make_plan
+
+    specs = sweep.expand(sweep.PRESETS["dense-core"])
+    assert {(s.task, s.seed) for s in specs} == {(t, k) for t in ("hopper", "halfcheetah", "ant") for k in (0, 1, 2)}
+    for spec in specs:
+        dense = spec.plan()
+        sparse = make_plan(spec.domain, spec.task, "ppo", settings={"train.seed": spec.seed})
+        assert dense.train.reward == "dense" and sparse.train.reward == "sparse"
+        assert dense.train.total_steps == sparse.train.total_steps == 2_000_000
+        assert dense.ctx.algo_config == sparse.ctx.algo_config, spec.name
+
+
 @pytest.mark.parametrize("preset", ["mujoco-suite", "baselines"])
 def test_the_readme_presets_run_what_the_readme_commands_run(preset):
     # The README's tables name a bare command per run (python -m hypo_bench.run --domain D --task T
