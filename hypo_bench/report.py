@@ -396,6 +396,10 @@ def cross_task_matrices(groups: dict[tuple[str, str, str], list[dict[str, Any]]]
     return out
 
 
+IMPROVEMENT_COLUMNS = ["task", "algo", "P(hypo > algo)", "low", "high"]
+"""The columns of improvement.csv, one row per task and baseline."""
+
+
 def improvement_rows(groups: dict[tuple[str, str, str], list[dict[str, Any]]], reference: str = "hypo",
                      reps: int = 2000, seed: int = 0) -> list[dict[str, Any]]:
     """The probability that ``reference`` improves on each other algorithm (rliable), per task and across
@@ -419,14 +423,14 @@ def improvement_rows(groups: dict[tuple[str, str, str], list[dict[str, Any]]], r
             x, y = _last_scores(ref)[:, None], _last_scores(runs)[:, None]
             if np.all(np.isfinite(x)) and np.all(np.isfinite(y)):
                 p, low, high = estimate(x, y)
-                rows.append({"task": f"{domain}/{task}", "algo": algo, "P(hypo > algo)": p, "low": low, "high": high})
+                rows.append(dict(zip(IMPROVEMENT_COLUMNS, (f"{domain}/{task}", algo, p, low, high), strict=True)))
     matrices = cross_task_matrices(groups)
     if reference in matrices:
         for algo, matrix in matrices.items():
             if algo != reference:
                 p, low, high = estimate(matrices[reference], matrix)
-                rows.append({"task": f"all {matrix.shape[1]} tasks", "algo": algo, "P(hypo > algo)": p,
-                             "low": low, "high": high})
+                rows.append(dict(zip(IMPROVEMENT_COLUMNS, (f"all {matrix.shape[1]} tasks", algo, p, low, high),
+                                     strict=True)))
     return rows
 
 
@@ -494,8 +498,11 @@ def write_report(groups: dict[tuple[str, str, str], list[dict[str, Any]]], out: 
     improvements = improvement_rows(groups)
     for name, rows in (("aggregates.csv", aggregates), ("improvement.csv", improvements)):
         with open(out / name, "w", newline="") as fh:
-            if rows:
-                writer = csv.DictWriter(fh, list(rows[0]))
+            # A report without HYPO runs has no improvement rows: its CSV still gets the header, so
+            # readers (pandas, csv) see an empty table rather than an empty file.
+            columns = list(rows[0]) if rows else (IMPROVEMENT_COLUMNS if name == "improvement.csv" else [])
+            if columns:
+                writer = csv.DictWriter(fh, columns)
                 writer.writeheader()
                 writer.writerows(rows)
     plot(groups, out / "curves.png")

@@ -123,6 +123,18 @@ def test_aggregates_and_improvement_match_rliable_computed_directly(tmp_path):
     assert "Probability of improvement" in (tmp_path / "report" / "table.md").read_text()
 
 
+def test_a_report_without_hypo_writes_an_empty_improvement_table_not_an_empty_file(tmp_path):
+    # A report of baselines only (the dense-core runs) has no probability of improvement to give: a
+    # 0-byte improvement.csv made pandas.read_csv raise; the header alone reads as an empty table.
+    for seed in range(3):
+        _synthetic(tmp_path / "runs", "hopper", "ppo", seed, 50.0 + seed)
+    groups = report.group_runs(report.find_runs([tmp_path / "runs"]))
+    report.write_report(groups, tmp_path / "report", [], "python -m hypo_bench.report x")
+    with open(tmp_path / "report" / "improvement.csv", newline="") as fh:
+        assert list(csv.reader(fh)) == [report.IMPROVEMENT_COLUMNS]
+    assert "Probability of improvement" not in (tmp_path / "report" / "table.md").read_text()
+
+
 def test_mixed_configs_are_refused_unless_asked(tmp_path, capsys):
     _synthetic(tmp_path, "hopper", "hypo", 0, 80.0, {"lr": 1})
     _synthetic(tmp_path, "hopper", "hypo", 1, 85.0, {"lr": 2})
