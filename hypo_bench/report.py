@@ -496,11 +496,12 @@ def write_report(groups: dict[tuple[str, str, str], list[dict[str, Any]]], out: 
                                  r["summary"].get("final_normalized_score"), r["passed_step"], r["path"].name])
     aggregates = aggregate_rows(groups)
     improvements = improvement_rows(groups)
-    for name, rows in (("aggregates.csv", aggregates), ("improvement.csv", improvements)):
+    # A report without HYPO runs has no improvement rows: its CSV still gets the header, so readers
+    # (pandas, csv) see an empty table rather than an empty file.
+    for name, rows, header in (("aggregates.csv", aggregates, []), ("improvement.csv", improvements,
+                                                                    IMPROVEMENT_COLUMNS)):
         with open(out / name, "w", newline="") as fh:
-            # A report without HYPO runs has no improvement rows: its CSV still gets the header, so
-            # readers (pandas, csv) see an empty table rather than an empty file.
-            columns = list(rows[0]) if rows else (IMPROVEMENT_COLUMNS if name == "improvement.csv" else [])
+            columns = list(rows[0]) if rows else header
             if columns:
                 writer = csv.DictWriter(fh, columns)
                 writer.writeheader()
