@@ -30,7 +30,16 @@ from hypo_bench import registry as reg
 from hypo_bench.config import apply_layer, env_settings, from_dict, split_settings
 from hypo_bench.datasets import load_demos_for_run
 from hypo_bench.registry import HarnessError
-from hypo_bench.training import RunContext, TrainConfig, Trainer, atomic_write_text, config_dict, load_checkpoint
+from hypo_bench.training import (
+    RECIPES,
+    RunContext,
+    TrainConfig,
+    Trainer,
+    atomic_write_text,
+    config_dict,
+    load_checkpoint,
+    uses_learner_core,
+)
 
 DEFAULT_ALGO = "hypo"
 
@@ -88,10 +97,10 @@ def domain_train_layer(domain: Domain, algo_name: str, task: str | None = None) 
             **dict(domain.train_settings)}
 
 
-def learner_core_layer(domain: Domain, algo_class: type, reward: str) -> dict[str, Any]:
+def learner_core_layer(domain: Domain, algo_class: type, train: TrainConfig) -> dict[str, Any]:
     """The shared on-policy core (``agents.ppo.LEARNER_CORE`` with the domain's overrides), restricted
-    to the fields the algorithm's config has; empty for offline learners and for the dense expert."""
-    if not algo_class.online or reward != "sparse":
+    to the fields the algorithm's config has; empty for offline learners and for the experts' recipe."""
+    if not algo_class.online or not uses_learner_core(train):
         return {}
     names = {f.name for f in dataclasses.fields(algo_class.config_class)}
     core = {**LEARNER_CORE, **dict(domain.learner_settings)}
@@ -105,6 +114,8 @@ def check_train(train: TrainConfig) -> None:
         raise HarnessError(f"train.num_envs must be positive, got {train.num_envs}")
     if train.eval_episodes <= 0:
         raise HarnessError(f"train.eval_episodes must be positive, got {train.eval_episodes}")
+    if train.recipe not in RECIPES:
+        raise HarnessError(f"unknown train.recipe {train.recipe!r} (valid: {', '.join(RECIPES)})")
 
 
 def make_plan(domain: str, task: str | None = None, algo: str | None = None, *,
@@ -119,9 +130,10 @@ def make_plan(domain: str, task: str | None = None, algo: str | None = None, *,
     algo_layer, train_layer, env_layer = split_settings(settings or {})
     train = apply_layer(TrainConfig(), domain_train_layer(dom, algo_name, tsk.name), f"{dom.name} loop preset")
     train = apply_layer(train, train_layer, "train")
-    if "total_steps" not in train_layer and train.reward != "sparse":
+    if "total_steps" not in train_layer and train.reward == "dense" and not uses_learner_core(train):
+        # The experts' recipe trains for the expert's budget; the learner core keeps the learners' budget.
         train = dataclasses.replace(train, total_steps=dom.budget(algo_name, train.reward, tsk.name))
-    algo_config = apply_layer(algo_class.config_class(), learner_core_layer(dom, algo_class, train.reward),
+    algo_config = apply_layer(algo_class.config_class(), learner_core_layer(dom, algo_class, train),
                               f"{dom.name} learner core")
     algo_config = apply_layer(algo_config, dom.algo_settings.get(algo_name, {}), f"{dom.name} preset for {algo_name}")
     algo_config = apply_layer(algo_config, algo_layer, algo_name)

@@ -118,7 +118,7 @@ def cli_settings(args: argparse.Namespace) -> dict[str, Any]:
 
 def show_config(plan: Plan) -> str:
     ctx = plan.ctx
-    core = learner_core_layer(ctx.domain, ctx.algo_class, plan.train.reward)
+    core = learner_core_layer(ctx.domain, ctx.algo_class, plan.train)
     overrides = f" with {dict(ctx.domain.learner_settings)}" if ctx.domain.learner_settings else ""
     shared = (f"; {', '.join(sorted(core))} are the learner core every on-policy learner shares here "
               f"(agents.ppo.LEARNER_CORE{overrides})" if core else "")

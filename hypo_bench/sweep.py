@@ -74,16 +74,13 @@ PRESETS: dict[str, dict[str, Any]] = {
     "baselines": {"tasks": ["mujoco/hopper", "football/breakthrough", "uav/corridor"],
                   "algos": ["hypo", "ppo", "bc", "gail", "pofd", "logo"], "seeds": [0, 1, 2],
                   "out": "runs/readme"},
-    # HYPO's own learner core (agents.ppo.LEARNER_CORE, MuJoCo's decaying rate) trained by PPO on the dense
-    # reward: how far the learner HYPO drives gets when told everything (the README's dense-core table).
-    # `--reward dense` alone gives the experts' recipe, so each core value that differs from it is set back;
-    # the values are strings, as on the command line, so the runs' names match the command in
-    # results/mujoco-dense-core/NOTE.md.
+    # HYPO's own learner core (agents.ppo.LEARNER_CORE, MuJoCo's decaying rate, the learners' budget) trained
+    # by PPO on the dense reward: how far the learner HYPO drives gets when told everything (the README's
+    # dense-core table). `--reward dense` alone would train the experts' recipe; `train.recipe=learner` keeps
+    # the core. (Session 18 made these runs by setting the 8 core values by hand, the command in
+    # results/mujoco-dense-core/NOTE.md; both resolve to the same configs, hence the same runs.)
     "dense-core": {"tasks": ["mujoco/halfcheetah", "mujoco/hopper", "mujoco/ant"], "algos": ["ppo"],
-                   "seeds": [0, 1, 2], "steps": 2_000_000,
-                   "settings": {"train.reward": "dense", "rollout_steps": "512", "gamma": "0.995",
-                                "gae_lambda": "0.97", "minibatch_size": "256", "ent_coef": "0.01",
-                                "average_action_dims": "true", "max_grad_norm": "10", "anneal_lr": "true"},
+                   "seeds": [0, 1, 2], "settings": {"train.reward": "dense", "train.recipe": "learner"},
                    "out": "runs/densecore"},
     # The demo count and quality study (Figure 5) on Hopper: HYPO, GAIL and LOGO from 1, 5, 10 and 20
     # episodes of partial experts at 10, 25 and 50 normalized, all from one expert run; make the data first:

@@ -75,6 +75,8 @@ class TrainConfig:
     """Seed of torch, numpy and the training envs; evaluation uses a separate seed derived from it."""
     reward: str = "sparse"
     """Reward the learner trains on: sparse (learners) or dense (the expert)."""
+    recipe: str = "auto"
+    """On-policy settings: learner (the core sparse learners share), expert (the algorithm's own), auto (by reward)."""
     eval_every: int = 0
     """Env steps between evaluations (0: budget / 50, at least one rollout)."""
     eval_episodes: int = 5
@@ -95,6 +97,16 @@ class TrainConfig:
     """Render one episode of the final policy into the run folder (if the domain can)."""
     env_config: dict[str, Any] = field(default_factory=dict)
     """Config passed to the task's environment (both training and evaluation)."""
+
+
+RECIPES = ("auto", "learner", "expert")
+
+
+def uses_learner_core(train: TrainConfig) -> bool:
+    """Whether an online learner trains with the shared learner core (``agents.ppo.LEARNER_CORE`` with the
+    domain's overrides): always for ``recipe=learner``, never for ``expert``, and for ``auto`` on the
+    sparse reward only (``--reward dense`` alone trains the dense experts' recipe, as the demo pipeline does)."""
+    return train.recipe == "learner" or (train.recipe == "auto" and train.reward == "sparse")
 
 
 @dataclass

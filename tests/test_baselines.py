@@ -221,6 +221,31 @@ def test_every_learner_shares_the_core_on_every_domain(domain, smoke_demos):
     assert expert.gamma == PPOConfig().gamma and expert.rollout_steps == PPOConfig().rollout_steps
 
 
+def test_the_recipe_setting_chooses_between_the_learner_core_and_the_experts_recipe():
+    # `--reward dense` alone trains the dense experts' recipe (PPO's own defaults, the expert's budget:
+    # what the demo pipeline runs); `train.recipe=learner` keeps the sparse learners' core and budget with
+    # the dense reward (the README's dense-core table), and `train.recipe=expert` drops the core on the
+    # sparse reward. A recipe that were ignored, or a budget swapped by the reward alone, changes a value here.
+    from hypo_bench.plan import make_plan
+
+    def plan(**settings):
+        return make_plan("mujoco", "hopper", "ppo", settings=settings)
+
+    sparse, expert = plan(), plan(**{"train.reward": "dense"})
+    core_dense = plan(**{"train.reward": "dense", "train.recipe": "learner"})
+    expert_sparse = plan(**{"train.recipe": "expert"})
+    defaults = PPOConfig()
+    assert sparse.ctx.algo_config != defaults
+    assert core_dense.ctx.algo_config == sparse.ctx.algo_config
+    assert core_dense.train.total_steps == sparse.train.total_steps == 2_000_000
+    assert core_dense.train.reward == "dense"
+    assert expert.ctx.algo_config == expert_sparse.ctx.algo_config == defaults
+    assert expert.train.total_steps == 1_000_000  # the dense expert's budget on MuJoCo
+    assert expert_sparse.train.total_steps == sparse.train.total_steps  # the budget follows the reward's learners
+    # An explicit budget wins over either recipe's.
+    assert plan(**{"train.reward": "dense", "train.total_steps": "300"}).train.total_steps == 300
+
+
 # ------------------------------------------------------------------------------------------ smoke, every domain
 TINY_ALGO = {
     "ppo": ["--set", "rollout_steps=32", "--set", "minibatch_size=64", "--set", "update_epochs=1"],

@@ -29,7 +29,7 @@ def _error_line(capsys) -> str:
 CHANGED_LOOP = {
     "total_steps": 128, "num_envs": 2, "seed": 5, "reward": "dense", "eval_every": 64, "eval_episodes": 2,
     "eval_every_early": 32, "eval_early_until": 64, "snapshot_policies": True, "torch_threads": 2,
-    "progress": False, "tensorboard": False, "render_final": True,
+    "progress": False, "tensorboard": False, "render_final": True, "recipe": "learner",
 }
 
 
@@ -91,6 +91,7 @@ def test_seed_flag_and_train_seed_are_one_setting(tmp_path, capsys):
     ("train.eval_episodes=2.5", ["'eval_episodes'", "int"]),
     ("env.level_size=wide", ["'level_size'", "float"]),
     ("env.full_info=maybe", ["'full_info'", "bool"]),
+    ("train.recipe=fast", ["'fast'", "learner", "expert"]),
 ])
 def test_unknown_or_mistyped_settings_in_every_layer(tmp_path, capsys, setting, names):
     code = run_cli.main(["--domain", "mujoco", "--algo", "ppo", "--set", setting, "--out", str(tmp_path)])
