@@ -753,6 +753,7 @@ def provenance_lines(run_dirs: list[Path]) -> list[str]:
     project commits (``config.json``); a value that differs between runs is listed with its counts."""
     budgets: dict[int, int] = {}
     versions: dict[str, dict[str, int]] = {}
+    resumed: list[str] = []
     for run in run_dirs:
         try:
             summary = json.loads((run / "summary.json").read_text())
@@ -761,6 +762,8 @@ def provenance_lines(run_dirs: list[Path]) -> list[str]:
             continue
         if summary.get("total_steps") is not None:
             budgets[int(summary["total_steps"])] = budgets.get(int(summary["total_steps"]), 0) + 1
+        if summary.get("resumed_at"):
+            resumed.append(f"{run.name} (at {', '.join(f'{int(s):,}' for s in summary['resumed_at'])})")
         recorded = dict(config.get("versions") or {})
         dirty = recorded.pop("project_dirty", None)
         if recorded.get("project_commit"):
@@ -781,6 +784,11 @@ def provenance_lines(run_dirs: list[Path]) -> list[str]:
         lines.append("Versions (each run's config.json): "
                      + ", ".join(f"{k} {listed(v)}" for k, v in versions.items()) + "."
                      + (f" Project commit: {listed(commit)}." if commit else ""))
+    if resumed:
+        # A resumed run restarts its training episodes, so from that step on it is not the run its
+        # command makes uninterrupted: a reader reproducing it by the command should know.
+        lines.append(f"Resumed after a stop ({len(resumed)} run(s); their numbers from that step on are not an "
+                     f"uninterrupted run's): " + ", ".join(resumed) + ".")
     return lines + [""] if lines else []
 
 

@@ -195,6 +195,9 @@ class Trainer:
         self.rows: list[dict[str, Any]] = []
         self.global_step = 0
         self.elapsed_before = 0.0
+        self.resumed_at: list[int] = []
+        """Steps at which this run was resumed after a stop (its numbers from there on are not an
+        uninterrupted run's: simulator states are not saved, so the training envs start new episodes)."""
         self.latest_metrics: dict[str, float] = {}
         self.episode_returns: deque[float] = deque(maxlen=100)
         self.episode_lengths: deque[int] = deque(maxlen=100)
@@ -273,6 +276,7 @@ class Trainer:
             "elapsed": self.elapsed_before + (time.perf_counter() - self.start_time),
             "episode_returns": list(self.episode_returns),
             "episode_lengths": list(self.episode_lengths),
+            "resumed_at": list(self.resumed_at),
             "torch_rng": torch.get_rng_state(),
             "numpy_rng": np.random.get_state(),
             "python_rng": random.getstate(),
@@ -292,6 +296,7 @@ class Trainer:
         self.algo.load_state_dict(state["algorithm"])
         self.global_step = int(state["global_step"])
         self.elapsed_before = float(state["elapsed"])
+        self.resumed_at = [*state.get("resumed_at", []), self.global_step]
         self.episode_returns.extend(state.get("episode_returns", []))
         self.episode_lengths.extend(state.get("episode_lengths", []))
         torch.set_rng_state(state["torch_rng"])
@@ -497,6 +502,7 @@ class Trainer:
             },
             "demos": self.ctx.demo_info or None,
             "evaluations": len(self.rows),
+            "resumed_at": self.resumed_at,
         }
         atomic_write_text(self.run_dir / "summary.json", json.dumps(_jsonable(summary), indent=2) + "\n")
         plot_curve(self.rows, self.run_dir / "curve.png", summary)

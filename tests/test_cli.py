@@ -85,6 +85,9 @@ def test_kill_and_resume_gives_the_uninterrupted_row_count(tmp_path):
     proc.wait()
     assert run_dir is not None, "the run never wrote its first evaluations"
     assert not (run_dir / "summary.json").exists(), "the run finished before it was killed"
+    import torch
+
+    stopped_at = int(torch.load(run_dir / "checkpoints" / "last.pt", weights_only=False)["global_step"])
     resumed = run_cli("--resume", str(run_dir), "--no-progress")
     assert resumed.returncode == 0, resumed.stderr[-2000:]
     rows = _rows(run_dir)
@@ -92,6 +95,14 @@ def test_kill_and_resume_gives_the_uninterrupted_row_count(tmp_path):
     assert len(rows) == expected
     assert steps == sorted(set(steps)), "duplicated or out-of-order rows"
     assert steps == [int(r["step"]) for r in _rows(only_run_dir(full))]
+    # The resumed run says where it restarted its episodes (its numbers from there on are not the
+    # uninterrupted run's), and the report says it too; the uninterrupted run says it never stopped.
+    assert json.loads((run_dir / "summary.json").read_text())["resumed_at"] == [stopped_at]
+    assert json.loads((only_run_dir(full) / "summary.json").read_text())["resumed_at"] == []
+    from hypo_bench.report import provenance_lines
+
+    assert any(f"{run_dir.name} (at {stopped_at:,})" in line for line in provenance_lines([run_dir]))
+    assert not any("Resumed" in line for line in provenance_lines([only_run_dir(full)]))
 
 
 def _one_error_line(proc, *needles):
