@@ -39,7 +39,7 @@ import numpy as np
 from domains.base import ReferenceScores
 from hypo_bench import registry as reg
 from hypo_bench.registry import HarnessError
-from hypo_bench.training import LAST_EVALUATIONS
+from hypo_bench.training import LAST_EVALUATIONS, TrainConfig, config_dict
 
 
 def save_png(fig: Any, path: Path) -> None:
@@ -162,8 +162,16 @@ def config_identity(run: Path) -> dict[str, Any]:
     except (OSError, json.JSONDecodeError):
         return {}
     demos = record.get("demos") or {}
-    return {"algo_config": record.get("algo_config"),
-            "train": {k: v for k, v in (record.get("train") or {}).items() if k not in NEUTRAL_LOOP},
+    # A setting added after a run was made is missing from its record; the run ran with that setting's
+    # default (a new setting's default keeps the old behaviour), so it is compared as the default.
+    train = {**config_dict(TrainConfig()), **(record.get("train") or {})}
+    algo_config = record.get("algo_config")
+    try:
+        algo_config = {**config_dict(reg.get_algorithm(record["algo"]).config_class()), **(algo_config or {})}
+    except (KeyError, HarnessError):  # an algorithm no longer registered: its record as it stands
+        pass
+    return {"algo_config": algo_config,
+            "train": {k: v for k, v in train.items() if k not in NEUTRAL_LOOP},
             "env": record.get("env"), "demos": [demos.get("path"), demos.get("episodes_used")]}
 
 

@@ -135,6 +135,31 @@ def test_a_report_without_hypo_writes_an_empty_improvement_table_not_an_empty_fi
     assert "Probability of improvement" not in (tmp_path / "report" / "table.md").read_text()
 
 
+def test_a_setting_added_after_a_run_compares_as_its_default(tmp_path, capsys):
+    # A run made before a setting existed has no record of it and ran with its default (a new setting's
+    # default keeps the old behaviour): it aggregates with a run that records the default, and is told
+    # apart from one that set another value. Seen: Hopper's sparse PPO seeds from before `train.recipe`
+    # were refused beside seed 2 made after it.
+    from agents.ppo import PPOConfig
+    from hypo_bench.training import config_dict
+
+    full = config_dict(PPOConfig())
+    older = {k: v for k, v in full.items() if k != "anneal_lr"}
+    for root, recipe, anneal in (("same", "auto", False), ("apart", "learner", False), ("algo", "auto", True)):
+        old = _synthetic(tmp_path / root, "hopper", "ppo", 0, 80.0, older)
+        new = _synthetic(tmp_path / root, "hopper", "ppo", 1, 85.0, {**full, "anneal_lr": anneal},
+                         train={"recipe": recipe})
+        for run in (old, new):
+            record = json.loads((run / "config.json").read_text())
+            (run / "config.json").write_text(json.dumps({**record, "algo": "ppo"}))
+    assert report.main([str(tmp_path / "same")]) == 0
+    capsys.readouterr()
+    assert report.main([str(tmp_path / "apart")]) == 2
+    assert "differ in train.recipe" in capsys.readouterr().err
+    assert report.main([str(tmp_path / "algo")]) == 2
+    assert "differ in algo_config.anneal_lr" in capsys.readouterr().err
+
+
 def test_mixed_configs_are_refused_unless_asked(tmp_path, capsys):
     _synthetic(tmp_path, "hopper", "hypo", 0, 80.0, {"lr": 1})
     _synthetic(tmp_path, "hopper", "hypo", 1, 85.0, {"lr": 2})
