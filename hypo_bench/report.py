@@ -38,6 +38,7 @@ import numpy as np
 
 from domains.base import ReferenceScores
 from hypo_bench import registry as reg
+from hypo_bench.config import from_dict
 from hypo_bench.registry import HarnessError
 from hypo_bench.training import LAST_EVALUATIONS, TrainConfig, config_dict
 
@@ -154,6 +155,15 @@ def _num(x: Any) -> float:
 NEUTRAL_LOOP = {"seed", "progress", "tensorboard", "torch_threads", "render_final", "snapshot_policies"}
 
 
+def _rebuilt(config_class: type, recorded: dict[str, Any] | None) -> dict[str, Any]:
+    """A run's recorded config, rebuilt as a resume would (class defaults for fields it lacks); the record
+    as it stands if a field it names no longer exists."""
+    try:
+        return config_dict(from_dict(config_class, recorded or {}, "recorded config"))
+    except HarnessError:
+        return dict(recorded or {})
+
+
 def config_identity(run: Path) -> dict[str, Any]:
     """What must agree between the seeds of one aggregate: the algorithm's config, the loop's (but the
     seed and display settings), the environment's and the demos (path and episodes)."""
@@ -162,12 +172,12 @@ def config_identity(run: Path) -> dict[str, Any]:
     except (OSError, json.JSONDecodeError):
         return {}
     demos = record.get("demos") or {}
-    # A setting added after a run was made is missing from its record; the run ran with that setting's
-    # default (a new setting's default keeps the old behaviour), so it is compared as the default.
-    train = {**config_dict(TrainConfig()), **(record.get("train") or {})}
+    # Compared as a resume would rebuild them (from_dict): a setting added after a run was made is missing
+    # from its record, and the run ran with that setting's default (which keeps the old behaviour).
+    train = _rebuilt(TrainConfig, record.get("train"))
     algo_config = record.get("algo_config")
     try:
-        algo_config = {**config_dict(reg.get_algorithm(record["algo"]).config_class()), **(algo_config or {})}
+        algo_config = _rebuilt(reg.get_algorithm(record["algo"]).config_class, algo_config)
     except (KeyError, HarnessError):  # an algorithm no longer registered: its record as it stands
         pass
     return {"algo_config": algo_config,
