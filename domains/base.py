@@ -9,6 +9,10 @@ two reward settings:
 Every step's ``info`` carries ``sparse_reward`` and ``dense_reward`` (whichever setting was
 chosen), and the last step of an episode carries ``is_success``.
 
+Optionally, the unwrapped env has the two methods :data:`SIM_STATE_HOOKS` names: then a training
+stopped and resumed from its checkpoint continues the same episodes and gives the numbers of the
+uninterrupted run; without them the harness reseeds the training envs at the resume.
+
 This module imports nothing from ``agents`` or ``hypo_bench``: an adapter knows only its simulator.
 """
 
@@ -28,6 +32,10 @@ GYM_NAMESPACE = "hypo_bench"
 class DomainError(ValueError):
     """Bad input to a domain: unknown task, bad reward setting, out-of-range config."""
 
+
+SIM_STATE_HOOKS = ("get_sim_state", "set_sim_state")
+"""``get_sim_state() -> state`` (picklable: everything the next steps and resets depend on, the reset
+RNG included) and ``set_sim_state(state)``, on the unwrapped env."""
 
 DATA_NEUTRAL = "hypo_bench.data_neutral"
 """Field-metadata key of an environment setting that does not change what the shipped data measures."""

@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import gymnasium as gym
+import mujoco
 import numpy as np
 
 from domains.base import Domain, DomainError, Task, check_reward_setting, sparse_setting
@@ -171,6 +172,33 @@ class SparseLocomotionEnv(gym.Env):
 
     def close(self) -> None:
         self._base.close()
+
+    # The harness's optional exact-resume hook (domains.base.SIM_STATE_HOOKS): all that the next steps
+    # and resets depend on, so a resumed training continues the same episodes bit for bit.
+    def get_sim_state(self) -> dict[str, Any]:
+        """The simulator's integration state (qpos, qvel, warm start, ...), both reset RNGs and the
+        episode's progress counters."""
+        model, data = self._base.model, self._base.data
+        physics = np.empty(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_INTEGRATION))
+        mujoco.mj_getState(model, data, physics, mujoco.mjtState.mjSTATE_INTEGRATION)
+        # Ant-v5 reads its torso's xpos (derived, from the last step's forward pass) before it steps.
+        return {"physics": physics, "xpos": data.xpos.copy(), "base_rng": self._base.np_random.bit_generator.state,
+                "rng": self.np_random.bit_generator.state, "x0": self._x0, "max_level": self._max_level,
+                "elapsed": self._elapsed}
+
+    def set_sim_state(self, state: dict[str, Any]) -> None:
+        """Put back what :meth:`get_sim_state` returned."""
+        model, data = self._base.model, self._base.data
+        physics = np.asarray(state["physics"], dtype=np.float64)
+        if physics.shape != (mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_INTEGRATION),):
+            raise DomainError(f"a simulator state of {physics.size} numbers does not fit this model")
+        mujoco.mj_setState(model, data, physics, mujoco.mjtState.mjSTATE_INTEGRATION)
+        # The next step recomputes every other derived quantity from the state (no mj_forward here: it
+        # would give xpos of the restored qpos, not the lagging one the original env held).
+        data.xpos[:] = state["xpos"]
+        self._base.np_random.bit_generator.state = state["base_rng"]
+        self.np_random.bit_generator.state = state["rng"]
+        self._x0, self._max_level, self._elapsed = float(state["x0"]), int(state["max_level"]), int(state["elapsed"])
 
     # Convenience for tests and tools: put the robot somewhere.
     def set_state(self, qpos: np.ndarray, qvel: np.ndarray) -> None:

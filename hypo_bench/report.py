@@ -771,7 +771,7 @@ def provenance_lines(run_dirs: list[Path]) -> list[str]:
     project commits (``config.json``); a value that differs between runs is listed with its counts."""
     budgets: dict[int, int] = {}
     versions: dict[str, dict[str, int]] = {}
-    resumed: list[str] = []
+    resumed: dict[bool, list[str]] = {True: [], False: []}
     for run in run_dirs:
         try:
             summary = json.loads((run / "summary.json").read_text())
@@ -781,7 +781,12 @@ def provenance_lines(run_dirs: list[Path]) -> list[str]:
         if summary.get("total_steps") is not None:
             budgets[int(summary["total_steps"])] = budgets.get(int(summary["total_steps"]), 0) + 1
         if summary.get("resumed_at"):
-            resumed.append(f"{run.name} (at {', '.join(f'{int(s):,}' for s in summary['resumed_at'])})")
+            # A summary from before env states were saved reseeded at every resume.
+            reseeded = set(summary.get("reseeded_at", summary["resumed_at"]))
+            for exact in (False, True):
+                steps = [int(s) for s in summary["resumed_at"] if (s not in reseeded) == exact]
+                if steps:
+                    resumed[exact].append(f"{run.name} (at {', '.join(f'{s:,}' for s in steps)})")
         recorded = dict(config.get("versions") or {})
         dirty = recorded.pop("project_dirty", None)
         if recorded.get("project_commit"):
@@ -802,11 +807,14 @@ def provenance_lines(run_dirs: list[Path]) -> list[str]:
         lines.append("Versions (each run's config.json): "
                      + ", ".join(f"{k} {listed(v)}" for k, v in versions.items()) + "."
                      + (f" Project commit: {listed(commit)}." if commit else ""))
-    if resumed:
-        # A resumed run restarts its training episodes, so from that step on it is not the run its
-        # command makes uninterrupted: a reader reproducing it by the command should know.
-        lines.append(f"Resumed after a stop ({len(resumed)} run(s); their numbers from that step on are not an "
-                     f"uninterrupted run's): " + ", ".join(resumed) + ".")
+    if resumed[False]:
+        # A resume that reseeded its training envs is, from that step on, not the run its command makes
+        # uninterrupted: a reader reproducing it by the command should know.
+        lines.append(f"Resumed after a stop with the training envs reseeded ({len(resumed[False])} run(s); their "
+                     f"numbers from that step on are not an uninterrupted run's): " + ", ".join(resumed[False]) + ".")
+    if resumed[True]:
+        lines.append(f"Resumed after a stop with the simulator states restored ({len(resumed[True])} run(s); "
+                     f"the numbers of an uninterrupted run): " + ", ".join(resumed[True]) + ".")
     return lines + [""] if lines else []
 
 

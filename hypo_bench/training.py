@@ -35,7 +35,7 @@ import torch
 
 from agents.base import Algorithm, AlgorithmError
 from agents.rollout import Demonstrations, Rollout
-from domains.base import Domain, ReferenceScores, Task
+from domains.base import SIM_STATE_HOOKS, Domain, ReferenceScores, Task
 from hypo_bench.evaluation import EvalResult, clip_actions, normalized, run_episodes
 from hypo_bench.registry import HarnessError
 
@@ -196,8 +196,10 @@ class Trainer:
         self.global_step = 0
         self.elapsed_before = 0.0
         self.resumed_at: list[int] = []
-        """Steps at which this run was resumed after a stop (its numbers from there on are not an
-        uninterrupted run's: simulator states are not saved, so the training envs start new episodes)."""
+        """Steps at which this run was resumed after a stop."""
+        self.reseeded_at: list[int] = []
+        """The resumes among them that reseeded the training envs (a domain without the simulator-state
+        hooks): from there on the numbers are not the uninterrupted run's."""
         self.latest_metrics: dict[str, float] = {}
         self.episode_returns: deque[float] = deque(maxlen=100)
         self.episode_lengths: deque[int] = deque(maxlen=100)
@@ -277,12 +279,24 @@ class Trainer:
             "episode_returns": list(self.episode_returns),
             "episode_lengths": list(self.episode_lengths),
             "resumed_at": list(self.resumed_at),
+            "reseeded_at": list(self.reseeded_at),
+            # The training envs where they stand (None: the domain cannot save them; a resume reseeds).
+            "sim_states": self._sim_states(),
+            "obs": self.obs,
+            "ep_return": self.ep_return,
+            "ep_length": self.ep_length,
             "torch_rng": torch.get_rng_state(),
             "numpy_rng": np.random.get_state(),
             "python_rng": random.getstate(),
             "observation_space": self.envs.single_observation_space,
             "action_space": self.envs.single_action_space,
         }
+
+    def _sim_states(self) -> list[Any] | None:
+        envs = [env.unwrapped for env in self.envs.envs]
+        if not all(callable(getattr(env, hook, None)) for env in envs for hook in SIM_STATE_HOOKS):
+            return None
+        return [env.get_sim_state() for env in envs]
 
     def save_checkpoint(self) -> None:
         ckpt_dir = self.run_dir / "checkpoints"
@@ -297,6 +311,8 @@ class Trainer:
         self.global_step = int(state["global_step"])
         self.elapsed_before = float(state["elapsed"])
         self.resumed_at = [*state.get("resumed_at", []), self.global_step]
+        # A checkpoint from before the env states were saved reseeded at each of its resumes.
+        self.reseeded_at = list(state.get("reseeded_at", state.get("resumed_at", [])))
         self.episode_returns.extend(state.get("episode_returns", []))
         self.episode_lengths.extend(state.get("episode_lengths", []))
         torch.set_rng_state(state["torch_rng"])
@@ -316,6 +332,22 @@ class Trainer:
         writer.writerows(rows)
         atomic_write_text(path, out.getvalue())
         self.rows = [{k: _to_number(v) for k, v in row.items()} for row in rows]
+
+    def _restore_envs(self, state: dict[str, Any]) -> None:
+        """Put the training envs back where the checkpoint left them; without saved states (a domain
+        without the hooks, an older checkpoint) they keep the reseeded episodes, and the run says so."""
+        sim_states = state.get("sim_states")
+        if sim_states is None:
+            self.reseeded_at.append(self.global_step)
+            return
+        envs = [env.unwrapped for env in self.envs.envs]
+        if len(sim_states) != len(envs):
+            raise HarnessError(f"the checkpoint holds {len(sim_states)} env states for {len(envs)} envs")
+        for env, sim_state in zip(envs, sim_states, strict=True):
+            env.set_sim_state(sim_state)
+        self.obs = np.asarray(state["obs"])
+        self.ep_return = np.asarray(state["ep_return"], dtype=np.float64).copy()
+        self.ep_length = np.asarray(state["ep_length"], dtype=int).copy()
 
     # ------------------------------------------------------------------ main loop
     def _on_signal(self, signum, frame) -> None:
@@ -344,10 +376,12 @@ class Trainer:
 
     def _train_loop(self) -> dict[str, Any]:
         cfg = self.config
-        # A resumed run cannot restore simulator states; it reseeds from the step it resumes at.
+        # The reset also arms the wrappers (order enforcing) before any saved simulator state is put back.
         self.obs, _ = self.envs.reset(seed=cfg.seed * 1_000_003 + self.global_step)
         self._check_obs(self.obs, "reset")
         self.ep_return, self.ep_length = np.zeros(cfg.num_envs), np.zeros(cfg.num_envs, dtype=int)
+        if self.resume_state is not None:
+            self._restore_envs(self.resume_state)
         rollout = self._new_rollout()
         bar = self._progress_bar()
         if self.resume_state is None:
@@ -503,6 +537,7 @@ class Trainer:
             "demos": self.ctx.demo_info or None,
             "evaluations": len(self.rows),
             "resumed_at": self.resumed_at,
+            "reseeded_at": self.reseeded_at,
         }
         atomic_write_text(self.run_dir / "summary.json", json.dumps(_jsonable(summary), indent=2) + "\n")
         plot_curve(self.rows, self.run_dir / "curve.png", summary)

@@ -95,14 +95,65 @@ def test_kill_and_resume_gives_the_uninterrupted_row_count(tmp_path):
     assert len(rows) == expected
     assert steps == sorted(set(steps)), "duplicated or out-of-order rows"
     assert steps == [int(r["step"]) for r in _rows(only_run_dir(full))]
-    # The resumed run says where it restarted its episodes (its numbers from there on are not the
-    # uninterrupted run's), and the report says it too; the uninterrupted run says it never stopped.
-    assert json.loads((run_dir / "summary.json").read_text())["resumed_at"] == [stopped_at]
+    # MuJoCo's simulator states are in the checkpoint: the killed and resumed run is the uninterrupted one.
+    assert _untimed(rows) == _untimed(_rows(only_run_dir(full)))
+    # It says where it was resumed, and that nothing was reseeded; the report says so too.
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert (summary["resumed_at"], summary["reseeded_at"]) == ([stopped_at], [])
     assert json.loads((only_run_dir(full) / "summary.json").read_text())["resumed_at"] == []
     from hypo_bench.report import provenance_lines
 
-    assert any(f"{run_dir.name} (at {stopped_at:,})" in line for line in provenance_lines([run_dir]))
+    assert any(f"{run_dir.name} (at {stopped_at:,})" in line and "simulator states restored" in line
+               for line in provenance_lines([run_dir]))
     assert not any("Resumed" in line for line in provenance_lines([only_run_dir(full)]))
+
+
+def _untimed(rows):
+    return [{k: v for k, v in row.items() if k not in ("wall_time_s", "charts/SPS")} for row in rows]
+
+
+# The dense reward makes the episode-return column depend on the restored partial returns.
+@pytest.mark.parametrize("domain,algo,reward", [("mujoco", "ppo", "dense"), ("mujoco", "hypo", "sparse"),
+                                                ("football", "ppo", "dense")])
+def test_a_resume_continues_the_same_episodes_and_says_when_it_cannot(tmp_path, domain, algo, reward):
+    """A run resumed from a mid-run checkpoint gives the uninterrupted run's rows; one whose checkpoint
+    holds no simulator states (a domain without the hooks, an older checkpoint) reseeds, and says so."""
+    import torch
+
+    from hypo_bench.report import provenance_lines
+
+    args = ["--domain", domain, "--algo", algo, "--reward", reward, "--steps", "4096", "--seed", "1", *TINY,
+            "--set", "train.eval_every=512", "--set", "train.snapshot_policies=true"]
+    full = tmp_path / "full"
+    assert run_cli(*args, "--out", str(full)).returncode == 0
+    full_dir = only_run_dir(full)
+    expected = _untimed(_rows(full_dir))
+    middle = 2048
+
+    def resumed_copy(name, drop_states):
+        run_dir = tmp_path / name / full_dir.name
+        shutil.copytree(full_dir, run_dir)
+        (run_dir / "summary.json").unlink()
+        state = torch.load(run_dir / "checkpoints" / f"step_{middle:09d}.pt", weights_only=False)
+        assert state["global_step"] == middle and len(state["sim_states"]) == 2
+        if drop_states:
+            state["sim_states"] = None
+        torch.save(state, run_dir / "checkpoints" / "last.pt")
+        proc = run_cli("--resume", str(run_dir), "--no-progress")
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        return run_dir, _untimed(_rows(run_dir)), json.loads((run_dir / "summary.json").read_text())
+
+    run_dir, rows, summary = resumed_copy("exact", drop_states=False)
+    assert rows == expected
+    assert (summary["resumed_at"], summary["reseeded_at"]) == ([middle], [])
+
+    run_dir, rows, summary = resumed_copy("reseeded", drop_states=True)
+    assert [r["step"] for r in rows] == [r["step"] for r in expected]
+    before = [r for r in expected if int(r["step"]) <= middle]
+    assert rows[:len(before)] == before and rows != expected, "reseeded envs cannot give the same episodes"
+    assert (summary["resumed_at"], summary["reseeded_at"]) == ([middle], [middle])
+    assert any(f"{run_dir.name} (at {middle:,})" in line and "reseeded" in line
+               for line in provenance_lines([run_dir]))
 
 
 def _one_error_line(proc, *needles):

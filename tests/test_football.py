@@ -538,3 +538,29 @@ def test_direction_toward_and_heuristic_runs():
     while not done:
         _, _, terminated, truncated, _ = env.step(run_and_shoot(env, evasive=True))
         done = terminated or truncated
+
+
+@pytest.mark.parametrize("task", ["breakthrough", "3v1"])
+def test_a_restored_sim_state_continues_the_same_episodes(task):
+    """``set_sim_state(get_sim_state())`` on another env, mid-episode with checkpoints collected,
+    gives the same steps and next episodes: what makes a resumed training the uninterrupted one."""
+    original, copy = DOMAIN.make(task, reward="dense"), DOMAIN.make(task, reward="dense")
+    original.reset(seed=3)
+    copy.reset(seed=99)
+    while original.unwrapped._collected == 0:
+        _, _, terminated, truncated, _ = original.step(run_and_shoot(original.unwrapped))
+        assert not (terminated or truncated), "the heuristic lost the ball before a checkpoint"
+    copy.unwrapped.active = (original.unwrapped.active + 1) % copy.unwrapped.sim.n_left  # a state to overwrite
+    copy.unwrapped.set_sim_state(original.unwrapped.get_sim_state())
+    rng = np.random.default_rng(0)
+    traces = ([], [])
+    for _ in range(2000):
+        # Half the heuristic's actions (episodes that collect checkpoints and score), half random.
+        action = run_and_shoot(original.unwrapped) if rng.random() < 0.5 else int(rng.integers(19))
+        for env, trace in zip((original, copy), traces, strict=True):
+            obs, reward, terminated, truncated, info = env.step(action)
+            trace.append((obs.tobytes(), reward, terminated, truncated, info["sparse_reward"], info["active"]))
+            if terminated or truncated:
+                trace.append(env.reset()[0].tobytes())
+    assert traces[0] == traces[1]
+    assert sum(isinstance(t, bytes) for t in traces[0]) >= 3, "too few episodes ended to test the reset RNG"

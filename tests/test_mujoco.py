@@ -149,3 +149,32 @@ def test_hypo_uses_the_non_negative_pu_loss_on_mujoco_only():
     assert make_plan("mujoco", "hopper", "hypo", settings={"nnpu": "false"}).ctx.algo_config.nnpu is False
     assert make_plan("football", None, "hypo").ctx.algo_config.nnpu is False
     assert make_plan("uav", None, "hypo").ctx.algo_config.nnpu is False
+
+
+@pytest.mark.parametrize("task", sorted(DOMAIN.tasks))
+def test_a_restored_sim_state_continues_the_same_episodes(task):
+    """``set_sim_state(get_sim_state())`` on another env (reset from another seed) gives the same
+    steps, rewards and next episodes' starts: what makes a resumed training the uninterrupted one."""
+    original, copy = DOMAIN.make(task), DOMAIN.make(task)
+    original.reset(seed=3)
+    copy.reset(seed=99)
+    rng = np.random.default_rng(0)
+    for _ in range(137):
+        original.step(rng.uniform(-1, 1, original.action_space.shape))
+    _step_at(original, 1.25 * original.unwrapped.level_size)  # a level reached, which must not pay again
+    assert original.unwrapped._max_level == 1
+    copy.unwrapped.set_sim_state(original.unwrapped.get_sim_state())
+    traces = ([], [])
+    for action in rng.uniform(-1, 1, (1500, *original.action_space.shape)):
+        for env, trace in zip((original, copy), traces, strict=True):
+            obs, reward, terminated, truncated, info = env.step(action)
+            trace.append((obs.tobytes(), reward, terminated, truncated, info["dense_reward"], info["x_progress"]))
+            if terminated or truncated:
+                trace.append(env.reset()[0].tobytes())
+    assert traces[0] == traces[1]
+    assert sum(isinstance(t, bytes) for t in traces[0]) >= 1, "no episode ended: the reset RNG went untested"
+
+
+def test_a_sim_state_of_another_model_is_refused():
+    with pytest.raises(DomainError, match="does not fit"):
+        DOMAIN.make("ant").unwrapped.set_sim_state(DOMAIN.make("hopper").unwrapped.get_sim_state())
