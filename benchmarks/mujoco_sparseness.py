@@ -2,7 +2,7 @@
 
     python benchmarks/mujoco_sparseness.py [--tasks hopper,walker2d,halfcheetah,ant] [--episodes 20]
 
-For each task and setting (levels of 2, 5 and 10 m; the indicator at the task's threshold): the mean
+For each task and setting (levels of 1, 2, 5 and 10 m; the indicator at the task's threshold): the mean
 sparse return of uniform random actions, the fraction of episodes with any sparse reward, the mean
 and furthest forward progress, and the mean dense return. Reset seeds 1000, 1001, ...; actions from
 ``action_space.seed(0)``.
@@ -16,7 +16,7 @@ import numpy as np
 
 from domains.mujoco import DOMAIN
 
-SETTINGS = {"levels 2 m": {"level_size": 2.0}, "levels 5 m": {"level_size": 5.0},
+SETTINGS = {"levels 1 m": {"level_size": 1.0}, "levels 2 m": {"level_size": 2.0}, "levels 5 m": {"level_size": 5.0},
             "levels 10 m": {"level_size": 10.0}, "indicator": {"sparse_mode": "indicator"}}
 
 
