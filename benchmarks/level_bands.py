@@ -25,7 +25,8 @@ def level_bands(run_dirs: list[Path], episode_steps: int) -> dict[int, list[floa
         with open(run / "metrics.csv", newline="") as fh:
             for row in csv.DictReader(fh):
                 levels, score = float(row["eval/sparse_return"]), float(row["eval/normalized_score"])
-                if math.isfinite(score) and levels == int(levels) and float(row["eval/episode_length"]) == episode_steps:
+                full_length = float(row["eval/episode_length"]) == episode_steps
+                if math.isfinite(score) and levels == int(levels) and full_length:
                     bands[int(levels)].append(score)
     return dict(sorted(bands.items()))
 
