@@ -4,14 +4,17 @@ It runs Gymnasium's own ``check_env`` on each task in both reward settings, then
 hypo-bench contract: both rewards in every step's ``info``, the reward returned equals the one of
 the chosen setting, ``is_success`` (a bool) on the last step of an episode, finite observations
 inside the observation space, and the same seed giving the same trajectory.
+A domain with the optional simulator-state hooks also calls ``check_sim_state_hooks``.
 """
 
 from __future__ import annotations
 
 import math
 import warnings
+from collections.abc import Callable
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 from gymnasium.utils.env_checker import check_env
 
@@ -72,3 +75,25 @@ def check_domain(domain: Domain, steps: int = 300, **config: Any) -> None:
     assert domain.default_task in domain.tasks
     for name in domain.tasks:
         check_task(domain, name, steps=steps, **config)
+
+
+def check_sim_state_hooks(original: gym.Env, fresh: gym.Env, choose_action: Callable[[gym.Env], Any],
+                          steps: int = 1500, info_keys: tuple[str, ...] = ("sparse_reward", "dense_reward")) -> int:
+    """Put ``original``'s ``get_sim_state()`` into ``fresh`` (another env of the task, reset from another
+    seed), then step both with the same actions, ``choose_action(original)`` each step, resetting each
+    when its episode ends: asserts the same observations, rewards, flags, ``info_keys`` values and next
+    episodes' first observations. Returns how many episodes ended (so a test can ask that the reset RNG
+    was exercised)."""
+    fresh.unwrapped.set_sim_state(original.unwrapped.get_sim_state())
+    traces: tuple[list, list] = ([], [])
+    for _ in range(steps):
+        action = choose_action(original)
+        for env, trace in zip((original, fresh), traces, strict=True):
+            obs, reward, terminated, truncated, info = env.step(action)
+            trace.append((np.asarray(obs).tobytes(), float(reward), terminated, truncated,
+                          *(info[key] for key in info_keys)))
+            if terminated or truncated:
+                trace.append(np.asarray(env.reset()[0]).tobytes())
+    for step, (a, b) in enumerate(zip(*traces, strict=True)):
+        assert a == b, f"the restored env differs from the original at entry {step} of the trace"
+    return sum(isinstance(entry, bytes) for entry in traces[0])

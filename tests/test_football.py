@@ -19,7 +19,7 @@ from domains.football import DOMAIN, make_env, parallel_env, save_episode_animat
 from domains.football import sim as S  # noqa: E402
 from domains.football.config import make_config  # noqa: E402
 from domains.football.heuristic import direction_toward, run_and_shoot  # noqa: E402
-from hypo_bench.testing import check_domain  # noqa: E402
+from hypo_bench.testing import check_domain, check_sim_state_hooks  # noqa: E402
 
 # GRF's checkpoint thresholds (CheckpointRewardWrapper: 0.99 - 0.8/9 * k), to 3 decimals as documented.
 GRF_THRESHOLDS = (0.990, 0.901, 0.812, 0.723, 0.634, 0.546, 0.457, 0.368, 0.279, 0.190)
@@ -542,25 +542,21 @@ def test_direction_toward_and_heuristic_runs():
 
 @pytest.mark.parametrize("task", ["breakthrough", "3v1"])
 def test_a_restored_sim_state_continues_the_same_episodes(task):
-    """``set_sim_state(get_sim_state())`` on another env, mid-episode with checkpoints collected,
-    gives the same steps and next episodes: what makes a resumed training the uninterrupted one."""
-    original, copy = DOMAIN.make(task, reward="dense"), DOMAIN.make(task, reward="dense")
+    """A restored state, mid-episode with checkpoints collected, gives the same steps and next
+    episodes: what makes a resumed training the uninterrupted one."""
+    original, fresh = DOMAIN.make(task, reward="dense"), DOMAIN.make(task, reward="dense")
     original.reset(seed=3)
-    copy.reset(seed=99)
+    fresh.reset(seed=99)
     while original.unwrapped._collected == 0:
         _, _, terminated, truncated, _ = original.step(run_and_shoot(original.unwrapped))
         assert not (terminated or truncated), "the heuristic lost the ball before a checkpoint"
-    copy.unwrapped.active = (original.unwrapped.active + 1) % copy.unwrapped.sim.n_left  # a state to overwrite
-    copy.unwrapped.set_sim_state(original.unwrapped.get_sim_state())
+    fresh.unwrapped.active = (original.unwrapped.active + 1) % fresh.unwrapped.sim.n_left  # a state to overwrite
     rng = np.random.default_rng(0)
-    traces = ([], [])
-    for _ in range(2000):
-        # Half the heuristic's actions (episodes that collect checkpoints and score), half random.
-        action = run_and_shoot(original.unwrapped) if rng.random() < 0.5 else int(rng.integers(19))
-        for env, trace in zip((original, copy), traces, strict=True):
-            obs, reward, terminated, truncated, info = env.step(action)
-            trace.append((obs.tobytes(), reward, terminated, truncated, info["sparse_reward"], info["active"]))
-            if terminated or truncated:
-                trace.append(env.reset()[0].tobytes())
-    assert traces[0] == traces[1]
-    assert sum(isinstance(t, bytes) for t in traces[0]) >= 3, "too few episodes ended to test the reset RNG"
+
+    def half_heuristic(env):
+        # Episodes that collect checkpoints and score, and others that do not.
+        return run_and_shoot(env.unwrapped) if rng.random() < 0.5 else int(rng.integers(19))
+
+    ended = check_sim_state_hooks(original, fresh, half_heuristic, steps=2000,
+                                  info_keys=("sparse_reward", "dense_reward", "active"))
+    assert ended >= 3, "too few episodes ended to test the reset RNG"

@@ -9,7 +9,7 @@ import pytest
 import hypo_bench  # noqa: F401  (registers the hypo_bench/ namespace)
 from domains.base import DomainError
 from domains.mujoco import DOMAIN
-from hypo_bench.testing import check_task
+from hypo_bench.testing import check_sim_state_hooks, check_task
 
 
 def _place(env, dx: float) -> None:
@@ -153,26 +153,19 @@ def test_hypo_uses_the_non_negative_pu_loss_on_mujoco_only():
 
 @pytest.mark.parametrize("task", sorted(DOMAIN.tasks))
 def test_a_restored_sim_state_continues_the_same_episodes(task):
-    """``set_sim_state(get_sim_state())`` on another env (reset from another seed) gives the same
-    steps, rewards and next episodes' starts: what makes a resumed training the uninterrupted one."""
-    original, copy = DOMAIN.make(task), DOMAIN.make(task)
+    """A restored state, mid-episode with a level reached, gives the same steps, rewards, progress and
+    next episodes' starts: what makes a resumed training the uninterrupted one."""
+    original, fresh = DOMAIN.make(task), DOMAIN.make(task)
     original.reset(seed=3)
-    copy.reset(seed=99)
+    fresh.reset(seed=99)
     rng = np.random.default_rng(0)
     for _ in range(137):
         original.step(rng.uniform(-1, 1, original.action_space.shape))
     _step_at(original, 1.25 * original.unwrapped.level_size)  # a level reached, which must not pay again
     assert original.unwrapped._max_level == 1
-    copy.unwrapped.set_sim_state(original.unwrapped.get_sim_state())
-    traces = ([], [])
-    for action in rng.uniform(-1, 1, (1500, *original.action_space.shape)):
-        for env, trace in zip((original, copy), traces, strict=True):
-            obs, reward, terminated, truncated, info = env.step(action)
-            trace.append((obs.tobytes(), reward, terminated, truncated, info["dense_reward"], info["x_progress"]))
-            if terminated or truncated:
-                trace.append(env.reset()[0].tobytes())
-    assert traces[0] == traces[1]
-    assert sum(isinstance(t, bytes) for t in traces[0]) >= 1, "no episode ended: the reset RNG went untested"
+    ended = check_sim_state_hooks(original, fresh, lambda env: rng.uniform(-1, 1, env.action_space.shape),
+                                  info_keys=("dense_reward", "x_progress"))
+    assert ended >= 1, "no episode ended: the reset RNG went untested"
 
 
 def test_a_sim_state_of_another_model_is_refused():
