@@ -22,6 +22,7 @@ import math
 import os
 import random
 import signal
+import socket
 import sys
 import time
 from collections import deque
@@ -156,6 +157,48 @@ def load_checkpoint(path: Path | str) -> dict[str, Any]:
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT or "algorithm" not in state:
         raise HarnessError(f"corrupt checkpoint {path}: not a hypo-bench checkpoint")
     return state
+
+
+RUN_LOCK = "train.lock"
+"""The file a training process holds in its run folder (its pid and host), removed when it ends."""
+
+
+def acquire_run_lock(run_dir: Path) -> Path:
+    """Take the run folder for this process: a second process training into it (a resume of a run
+    still going, two sweeps over one folder) would interleave its rows with the first's. A lock left
+    by a process that is gone (killed) is taken over; one held by a live process, or by another host
+    (which cannot be checked from here), is one error."""
+    path = Path(run_dir) / RUN_LOCK
+    me = {"pid": os.getpid(), "host": socket.gethostname()}
+    for _ in range(2):
+        try:
+            fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            try:
+                holder = json.loads(path.read_text())
+                pid, host = int(holder["pid"]), str(holder["host"])
+            except (OSError, ValueError, KeyError, TypeError):
+                pid, host = None, me["host"]  # unreadable: a process killed while writing it
+            if pid is not None and (host != me["host"] or _process_alive(pid)):
+                raise HarnessError(
+                    f"{run_dir} is being trained by process {pid} on {host}: wait for it or stop it "
+                    f"(if no such process runs, delete {path})") from None
+            path.unlink(missing_ok=True)
+            continue
+        with os.fdopen(fd, "w") as fh:
+            json.dump(me, fh)
+        return path
+    raise HarnessError(f"could not take {path}: another process took it at the same moment")
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True  # someone else's process
+    return True
 
 
 def seed_everything(seed: int) -> None:
@@ -355,6 +398,13 @@ class Trainer:
 
     def train(self) -> dict[str, Any]:
         cfg = self.config
+        lock = acquire_run_lock(self.run_dir)
+        try:
+            return self._train(cfg)
+        finally:
+            lock.unlink(missing_ok=True)
+
+    def _train(self, cfg: TrainConfig) -> dict[str, Any]:
         self.start_time = time.perf_counter()
         if self.resume_state is not None:
             self._restore(self.resume_state)

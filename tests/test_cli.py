@@ -108,6 +108,32 @@ def test_kill_and_resume_gives_the_uninterrupted_row_count(tmp_path):
     assert not any("Resumed" in line for line in provenance_lines([only_run_dir(full)]))
 
 
+def test_a_run_still_training_is_not_resumed_beside_itself(tmp_path):
+    """A second process on a run folder that is still training (a resume given too early, two sweeps
+    over one folder) is refused with one error line before it touches anything; the lock goes with
+    the run."""
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "hypo_bench.run", "--domain", "mujoco", "--algo", "ppo",
+                             "--steps", "400000", *TINY, "--set", "train.eval_every=512", "--out", str(out)],
+                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and not (out.exists() and any(out.glob("*/checkpoints/last.pt"))):
+            time.sleep(0.05)
+        run_dir = only_run_dir(out)
+        assert (run_dir / "train.lock").is_file()
+        second = run_cli("--resume", str(run_dir), "--no-progress")
+        _one_error_line(second, "is being trained by process", str(proc.pid))
+        assert proc.poll() is None, "the run ended before the second process tried"
+        rows = _rows(run_dir)
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=60)
+    steps = [int(r["step"]) for r in _rows(run_dir)]
+    assert steps == sorted(set(steps)) and len(steps) >= len(rows), "the refused process touched the rows"
+    assert not (run_dir / "train.lock").exists(), "the stopped run left its lock"
+
+
 def _untimed(rows):
     return [{k: v for k, v in row.items() if k not in ("wall_time_s", "charts/SPS")} for row in rows]
 

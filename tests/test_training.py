@@ -2,6 +2,12 @@
 
 from __future__ import annotations
 
+import json
+import os
+import socket
+import subprocess
+import sys
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -9,7 +15,7 @@ import pytest
 from agents.ppo import PPO, PPOConfig
 from domains.base import Domain, Task
 from hypo_bench.registry import HarnessError
-from hypo_bench.training import RunContext, TrainConfig, Trainer
+from hypo_bench.training import RUN_LOCK, RunContext, TrainConfig, Trainer, acquire_run_lock
 
 
 class CountdownEnv(gym.Env):
@@ -107,3 +113,24 @@ def test_loop_bootstraps_truncations_from_the_final_observation(tmp_path, monkey
 def test_non_positive_budget_is_rejected(tmp_path):
     with pytest.raises(HarnessError, match="budget"):
         Trainer(_ctx(nan=False), TrainConfig(total_steps=0), tmp_path)
+
+
+def test_one_training_process_per_run_folder(tmp_path):
+    """The lock a training holds: a live holder (here, this process) or one on another host refuses a
+    second trainer; a dead holder's lock (a killed run) or an unreadable one is taken over."""
+    lock = tmp_path / RUN_LOCK
+    assert acquire_run_lock(tmp_path) == lock
+    assert json.loads(lock.read_text()) == {"pid": os.getpid(), "host": socket.gethostname()}
+    with pytest.raises(HarnessError, match=f"being trained by process {os.getpid()}"):
+        acquire_run_lock(tmp_path)
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()
+    # No pid on this machine says whether another host's process still runs.
+    lock.write_text(json.dumps({"pid": gone.pid, "host": "another-machine"}))
+    with pytest.raises(HarnessError, match="on another-machine"):
+        acquire_run_lock(tmp_path)
+    for stale in (json.dumps({"pid": gone.pid, "host": socket.gethostname()}), "{trunc"):
+        lock.write_text(stale)
+        acquire_run_lock(tmp_path)
+        assert json.loads(lock.read_text())["pid"] == os.getpid()
+        lock.unlink()
