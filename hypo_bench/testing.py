@@ -4,7 +4,8 @@ It runs Gymnasium's own ``check_env`` on each task in both reward settings, then
 hypo-bench contract: both rewards in every step's ``info``, the reward returned equals the one of
 the chosen setting, ``is_success`` (a bool) on the last step of an episode, finite observations
 inside the observation space, and the same seed giving the same trajectory.
-A domain with the optional simulator-state hooks also calls ``check_sim_state_hooks``.
+An env with the optional simulator-state hooks also gets ``check_sim_state_hooks`` under random
+actions (a domain's own tests can call it from states random actions do not reach).
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.utils.env_checker import check_env
 
-from domains.base import REWARD_SETTINGS, Domain
+from domains.base import REWARD_SETTINGS, SIM_STATE_HOOKS, Domain
 
 
 def _rollout(env, seed: int, steps: int) -> tuple[list[np.ndarray], list[float], int]:
@@ -68,6 +69,27 @@ def check_task(domain: Domain, task_name: str, steps: int = 300, **config: Any) 
             assert first[1] == second[1], "same seed gave different rewards"
         finally:
             env.close()
+    _check_hooks_if_any(task, steps, **config)
+
+
+def _check_hooks_if_any(task: Any, steps: int, **config: Any) -> None:
+    original, fresh = task.make(**config), task.make(**config)
+    try:
+        present = [callable(getattr(original.unwrapped, hook, None)) for hook in SIM_STATE_HOOKS]
+        assert all(present) or not any(present), f"an env has both of {SIM_STATE_HOOKS} or neither"
+        if not any(present):
+            return
+        original.reset(seed=7)
+        fresh.reset(seed=8)
+        original.action_space.seed(7)
+        for _ in range(steps // 3):  # mid-episode (or a later one), not at a reset
+            _, _, terminated, truncated, _ = original.step(original.action_space.sample())
+            if terminated or truncated:
+                original.reset()
+        check_sim_state_hooks(original, fresh, lambda env: env.action_space.sample(), steps=steps)
+    finally:
+        original.close()
+        fresh.close()
 
 
 def check_domain(domain: Domain, steps: int = 300, **config: Any) -> None:

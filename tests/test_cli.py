@@ -56,8 +56,7 @@ def test_same_seed_same_numbers(tmp_path):
                        *TINY)
         assert proc.returncode == 0, proc.stderr[-2000:]
         outs.append(_rows(only_run_dir(out)))
-    timing = {"wall_time_s", "charts/SPS"}
-    strip = [[{k: v for k, v in row.items() if k not in timing} for row in rows] for rows in outs]
+    strip = [_untimed(rows) for rows in outs]
     assert strip[0] == strip[1]
     assert len(strip[0]) >= 3
 

@@ -171,3 +171,16 @@ def test_a_restored_sim_state_continues_the_same_episodes(task):
 def test_a_sim_state_of_another_model_is_refused():
     with pytest.raises(DomainError, match="does not fit"):
         DOMAIN.make("ant").unwrapped.set_sim_state(DOMAIN.make("hopper").unwrapped.get_sim_state())
+
+
+def test_check_task_runs_the_state_hooks_and_wants_both(monkeypatch):
+    """``check_task`` restores a random-action state for any env with the hooks, and refuses half of them
+    (with one hook only, the harness would silently reseed at every resume)."""
+    from domains.mujoco import SparseLocomotionEnv
+
+    monkeypatch.setattr(SparseLocomotionEnv, "set_sim_state", lambda self, state: None)
+    with pytest.raises(AssertionError, match="restored env differs"):
+        check_task(DOMAIN, "hopper", steps=200)
+    monkeypatch.delattr(SparseLocomotionEnv, "set_sim_state")
+    with pytest.raises(AssertionError, match="both of"):
+        check_task(DOMAIN, "hopper", steps=200)
