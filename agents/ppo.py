@@ -94,17 +94,6 @@ class PPOConfig:
     """Gaussian policies: compute the loss's gradient in closed form (agents.ppo_loss; same values, faster)."""
 
 
-LEARNER_CORE: dict[str, Any] = {
-    "rollout_steps": 512, "gamma": 0.995, "gae_lambda": 0.97, "minibatch_size": 256, "update_epochs": 10,
-    "learning_rate": 3e-4, "anneal_lr": False, "clip_coef": 0.2, "ent_coef": 0.01, "average_action_dims": True,
-    "max_grad_norm": 10.0, "norm_adv": True, "hidden": (64, 64), "activation": "tanh", "log_std_init": 0.0,
-    "tanh_mean": False, "normalize_obs": True,
-}
-"""The on-policy core every learner on a sparse reward shares (HYPO's authors' numbers; a domain may
-override some in ``Domain.learner_settings``): the harness sets each field an algorithm's config has,
-so ppo, gail, pofd, logo and hypo differ by their method only. The dense expert keeps PPO's defaults."""
-
-
 class PPO(Algorithm):
     """Proximal policy optimization (clipped surrogate, GAE, truncation bootstrapping)."""
 

@@ -12,22 +12,16 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import statistics
-import tempfile
 import time
-from pathlib import Path
 
 import torch
 
 from agents.hypo import HYPO, HYPOConfig
 from agents.ppo import PPO, PPOConfig
+from hypo_bench.config import TrainConfig
 from hypo_bench.datasets import load_demos_for_run
 from hypo_bench.registry import get_domain
-from hypo_bench.training import RunContext, TrainConfig, Trainer
-
-
-class _NoEval:
-    dense_returns = [0.0]
-    sparse_return = dense_return = success_rate = length = 0.0
+from hypo_bench.training import RunContext, Trainer
 
 
 def measure(algo_cls, config, demos, iterations: int) -> float:
@@ -36,12 +30,10 @@ def measure(algo_cls, config, demos, iterations: int) -> float:
     total = config.rollout_steps * 8 * iterations
     train = TrainConfig(total_steps=total, num_envs=8, eval_every=10**12, eval_episodes=1, progress=False,
                         tensorboard=False)
-    with tempfile.TemporaryDirectory() as tmp:
-        trainer = Trainer(RunContext(domain, task, algo_cls.name, algo_cls, config, None, demos), train, Path(tmp))
-        trainer.evaluate = lambda render=False: _NoEval()  # type: ignore[method-assign]
-        t = time.perf_counter()
-        trainer.train()
-        return total / (time.perf_counter() - t)
+    trainer = Trainer(RunContext(domain, task, algo_cls.name, algo_cls, config, None, demos), train)  # no callbacks
+    t = time.perf_counter()
+    trainer.train()
+    return total / (time.perf_counter() - t)
 
 
 def main() -> None:

@@ -36,8 +36,9 @@ V5_IDS = {"hopper": "Hopper-v5", "walker2d": "Walker2d-v5", "halfcheetah": "Half
 
 def ours(num_envs: int, rollout: int, iterations: int, minibatch: int, epochs: int, task_name: str = "hopper") -> float:
     from agents.ppo import PPO, PPOConfig
+    from hypo_bench.config import TrainConfig
     from hypo_bench.registry import get_domain
-    from hypo_bench.training import RunContext, TrainConfig, Trainer
+    from hypo_bench.training import RunContext, Trainer
 
     domain = get_domain("mujoco")
     task = domain.task(task_name)
@@ -45,21 +46,10 @@ def ours(num_envs: int, rollout: int, iterations: int, minibatch: int, epochs: i
     total = rollout * num_envs * iterations
     train = TrainConfig(total_steps=total, num_envs=num_envs, reward="dense", eval_every=10**12,
                         eval_episodes=1, progress=False, tensorboard=False)
-    import tempfile
-    from pathlib import Path
-
-    with tempfile.TemporaryDirectory() as tmp:
-        trainer = Trainer(RunContext(domain, task, "ppo", PPO, cfg, None), train, Path(tmp))
-        # Time the loop only (not the evaluations at step 0 and at the end).
-        trainer.evaluate = lambda render=False: _NoEval()  # type: ignore[method-assign]
-        t = time.perf_counter()
-        trainer.train()
-        return total / (time.perf_counter() - t)
-
-
-class _NoEval:
-    dense_returns = [0.0]
-    sparse_return = dense_return = success_rate = length = 0.0
+    trainer = Trainer(RunContext(domain, task, "ppo", PPO, cfg, None), train)  # no callbacks: the loop alone
+    t = time.perf_counter()
+    trainer.train()
+    return total / (time.perf_counter() - t)
 
 
 def sb3(num_envs: int, rollout: int, iterations: int, minibatch: int, epochs: int, task_name: str = "hopper") -> float:

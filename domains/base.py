@@ -48,6 +48,34 @@ def sparse_setting(default: Any) -> Any:
     return field(default=default, metadata={DATA_NEUTRAL: True})
 
 
+PRESET_WHEN = ("learner", "expert")
+
+
+@dataclass(frozen=True)
+class Preset:
+    """One default a run starts from, and why: a loop setting (``train.total_steps``), an algorithm
+    setting (its field name), or a demo-pipeline setting (``demos.expert_seed``)."""
+
+    key: str
+    """The setting, named as on the command line (``train.X``, an algorithm field, ``demos.X``)."""
+    value: Any
+    """Its value."""
+    reason: str
+    """Why this value (one short line; measurements belong in the domain's docs page)."""
+    task: str | None = None
+    """Only on this task (None: every task of the domain)."""
+    algo: str | None = None
+    """Only for this algorithm (None: every algorithm whose config has the field)."""
+    when: str | None = None
+    """Only for the learners' core (``learner``) or the dense experts' recipe (``expert``); None: always."""
+
+    def __post_init__(self) -> None:
+        if self.when is not None and self.when not in PRESET_WHEN:
+            raise DomainError(f"preset {self.key}: when must be one of {', '.join(PRESET_WHEN)}, not {self.when!r}")
+        if not self.reason.strip():
+            raise DomainError(f"preset {self.key}: give a reason")
+
+
 @dataclass(frozen=True)
 class ReferenceScores:
     """Dense-return references that map a return onto the 0 (random) .. 100 (expert) scale."""
@@ -141,39 +169,18 @@ class Domain:
     """The task used when none is named."""
     description: str = ""
     """One line for ``--list``."""
-    default_budget: int = 1_000_000
-    """Env steps a run trains for when no budget is given."""
-    budgets: Mapping[str, int] = field(default_factory=dict)
-    """Per-algorithm overrides of ``default_budget`` (keyed by algorithm name; offline: gradient steps)."""
-    task_budgets: Mapping[str, int] = field(default_factory=dict)
-    """Per-task overrides of ``default_budget`` for the learners without an entry in ``budgets`` (keyed by
-    task name), e.g. a task that needs longer."""
-    expert_budget: int | None = None
-    """Env steps of the dense-reward expert (``--reward dense``, the demo pipeline); None: ``default_budget``."""
-    expert_task_budgets: Mapping[str, int] = field(default_factory=dict)
-    """Per-task overrides of ``expert_budget`` (keyed by task name), e.g. a task whose expert needs longer."""
-    expert_task_seeds: Mapping[str, int] = field(default_factory=dict)
-    """Training seed of the dense expert per task when ``hypo_bench.demos`` is given no ``--seed`` (else 0),
-    e.g. a task where seed 0's expert settles on a weak gait."""
-    eval_every: int | None = None
-    """Env steps between evaluations; None lets the harness choose from the budget."""
-    algo_settings: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
-    """Per-algorithm config defaults on this domain, by algorithm name (e.g. shorter schedules)."""
-    learner_settings: Mapping[str, Any] = field(default_factory=dict)
-    """Overrides of the on-policy learner core (``agents.ppo.LEARNER_CORE``) shared by every learner on
-    this domain's sparse reward, e.g. ``{"ent_coef": 0.0}``."""
-    train_settings: Mapping[str, Any] = field(default_factory=dict)
-    """Training-loop defaults on this domain (e.g. ``eval_episodes``, ``num_envs``)."""
+    presets: tuple[Preset, ...] = ()
+    """What this domain's runs default to (budgets, evaluation, per-algorithm settings), for a domain
+    shipped outside the harness; the built-in domains' presets are the harness's table."""
     simulator_packages: tuple[str, ...] = ()
     """Distributions whose versions change this domain's trajectories (checked against shipped data)."""
 
     def __post_init__(self) -> None:
         if self.default_task not in self.tasks:
             raise DomainError(f"domain {self.name!r}: default task {self.default_task!r} not in tasks")
-        for field_name in ("task_budgets", "expert_task_budgets", "expert_task_seeds"):
-            unknown = sorted(set(getattr(self, field_name)) - set(self.tasks))
-            if unknown:
-                raise DomainError(f"domain {self.name!r}: {field_name} names unknown task(s) {', '.join(unknown)}")
+        for preset in self.presets:
+            if preset.task is not None and preset.task not in self.tasks:
+                raise DomainError(f"domain {self.name!r}: preset {preset.key} names unknown task {preset.task!r}")
 
     def task(self, name: str | None = None) -> Task:
         """The named task (the default if ``name`` is None)."""
@@ -186,22 +193,6 @@ class Domain:
     def make(self, task: str | None = None, reward: str = "sparse", **config: Any) -> gym.Env:
         """Build one task's environment."""
         return self.task(task).make(reward=reward, **config)
-
-    def budget(self, algo: str, reward: str = "sparse", task: str | None = None) -> int:
-        """Default budget of ``algo`` on ``task`` (None: the default task) of this domain; the dense
-        expert's for the dense reward."""
-        task = task or self.default_task
-        if reward == "dense":
-            expert = self.expert_task_budgets.get(task, self.expert_budget)
-            if expert is not None:
-                return int(expert)
-        if algo in self.budgets:
-            return int(self.budgets[algo])
-        return int(self.task_budgets.get(task, self.default_budget))
-
-    def expert_seed(self, task: str | None = None) -> int:
-        """Training seed of the dense expert on ``task`` (None: the default task) when none is given."""
-        return int(self.expert_task_seeds.get(task or self.default_task, 0))
 
     def register(self) -> None:
         """Register every task with Gymnasium."""

@@ -417,10 +417,5 @@ DOMAIN = Domain(
     description="highway-env driving: parking (continuous) and highway arrival (discrete); +1 success, -1 crash",
     tasks={name: _task(name) for name in TASKS},
     default_task="parking",
-    # parking trains at about 1,000-1,300 steps/s here: 500k took 390-410 s a run (HYPO, PPO), the 1M expert 17 min
-    default_budget=500_000,
-    expert_budget=1_000_000,
-    # 20 episodes: an evaluation is cheap (at most 100 steps each), and 5 fixed starts swung by whole parks
-    train_settings={"eval_episodes": 20},
     simulator_packages=("highway-env", "gymnasium", "numpy"),
 )

@@ -259,32 +259,5 @@ DOMAIN = Domain(
                      v5_kwargs={"include_cfrc_ext_in_observation": False}),
     },
     default_task="hopper",
-    # Every learner trains 2M steps (BC: 50k gradient steps), 3M on Walker2d; the dense expert 1M. Walker2d's
-    # HYPO was still rising at 2M, and sparse PPO stays at 0 at 3M (today's default at 3M: IQM 90.3, 3 seeds).
-    # Ant's HYPO rose too (plain PU loss: 65.5 at 2M, 83.4 at 3M; the nnPU default: 71.2 at 2M, 78.2 at 3M),
-    # but its sparse PPO learned to run at 3M on 1 seed of 3.
-    default_budget=2_000_000,
-    budgets={"bc": 50_000},
-    task_budgets={"walker2d": 3_000_000},
-    expert_budget=1_000_000,
-    # HalfCheetah's dense PPO at 1M runs 1,871 (110 m); at 5M seed 1 reaches 4,726 (276 m). Seed 0 stays
-    # near 2,000 from 1M to 5M (a gait it does not leave), so the shipped expert is seed 1's, and
-    # `hypo_bench.demos --task halfcheetah` without --seed trains seed 1.
-    # Ant's 1M expert ran 2,214 (90 m), and dense PPO kept rising: seed 0's best checkpoint of 2M (1.72M)
-    # runs 4,846 (228 m), which is shipped.
-    expert_task_budgets={"halfcheetah": 5_000_000, "ant": 2_000_000},
-    expert_task_seeds={"halfcheetah": 1},
-    # The learning rate decays linearly to 0 over the budget for every on-policy learner here: measured on
-    # HYPO/Hopper (5 seeds, 2M), the last-10 mean rose from 83.3 to 87.0 IQM (the constant rate peaked
-    # near 88 at 0.8-1.3M and drifted down; the 87.0 runs were an edited tree's, today's code gives 86.5).
-    # Not on football (3 seeds: IQM 69.7 vs 72.4) nor the UAV (one seed of 3 failed with it).
-    learner_settings={"anneal_lr": True},
-    # HYPO's discriminator uses the non-negative PU loss here (one setting for all four tasks): the mean
-    # last-10 score against the plain PU loss on the same 3 seeds, each task at its budget, is Hopper 88.6
-    # vs 86.3 (5 seeds: IQM 89.5 vs 86.5), Walker2d 90.3 vs 85.5, HalfCheetah 28.7 vs 28.2, Ant 71.2 vs 65.5
-    # (results/mujoco-suite against results/mujoco-suite-pu). Other domains keep the authors' plain loss.
-    algo_settings={"hypo": {"nnpu": True}},
-    # 5 episodes swing by several normalized points from start states alone; 10 halve that.
-    train_settings={"eval_episodes": 10},
     simulator_packages=("mujoco", "gymnasium"),
 )

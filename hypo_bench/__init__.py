@@ -55,7 +55,7 @@ def make_plan(domain: str, task: str | None = None, algo: str | None = None, **k
 
 
 def train(plan, out: str = "runs", **kwargs: Any):
-    """Train a plan into a new run folder and return it (:func:`hypo_bench.plan.train`)."""
+    """Train a plan into a new run folder and return its path (:func:`hypo_bench.plan.train`)."""
     from hypo_bench.plan import train as _train
 
     return _train(plan, out, **kwargs)

@@ -21,6 +21,100 @@ import numpy as np
 
 from hypo_bench.registry import HarnessError
 
+NEUTRAL = "hypo_bench.neutral"
+"""Field-metadata key of a loop setting that does not make a run another configuration: how it is shown,
+logged or kept, and its seed (the seeds of one configuration are compared together)."""
+
+
+def neutral_setting(default: Any) -> Any:
+    """A dataclass field for a loop setting that does not make a run another configuration."""
+    return dataclasses.field(default=default, metadata={NEUTRAL: True})
+
+
+def neutral_fields(cls: type) -> set[str]:
+    """The fields of a config dataclass marked with :func:`neutral_setting`."""
+    return {f.name for f in dataclasses.fields(cls) if f.metadata.get(NEUTRAL)}
+
+
+@dataclasses.dataclass
+class TrainConfig:
+    """Settings of the loop itself (the algorithm's live in its own config)."""
+
+    total_steps: int = 1_000_000
+    """Env steps to train for, summed over the vector envs (offline algorithms: gradient steps)."""
+    num_envs: int = 8
+    """Environments stepped side by side (Gymnasium SyncVectorEnv, same-step autoreset)."""
+    seed: int = neutral_setting(0)
+    """The run seed: every random stream derives from it (hypo_bench.seeding)."""
+    reward: str = "sparse"
+    """Reward the learner trains on: sparse (learners) or dense (the expert)."""
+    recipe: str = "auto"
+    """On-policy settings: learner (the core sparse learners share), expert (the algorithm's own), auto (by reward)."""
+    eval_every: int = 0
+    """Env steps between evaluations (0: budget / 50, at least one rollout)."""
+    eval_episodes: int = 5
+    """Deterministic dense-reward episodes per evaluation."""
+    eval_every_early: int = 0
+    """Env steps between evaluations before ``eval_early_until`` (0: same as eval_every)."""
+    eval_early_until: int = 0
+    """Until this step, evaluate every ``eval_every_early`` steps (learning curves jump early)."""
+    snapshot_policies: bool = neutral_setting(False)
+    """Keep a checkpoint of every evaluation under checkpoints/ (the demo pipeline uses them)."""
+    torch_threads: int = neutral_setting(1)
+    """Torch intra-op threads (small MLPs are fastest on one)."""
+    progress: bool = neutral_setting(True)
+    """Show a progress bar with steps/s and the latest normalized score."""
+    tensorboard: bool = neutral_setting(True)
+    """Write TensorBoard event files into the run folder."""
+    render_final: bool = neutral_setting(False)
+    """Render one episode of the final policy into the run folder (if the domain can)."""
+    env_config: dict[str, Any] = dataclasses.field(default_factory=dict)
+    """Config passed to the task's environment (both training and evaluation)."""
+
+
+RECIPES = ("auto", "learner", "expert")
+
+
+def uses_learner_core(train: TrainConfig) -> bool:
+    """Whether an online learner trains with the shared learner core (``hypo_bench.presets.LEARNER_CORE``
+    with the domain's overrides): always for ``recipe=learner``, never for ``expert``, and for ``auto`` on
+    the sparse reward only (``--reward dense`` alone trains the dense experts' recipe)."""
+    return train.recipe == "learner" or (train.recipe == "auto" and train.reward == "sparse")
+
+
+def trains_expert_recipe(train: TrainConfig) -> bool:
+    """Whether the run trains the dense experts' recipe (their budget): the dense reward without the core."""
+    return train.reward == "dense" and not uses_learner_core(train)
+
+
+def check_train(train: TrainConfig) -> None:
+    """The loop settings a run cannot start with, as one error."""
+    if train.total_steps <= 0:
+        raise HarnessError(f"the budget must be a positive whole number of steps, got {train.total_steps}")
+    if train.num_envs <= 0:
+        raise HarnessError(f"train.num_envs must be positive, got {train.num_envs}")
+    if train.eval_episodes <= 0:
+        raise HarnessError(f"train.eval_episodes must be positive, got {train.eval_episodes}")
+    if train.recipe not in RECIPES:
+        raise HarnessError(f"unknown train.recipe {train.recipe!r} (valid: {', '.join(RECIPES)})")
+
+
+def config_dict(obj: Any) -> Any:
+    """A dataclass config as JSON-ready data."""
+    return _jsonable(dataclasses.asdict(obj))
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    if isinstance(obj, np.generic):
+        return _jsonable(obj.item())
+    return obj
+
 
 def field_docs(cls: type) -> dict[str, str]:
     """The doc line under each field of a dataclass (read from its source)."""
@@ -209,11 +303,6 @@ def from_dict(cls: type, data: Mapping[str, Any], what: str) -> Any:
     return apply_layer(cls(), data, what)
 
 
-def apply_overrides(config: Any, overrides: dict[str, str], what: str) -> Any:
-    """A copy of ``config`` with command-line overrides applied (:func:`apply_layer`)."""
-    return apply_layer(config, overrides, what)
-
-
 def parse_pairs(pairs: list[str]) -> dict[str, str]:
     """``--set key=value`` strings -> ``{key: text}`` (keys with ``-`` read as ``_``)."""
     settings = {}
@@ -252,10 +341,12 @@ def env_settings(task: Any, values: Mapping[str, Any], layer: str = "environment
     return setting_changes(task.config_class, values, f"{layer} ({task.name})")
 
 
-def describe(config: Any) -> str:
-    """A table of a config dataclass (or instance: its resolved values): name, value, doc line."""
+def describe(config: Any, origins: Mapping[str, str] | None = None) -> str:
+    """A table of a config dataclass (or instance: its resolved values): name, value, doc line, and
+    (with ``origins``) the layer each value that is not the class default came from."""
     cls = config if isinstance(config, type) else type(config)
     docs = field_docs(cls)
+    origins = origins or {}
     lines = []
     for f in dataclasses.fields(cls):
         if not isinstance(config, type):
@@ -266,5 +357,76 @@ def describe(config: Any) -> str:
             default = f.default_factory()
         else:
             default = "(required)"
-        lines.append(f"  {f.name:<24} {default!s:<14} {docs.get(f.name, '')}")
+        layer = f"  [{origins[f.name]}]" if f.name in origins else ""
+        lines.append(f"  {f.name:<24} {default!s:<14} {docs.get(f.name, '')}{layer}")
     return "\n".join(lines)
+
+
+@dataclasses.dataclass(frozen=True)
+class Flag:
+    """A command-line flag that stands for one setting (``--seed 3`` is ``--set train.seed=3``)."""
+
+    key: str
+    """The setting it sets."""
+    flag: str
+    """The flag."""
+    help: str
+    """Its help line."""
+    constant: Any = None
+    """For a flag without a value (``--no-progress``): the value it sets."""
+    choices: tuple[str, ...] | None = None
+    """The values it accepts, if only a few."""
+
+
+FLAGS = (
+    Flag("train.total_steps", "--steps", "env-step budget (default: the preset for this run)"),
+    Flag("train.seed", "--seed", "the run seed (default 0)"),
+    Flag("train.num_envs", "--num-envs", "parallel environments (default 8)"),
+    Flag("train.reward", "--reward", "reward trained on (default: sparse; dense trains an expert)",
+         choices=("sparse", "dense")),
+    Flag("train.progress", "--no-progress", "no progress bar", constant=False),
+    Flag("train.render_final", "--render", "save an animation of the final policy into the run folder",
+         constant=True),
+)
+"""The one table of setting flags: the parser, the recorded command and the settings layer all read it."""
+
+
+def flag_dest(flag: Flag) -> str:
+    return flag.flag.lstrip("-").replace("-", "_")
+
+
+def flag_settings(values: Mapping[str, Any], pairs: Mapping[str, Any]) -> dict[str, Any]:
+    """``--set`` pairs plus the flags given (``values``: argparse's by :func:`flag_dest`), one layer;
+    a flag and a ``--set`` of the same setting must agree."""
+    settings = dict(pairs)
+    for flag in FLAGS:
+        given = values.get(flag_dest(flag))
+        if given is None or given is False:
+            continue
+        value = flag.constant if flag.constant is not None else str(given)
+        if flag.key in settings and str(settings[flag.key]).lower() != str(value).lower():
+            raise HarnessError(f"{flag.flag} {given} and --set {flag.key}={settings[flag.key]} disagree "
+                               f"(they are one setting)")
+        settings[flag.key] = value
+    return settings
+
+
+def command_words(settings: Mapping[str, Any]) -> list[str]:
+    """``settings`` as command-line words: a flag where one stands for the setting, else ``--set``."""
+    by_key = {flag.key: flag for flag in FLAGS}
+    words: list[str] = []
+    for key, value in settings.items():
+        flag = by_key.get(key)
+        if flag is not None and flag.constant is None:
+            words += [flag.flag, _text(value)]
+        elif flag is not None and value == flag.constant:
+            words.append(flag.flag)
+        else:
+            words += ["--set", f"{key}={_text(value)}"]
+    return words
+
+
+def _text(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return value if isinstance(value, str) else repr(value)

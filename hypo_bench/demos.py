@@ -40,16 +40,17 @@ import torch
 
 from agents.base import ActingPolicy, AlgorithmError
 from domains.base import Domain, DomainError, ReferenceScores, Task
-from hypo_bench import provenance
+from hypo_bench import presets, provenance
 from hypo_bench import registry as reg
 from hypo_bench.config import env_settings, split_overrides
 from hypo_bench.datasets import write_dataset
 from hypo_bench.evaluation import EvalResult, clip_actions, random_policy, run_episodes
-from hypo_bench.plan import make_plan
-from hypo_bench.plan import train as train_run
+from hypo_bench.files import atomic_write_text
+from hypo_bench.plan import create_folder, execute, make_plan
 from hypo_bench.policies import export_policy, greedy, load_policy, noisy
 from hypo_bench.registry import HarnessError
-from hypo_bench.training import atomic_write_text, load_checkpoint
+from hypo_bench.rundir import RunFolder, load_checkpoint
+from hypo_bench.seeding import RunSeeds
 
 
 # ------------------------------------------------------------------------------------------
@@ -84,9 +85,7 @@ def select_nearest(scores: dict[str, float], quality: float) -> str:
 
 
 def _checkpoints(run_dir: Path) -> dict[int, Path]:
-    ckpts = {}
-    for path in sorted((run_dir / "checkpoints").glob("step_*.pt")):
-        ckpts[int(path.stem.split("_")[1])] = path
+    ckpts = RunFolder(run_dir).snapshots()
     if not ckpts:
         raise HarnessError(f"{run_dir} has no policy snapshots (train with --set train.snapshot_policies=true)")
     return ckpts
@@ -167,23 +166,21 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-# Seeds of each evaluation round, offsets from 10_000 + 101 * seed: every round sees fresh start states,
-# so no score is measured on the episodes that selected its policy.
-SEED_OFFSETS = {"random": 0, "expert_selection": 1000, "expert": 5000, "partial_selection": 9000,
-                "partial": 15_000, "noise": 20_000, "demos": 30_000}
-
-
-def train_expert(domain: Domain, task: Task, steps: int, seed: int, out: Path, early_until: int,
+def train_expert(domain: Domain, task: Task, steps: int | None, seed: int, out: Path, early_until: int,
                  early_every: int, every: int, env_config: dict) -> Path:
-    """Dense PPO with a policy snapshot at every evaluation; returns its run folder."""
+    """Dense PPO with a policy snapshot at every evaluation (``steps`` None: the expert's preset budget);
+    returns its run folder."""
     settings: dict[str, Any] = {
-        "train.reward": "dense", "train.total_steps": steps, "train.seed": seed,
+        "train.reward": "dense", "train.seed": seed,
         "train.snapshot_policies": True, "train.eval_every": every,
         "train.eval_every_early": early_every, "train.eval_early_until": early_until,
+        **({"train.total_steps": steps} if steps is not None else {}),
         **{f"env.{k}": v for k, v in env_config.items()},
     }
     plan = make_plan(domain.name, task.name, "ppo", settings=settings)
-    return train_run(plan, out)
+    folder = create_folder(plan, out)
+    execute(plan, folder)
+    return folder.path
 
 
 @dataclass
@@ -230,10 +227,9 @@ def setup(args: argparse.Namespace) -> Setup:
     env = task.make(reward="dense", **env_config)
     space = env.action_space
     env.close()
-    seed0 = 10_000 + 101 * (args.seed or 0)
     command = "python -m hypo_bench.demos " + shlex.join(sys.argv[1:]) if sys.argv[1:] else None
     return Setup(domain, task, env_config, reg.task_data_dir(domain.name, task, env_config, root=data_root),
-                 space, {k: seed0 + v for k, v in SEED_OFFSETS.items()}, command, provenance.versions())
+                 space, RunSeeds(args.seed or 0).demo_rounds(), command, provenance.versions())
 
 
 def _random_reference(s: Setup, episodes: int) -> EvalResult:
@@ -280,10 +276,10 @@ def choose_from_run(s: Setup, args: argparse.Namespace, qualities: list[float] |
         if not (run_dir / "metrics.csv").is_file():
             raise HarnessError(f"{run_dir} is not a run folder")
     else:
-        steps = int(args.steps) if args.steps else s.domain.budget("ppo", "dense", task=s.task.name)
-        if steps <= 0:
+        steps = int(args.steps) if args.steps else None
+        if steps is not None and steps <= 0:
             raise HarnessError(f"the budget must be positive, got {steps}")
-        seed = s.domain.expert_seed(s.task.name) if args.seed is None else args.seed
+        seed = presets.value(s.domain, s.task.name, "demos.expert_seed", 0) if args.seed is None else args.seed
         run_dir = train_expert(s.domain, s.task, steps, seed, Path(args.runs), args.eval_early_until,
                                args.eval_every_early, args.eval_every, s.env_config)
     ckpts = _checkpoints(run_dir)

@@ -51,7 +51,7 @@ from dataclasses import dataclass
 import gymnasium as gym
 import numpy as np
 
-from domains.base import Domain, DomainError, Task, check_reward_setting, sparse_setting
+from domains.base import Domain, DomainError, Preset, Task, check_reward_setting, sparse_setting
 
 
 @dataclass
@@ -112,7 +112,7 @@ DOMAIN = Domain(
                       description="a point reaches a goal; +1 on arrival", config_class=ReachConfig),
     }},
     default_task="reach",
-    default_budget=50_000,
+    presets=(Preset("train.total_steps", 50_000, "a point on a line is learned in 50k steps"),),
     simulator_packages=("gymnasium",),
 )
 '''

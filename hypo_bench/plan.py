@@ -1,47 +1,51 @@
-"""One run, resolved and trained: the API the CLI, the demo pipeline and sweeps all call.
+"""One run, resolved, then executed into a run folder: the API the CLI, the demo pipeline and sweeps call.
 
     from hypo_bench.plan import make_plan, train
     plan = make_plan("mujoco", "hopper", "hypo", settings={"train.seed": 3, "kl_min": 0.05})
     run_dir = train(plan, out="runs")
 
-Settings come in layers, each applied as typed values by :func:`hypo_bench.config.apply_layer`:
-the config classes' defaults, then the domain's preset (its budget, evaluation settings and
-per-algorithm settings), then the caller's ``settings`` (``train.X`` for the loop, ``env.X`` for the
-environment, anything else the algorithm's field). A resumed run rebuilds both configs from its
-``config.json`` with :func:`hypo_bench.config.from_dict`. Every check runs before anything is written.
+Settings come in layers, each applied as typed values by :func:`hypo_bench.config.apply_layer`: the
+config classes' defaults, then the presets that match the run (:mod:`hypo_bench.presets`), then the
+caller's ``settings`` (``train.X`` for the loop, ``env.X`` for the environment, anything else the
+algorithm's field). A resumed run rebuilds both configs from its ``config.json`` with
+:func:`hypo_bench.config.from_dict`. Every check runs before anything is written.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
-import math
-import os
 import sys
-import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from agents.ppo import LEARNER_CORE
-from domains.base import Domain, ReferenceScores, Task
+from domains.base import Domain, Preset, ReferenceScores, Task
+from hypo_bench import presets as preset_table
 from hypo_bench import provenance
 from hypo_bench import registry as reg
-from hypo_bench.config import apply_layer, env_settings, from_dict, split_settings
-from hypo_bench.datasets import load_demos_for_run
-from hypo_bench.registry import HarnessError
-from hypo_bench.training import (
-    RECIPES,
-    RunContext,
+from hypo_bench.callbacks import Callback, CheckpointCallback, CSVLogger, EvalCallback, ProgressBar, TensorBoardLogger
+from hypo_bench.config import (
     TrainConfig,
-    Trainer,
-    atomic_write_text,
+    apply_layer,
+    check_train,
+    command_words,
     config_dict,
-    load_checkpoint,
+    env_settings,
+    from_dict,
+    setting_changes,
+    split_settings,
+    trains_expert_recipe,
     uses_learner_core,
 )
+from hypo_bench.curve import plot_curve
+from hypo_bench.datasets import load_demos_for_run
+from hypo_bench.registry import HarnessError
+from hypo_bench.rundir import RunFolder, folder_name, load_checkpoint, run_id, summary_record
+from hypo_bench.training import RunContext, Trainer
 
 DEFAULT_ALGO = "hypo"
+NAMELESS_SETTINGS = ("train.seed", "train.progress")
+"""Settings left out of a run folder's id: the seed is in the name, the progress bar changes nothing."""
 
 
 @dataclasses.dataclass
@@ -61,19 +65,19 @@ class Plan:
     """What the run is made with (library versions, the project's commit), read once."""
     version_mismatch: dict[str, dict[str, list[str]]] = dataclasses.field(default_factory=dict)
     """Shipped data (``demos``, ``references``) made with other simulator versions than installed."""
+    origins: dict[str, dict[str, str]] = dataclasses.field(default_factory=dict)
+    """Where each non-default value came from: ``{"train"|"algo": {field: layer}}`` (for ``--show-config``)."""
+    demos_given: str | None = None
+    """The caller's ``--demos`` as given (None: the task's shipped demos, or none)."""
+    demo_episodes: int | None = None
+    """The caller's ``--demo-episodes``."""
 
-
-CLI_FLAGS = {"train.total_steps": "--steps", "train.seed": "--seed", "train.num_envs": "--num-envs",
-             "train.reward": "--reward"}
-"""Loop settings with a command-line flag of their own."""
-
-
-def _cli_text(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, str):
-        return value
-    return repr(value)
+    def folder_name(self) -> str:
+        """``<domain>-<task>-<algo>-s<seed>-<id>``, the id a digest of the caller's settings and demos."""
+        named = {k: v for k, v in self.settings.items() if k not in NAMELESS_SETTINGS}
+        ctx = self.ctx
+        return folder_name(ctx.domain.name, ctx.task.name, ctx.algo_name, self.train.seed,
+                           run_id(named, self.demos_given, self.demo_episodes))
 
 
 def cli_command(domain: str, task: str, algo: str, settings: Mapping[str, Any], demos: str | None = None,
@@ -81,9 +85,7 @@ def cli_command(domain: str, task: str, algo: str, settings: Mapping[str, Any], 
     """The ``python -m hypo_bench.run`` command that makes the same plan (recorded when a run is
     planned from code, so every run folder says how to remake it)."""
     command = ["python", "-m", "hypo_bench.run", "--domain", domain, "--task", task, "--algo", algo]
-    for key, value in settings.items():
-        flag = CLI_FLAGS.get(key)
-        command += [flag, _cli_text(value)] if flag else ["--set", f"{key}={_cli_text(value)}"]
+    command += command_words(settings)
     if demos:
         command += ["--demos", demos]
     if demo_episodes is not None:
@@ -91,31 +93,19 @@ def cli_command(domain: str, task: str, algo: str, settings: Mapping[str, Any], 
     return command
 
 
-def domain_train_layer(domain: Domain, algo_name: str, task: str | None = None) -> dict[str, Any]:
-    """The domain's preset for the loop: its budget for the algorithm on the task, its evaluation settings."""
-    return {"total_steps": domain.budget(algo_name, task=task), "eval_every": domain.eval_every or 0,
-            **dict(domain.train_settings)}
+def _preset_layers(dom: Domain, task: str, algo_name: str, algo_class: type,
+                   probe: TrainConfig) -> tuple[dict[str, Preset], dict[str, Preset]]:
+    """The presets of one run: (loop, algorithm) settings by field."""
+    learner_core = algo_class.online and uses_learner_core(probe)
+    chosen = preset_table.matching(dom, task, algo_name, learner_core=learner_core,
+                                   expert=trains_expert_recipe(probe))
+    fields = [f.name for f in dataclasses.fields(algo_class.config_class)]
+    return preset_table.layer(chosen, "train."), preset_table.layer(chosen, None, fields)
 
 
-def learner_core_layer(domain: Domain, algo_class: type, train: TrainConfig) -> dict[str, Any]:
-    """The shared on-policy core (``agents.ppo.LEARNER_CORE`` with the domain's overrides), restricted
-    to the fields the algorithm's config has; empty for offline learners and for the experts' recipe."""
-    if not algo_class.online or not uses_learner_core(train):
-        return {}
-    names = {f.name for f in dataclasses.fields(algo_class.config_class)}
-    core = {**LEARNER_CORE, **dict(domain.learner_settings)}
-    return {k: v for k, v in core.items() if k in names}
-
-
-def check_train(train: TrainConfig) -> None:
-    if train.total_steps <= 0 or not math.isfinite(train.total_steps):
-        raise HarnessError(f"the budget must be a positive whole number of steps, got {train.total_steps}")
-    if train.num_envs <= 0:
-        raise HarnessError(f"train.num_envs must be positive, got {train.num_envs}")
-    if train.eval_episodes <= 0:
-        raise HarnessError(f"train.eval_episodes must be positive, got {train.eval_episodes}")
-    if train.recipe not in RECIPES:
-        raise HarnessError(f"unknown train.recipe {train.recipe!r} (valid: {', '.join(RECIPES)})")
+def _apply(config: Any, layer: Mapping[str, Any], name: str, origins: dict[str, str]) -> Any:
+    origins.update({key: name for key in layer})
+    return apply_layer(config, layer, name)
 
 
 def make_plan(domain: str, task: str | None = None, algo: str | None = None, *,
@@ -128,24 +118,28 @@ def make_plan(domain: str, task: str | None = None, algo: str | None = None, *,
     algo_name = algo or DEFAULT_ALGO
     algo_class = reg.get_algorithm(algo_name)
     algo_layer, train_layer, env_layer = split_settings(settings or {})
-    train = apply_layer(TrainConfig(), domain_train_layer(dom, algo_name, tsk.name), f"{dom.name} loop preset")
-    train = apply_layer(train, train_layer, "train")
-    if "total_steps" not in train_layer and train.reward == "dense" and not uses_learner_core(train):
-        # The experts' recipe trains for the expert's budget; the learner core keeps the learners' budget.
-        train = dataclasses.replace(train, total_steps=dom.budget(algo_name, train.reward, tsk.name))
-    algo_config = apply_layer(algo_class.config_class(), learner_core_layer(dom, algo_class, train),
-                              f"{dom.name} learner core")
-    algo_config = apply_layer(algo_config, dom.algo_settings.get(algo_name, {}), f"{dom.name} preset for {algo_name}")
-    algo_config = apply_layer(algo_config, algo_layer, algo_name)
     if "env_config" in train_layer:
         raise HarnessError("set environment settings as env.KEY=VALUE, not train.env_config")
+    # The caller's reward and recipe decide which presets apply.
+    probe = dataclasses.replace(TrainConfig(), **setting_changes(TrainConfig, train_layer, "train"))
+    train_presets, algo_presets = _preset_layers(dom, tsk.name, algo_name, algo_class, probe)
+    origins: dict[str, dict[str, str]] = {"train": {}, "algo": {}}
+    train = TrainConfig()
+    for key, preset in train_presets.items():
+        train = _apply(train, {key: preset.value}, f"preset: {preset.reason}", origins["train"])
+    train = _apply(train, train_layer, "train", origins["train"])
     train = dataclasses.replace(train, env_config=env_settings(tsk, env_layer))
     check_train(train)
+    algo_config = algo_class.config_class()
+    for key, preset in algo_presets.items():
+        algo_config = _apply(algo_config, {key: preset.value}, f"preset: {preset.reason}", origins["algo"])
+    algo_config = _apply(algo_config, algo_layer, algo_name, origins["algo"])
     ctx, demos_path = build_context(dom, tsk, algo_name, algo_class, algo_config, train, demos, demo_episodes)
     if command is None:
         command = cli_command(dom.name, tsk.name, algo_name, settings or {}, demos, demo_episodes)
     plan = Plan(ctx, train, demos_path, demos_shipped=demos_path is not None and demos is None,
-                settings=dict(settings or {}), command=command)
+                settings=dict(settings or {}), command=command, origins=origins, demos_given=demos,
+                demo_episodes=demo_episodes)
     plan.version_mismatch = check_data_versions(dom, tsk, train.env_config, ctx.demo_info, plan.demos_shipped,
                                                 plan.versions)
     return plan
@@ -198,49 +192,14 @@ def check_data_versions(domain: Domain, task: Task, env_config: dict[str, Any], 
     return found
 
 
-# ------------------------------------------------------------------------------------------ run folders
-def writable_out(out: str | Path) -> Path:
-    path = Path(out)
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        probe = path / f".write-test-{os.getpid()}"
-        probe.write_bytes(b"")
-        probe.unlink()
-    except OSError as exc:
-        raise HarnessError(f"output folder {str(out)!r} is not writable ({exc.strerror or exc})") from exc
-    return path
-
-
-def run_folder_name(plan: Plan) -> str:
-    """``<domain>-<task>-<algo>-s<seed>``, from the resolved config (so the seed is the one trained with)."""
-    ctx = plan.ctx
-    return f"{ctx.domain.name}-{ctx.task.name}-{ctx.algo_name}-s{plan.train.seed}"
-
-
-def create_run_dir(plan: Plan, out: str | Path = "runs") -> Path:
-    """A new run folder under ``out`` (never an existing one) holding the plan's ``config.json``."""
-    out = writable_out(out)
-    base = f"{run_folder_name(plan)}-{time.strftime('%Y%m%d-%H%M%S')}"
-    for k in range(1000):
-        candidate = out / (base if k == 0 else f"{base}-{k}")
-        try:
-            candidate.mkdir()  # never reuse a folder: nothing already written is overwritten
-        except FileExistsError:
-            continue
-        except OSError as exc:
-            raise HarnessError(f"cannot create a run folder in {out}: {exc.strerror or exc}") from exc
-        write_config(candidate, plan)
-        return candidate
-    raise HarnessError(f"cannot find a free run folder name in {out}")
-
-
-def write_config(run_dir: Path, plan: Plan) -> None:
+def config_record(plan: Plan) -> dict[str, Any]:
+    """What config.json holds: the resolved configs, the caller's settings, references, demos, provenance."""
     ctx = plan.ctx
     refs = ctx.references
     demos = None
     if plan.demos_path or ctx.demo_info:
         demos = {**ctx.demo_info, "path": plan.demos_path, "shipped": plan.demos_shipped}
-    record = {
+    return {
         "domain": ctx.domain.name,
         "task": ctx.task.name,
         "gym_id": ctx.task.gym_id,
@@ -255,25 +214,29 @@ def write_config(run_dir: Path, plan: Plan) -> None:
         "versions": plan.versions,
         "version_mismatch": plan.version_mismatch,
     }
-    atomic_write_text(run_dir / "config.json", json.dumps(record, indent=2, default=str) + "\n")
 
 
-def resume_plan(run_dir: Path, steps: int | None = None, progress: bool | None = None) -> tuple[Plan, dict[str, Any]]:
+def create_folder(plan: Plan, out: str | Path = "runs", *, exact: bool = False) -> RunFolder:
+    """A new run folder for ``plan`` under ``out``, holding its config.json."""
+    return RunFolder.create(out, plan.folder_name(), config_record(plan), exact=exact)
+
+
+def resume_plan(folder: RunFolder | Path | str, steps: int | None = None,
+                progress: bool | None = None) -> tuple[Plan, dict[str, Any]]:
     """Rebuild a run from its ``config.json`` (both configs exactly, by :func:`from_dict`) and validate
     its checkpoint before touching anything. ``steps`` extends the budget."""
-    cfg_path = run_dir / "config.json"
-    if not run_dir.is_dir() or not cfg_path.is_file() or not (run_dir / "metrics.csv").is_file():
-        raise HarnessError(f"{run_dir} is not a run folder (config.json and metrics.csv expected)")
+    folder = folder if isinstance(folder, RunFolder) else RunFolder.open(folder)
+    record = folder.config()
+    cfg_path = folder.path / "config.json"
     try:
-        record = json.loads(cfg_path.read_text())
         domain_name, task_name, algo_name = record["domain"], record["task"], record["algo"]
         saved_train, saved_algo = record["train"], record["algo_config"]
         demos = record.get("demos") or {}
-    except (KeyError, TypeError, json.JSONDecodeError) as exc:
+    except (KeyError, TypeError) as exc:
         raise HarnessError(f"{cfg_path} is not a valid run config ({type(exc).__name__}: {exc})") from exc
-    state = load_checkpoint(run_dir / "checkpoints" / "last.pt")
+    state = load_checkpoint(folder.last_checkpoint)
     if state.get("algo_name") != algo_name:
-        raise HarnessError(f"checkpoint in {run_dir} is of {state.get('algo_name')!r}, not {algo_name!r}")
+        raise HarnessError(f"checkpoint in {folder.path} is of {state.get('algo_name')!r}, not {algo_name!r}")
     domain = reg.get_domain(domain_name)
     task = reg.get_task(domain, task_name)
     algo_class = reg.get_algorithm(algo_name)
@@ -296,16 +259,58 @@ def resume_plan(run_dir: Path, steps: int | None = None, progress: bool | None =
     return plan, state
 
 
-def train(plan: Plan, out: str | Path = "runs", *, run_dir: Path | None = None,
-          resume_state: dict[str, Any] | None = None) -> Path:
-    """Train ``plan`` into a new run folder under ``out`` (or into ``run_dir``, e.g. one made with
-    :func:`create_run_dir`, or a resumed one with its checkpoint state); returns the run folder."""
-    if run_dir is None:
-        run_dir = create_run_dir(plan, out)
-    Trainer(plan.ctx, plan.train, run_dir, resume_state=resume_state).train()
-    return Path(run_dir)
+def default_callbacks(plan: Plan, folder: RunFolder) -> list[Callback]:
+    """What a run does around its loop: evaluation, metrics.csv, TensorBoard, checkpoints, the progress bar
+    (in that order: a row is written before the checkpoint that counts it)."""
+    cfg = plan.train
+    callbacks: list[Callback] = [
+        EvalCallback(cfg.eval_episodes, cfg.eval_every, cfg.eval_every_early, cfg.eval_early_until,
+                     render_to=folder if cfg.render_final else None),
+        CSVLogger(folder),
+    ]
+    if cfg.tensorboard:
+        callbacks.append(TensorBoardLogger(folder))
+    callbacks.append(CheckpointCallback(folder, snapshots=cfg.snapshot_policies))
+    if cfg.progress:
+        callbacks.append(ProgressBar())
+    return callbacks
 
 
-def summary(run_dir: Path) -> dict[str, Any]:
-    """A finished run's ``summary.json``."""
-    return json.loads((Path(run_dir) / "summary.json").read_text())
+def execute(plan: Plan, folder: RunFolder, *, resume_state: dict[str, Any] | None = None,
+            callbacks: Sequence[Callback] | None = None, add: Sequence[Callback] = ()) -> dict[str, Any]:
+    """Train ``plan`` into ``folder`` (from ``resume_state``, a checkpoint of it, to continue a stopped run)
+    and return its summary, also written as summary.json with curve.png. ``callbacks`` replaces the
+    defaults (:func:`default_callbacks`); ``add`` runs after them."""
+    chosen = list(default_callbacks(plan, folder) if callbacks is None else callbacks) + list(add)
+    with folder.lock():
+        trainer = Trainer(plan.ctx, plan.train, chosen)
+        if resume_state is not None:
+            rows = folder.keep_metrics(trainer.columns, int(resume_state["rows"]))
+            trainer.load_state_dict(resume_state, rows)
+        result = trainer.train()
+        summary = summary_record(about(plan), result.rows, total_steps=result.total_steps,
+                                 rollout_size=result.update_size, wall_time_s=result.wall_time_s,
+                                 resumed_at=result.resumed_at, reseeded_at=result.reseeded_at)
+        folder.write_summary(summary)
+        folder.write_file("curve.png", plot_curve(result.rows, summary))
+    return summary
+
+
+def about(plan: Plan) -> dict[str, Any]:
+    """The run's description in summary.json."""
+    ctx, refs = plan.ctx, plan.ctx.references
+    return {
+        "domain": ctx.domain.name, "task": ctx.task.name, "algo": ctx.algo_name, "seed": plan.train.seed,
+        "reward": plan.train.reward, "online": ctx.algo_class.online, "budget": plan.train.total_steps,
+        "references": {"random": refs.random if refs else None, "expert": refs.expert if refs else None,
+                       "demo_normalized": ctx.demo_info.get("normalized_score")},
+        "demos": ctx.demo_info or None,
+    }
+
+
+def train(plan: Plan, out: str | Path = "runs", *, callbacks: Sequence[Callback] | None = None,
+          add: Sequence[Callback] = ()) -> Path:
+    """Train ``plan`` into a new run folder under ``out``; returns the folder's path."""
+    folder = create_folder(plan, out)
+    execute(plan, folder, callbacks=callbacks, add=add)
+    return folder.path

@@ -17,8 +17,9 @@ import torch
 
 from agents.base import ActingPolicy
 from hypo_bench import registry as reg
+from hypo_bench.files import atomic_torch_save
 from hypo_bench.registry import HarnessError
-from hypo_bench.training import atomic_torch_save, load_checkpoint
+from hypo_bench.rundir import load_checkpoint
 
 POLICY_FORMAT = 2
 """2: the algorithm's own export under ``policy``. (1, before the algorithm contract, is not read.)"""

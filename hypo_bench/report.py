@@ -38,9 +38,9 @@ import numpy as np
 
 from domains.base import ReferenceScores
 from hypo_bench import registry as reg
-from hypo_bench.config import from_dict
+from hypo_bench.config import TrainConfig, config_dict, from_dict
 from hypo_bench.registry import HarnessError
-from hypo_bench.training import LAST_EVALUATIONS, TrainConfig, config_dict
+from hypo_bench.rundir import LAST_EVALUATIONS
 
 
 def save_png(fig: Any, path: Path) -> None:

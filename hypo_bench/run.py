@@ -21,19 +21,12 @@ from typing import Any
 
 from agents.base import AlgorithmError
 from domains.base import DomainError
+from hypo_bench import presets
 from hypo_bench import registry as reg
-from hypo_bench.config import describe, parse_pairs
-from hypo_bench.plan import (
-    DEFAULT_ALGO,
-    Plan,
-    create_run_dir,
-    learner_core_layer,
-    make_plan,
-    resume_plan,
-    summary,
-    train,
-)
+from hypo_bench.config import FLAGS, TrainConfig, describe, flag_dest, flag_settings, parse_pairs, parse_value
+from hypo_bench.plan import DEFAULT_ALGO, Plan, create_folder, execute, make_plan, resume_plan
 from hypo_bench.registry import HarnessError
+from hypo_bench.rundir import RunFolder
 
 EXIT_BAD_INPUT = 2
 
@@ -46,11 +39,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--domain", help="domain name (see --list)")
     p.add_argument("--task", help="task of the domain (default: the domain's default task)")
     p.add_argument("--algo", help=f"algorithm (default: {DEFAULT_ALGO})")
-    p.add_argument("--reward", choices=("sparse", "dense"), default=None,
-                   help="reward trained on (default: sparse; dense trains an expert)")
-    p.add_argument("--steps", help="env-step budget, train.total_steps (default: the domain's for this algorithm)")
-    p.add_argument("--seed", help="random seed, train.seed (default 0)")
-    p.add_argument("--num-envs", help="parallel environments, train.num_envs (default 8)")
+    for flag in FLAGS:
+        if flag.constant is not None:
+            p.add_argument(flag.flag, dest=flag_dest(flag), action="store_true", help=f"{flag.help} ({flag.key})")
+        else:
+            p.add_argument(flag.flag, dest=flag_dest(flag), choices=flag.choices, help=f"{flag.help} ({flag.key})")
     p.add_argument("--out", default="runs", help="folder that receives the run folder (default runs/)")
     p.add_argument("--resume", metavar="RUN_DIR", help="continue a run from its last checkpoint")
     p.add_argument("--demos", metavar="PATH",
@@ -60,8 +53,6 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a config field: algorithm fields by name, train.X, env.X (repeatable)")
     p.add_argument("--show-config", action="store_true",
                    help="print the algorithm's, the loop's and the environment's settings and exit")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    p.add_argument("--render", action="store_true", help="save an animation of the final policy into the run folder")
     p.add_argument("--list", action="store_true", help="list domains, tasks and algorithms, then exit")
     return p
 
@@ -75,10 +66,9 @@ def list_registered() -> str:
         for task_name, task in domain.tasks.items():
             mark = "*" if task_name == domain.default_task else " "
             lines.append(f"    {mark} {task_name:<16} {task.gym_id:<34} {task.description}")
-        budgets = ", ".join(f"{a}={domain.budget(a):,}" for a in sorted(r.algorithms))
-        budgets += f"; dense expert={domain.budget('ppo', 'dense'):,}"
-        budgets += "".join(f"; on {t}: {b:,}" for t, b in sorted(domain.task_budgets.items()))
-        lines.append(f"      default budgets: {budgets}")
+        budgets = ", ".join(f"{a}={_budget(domain, a, expert=False):,}" for a in sorted(r.algorithms))
+        budgets += f"; dense expert={_budget(domain, 'ppo', expert=True):,}"
+        lines.append(f"      default budgets on {domain.default_task}: {budgets}")
     lines.append("algorithms:")
     for name, cls in sorted(r.algorithms.items()):
         doc = (cls.__doc__ or "").strip().splitlines()[0] if cls.__doc__ else ""
@@ -92,41 +82,29 @@ def list_registered() -> str:
     return "\n".join(lines)
 
 
-# The flags that are shorthands for one loop setting each: --seed S is --set train.seed=S.
-FLAG_SETTINGS = {"steps": "total_steps", "seed": "seed", "num_envs": "num_envs", "reward": "reward"}
+def _budget(domain, algo: str, *, expert: bool) -> int:
+    algo_class = reg.registry().algorithms[algo]
+    found = presets.budget(domain, domain.default_task, algo, learner_core=algo_class.online and not expert,
+                           expert=expert)
+    return found if found is not None else TrainConfig.total_steps
 
 
 def cli_settings(args: argparse.Namespace) -> dict[str, Any]:
-    """The command line's layer of settings: ``--set`` pairs, and the flags as the loop settings
-    they stand for (a flag and a ``--set`` of the same setting must agree)."""
-    settings: dict[str, Any] = dict(parse_pairs(args.overrides))
-    for flag, name in FLAG_SETTINGS.items():
-        value = getattr(args, flag)
-        if value is None:
-            continue
-        key = f"train.{name}"
-        if key in settings and str(settings[key]) != str(value):
-            raise HarnessError(f"--{flag.replace('_', '-')} {value} and --set {key}={settings[key]} disagree "
-                               f"(they are one setting)")
-        settings[key] = str(value)
-    if args.no_progress:
-        settings["train.progress"] = False
-    if args.render:
-        settings["train.render_final"] = True
-    return settings
+    """The command line's layer of settings: ``--set`` pairs, and the flags as the settings they stand for."""
+    return flag_settings(vars(args), parse_pairs(args.overrides))
 
 
 def show_config(plan: Plan) -> str:
+    """Each setting's value, doc line and the layer it came from (a preset with its reason, --set)."""
     ctx = plan.ctx
-    core = learner_core_layer(ctx.domain, ctx.algo_class, plan.train)
-    overrides = f" with {dict(ctx.domain.learner_settings)}" if ctx.domain.learner_settings else ""
-    shared = (f"; {', '.join(sorted(core))} are the learner core every on-policy learner shares here "
-              f"(agents.ppo.LEARNER_CORE{overrides})" if core else "")
-    lines = [f"{ctx.algo_name} settings on {ctx.domain.name} (--set KEY=VALUE){shared}:", describe(ctx.algo_config),
-             "loop settings (--set train.KEY=VALUE):", describe(plan.train)]
+    lines = [f"{ctx.algo_name} settings on {ctx.domain.name} (--set KEY=VALUE):",
+             describe(ctx.algo_config, plan.origins.get("algo", {})),
+             "loop settings (--set train.KEY=VALUE):", describe(plan.train, plan.origins.get("train", {}))]
     env = ctx.task.config(**plan.train.env_config)
     if env is not None:
-        lines += [f"environment settings of {ctx.domain.name}/{ctx.task.name} (--set env.KEY=VALUE):", describe(env)]
+        origins = {key: "env" for key in plan.train.env_config}
+        lines += [f"environment settings of {ctx.domain.name}/{ctx.task.name} (--set env.KEY=VALUE):",
+                  describe(env, origins)]
     return "\n".join(lines)
 
 
@@ -138,6 +116,9 @@ def print_result(summary: dict[str, Any], run_dir: Path) -> None:
     def f(x):
         return "n/a" if x is None or (isinstance(x, float) and not math.isfinite(x)) else f"{x:.1f}"
 
+    def f2(x):
+        return "n/a" if x is None else f"{x:.2f}"
+
     refs = summary["references"]
     known = refs.get("expert") is not None
     print(f"run folder: {run_dir}")
@@ -147,7 +128,7 @@ def print_result(summary: dict[str, Any], run_dir: Path) -> None:
         f"evaluations {f(summary['last_normalized_score'])}); "
         f"demo {f(refs.get('demo_normalized'))}, "
         f"{'expert 100.0, random 0.0' if known else 'no references (dense returns only)'}; "
-        f"dense return {f(summary['final_dense_return'])}; success rate {summary['final_success_rate']:.2f}; "
+        f"dense return {f(summary['final_dense_return'])}; success rate {f2(summary['final_success_rate'])}; "
         f"{summary['total_steps']:,} steps{rounded} in {summary['wall_time_s']:.0f} s "
         f"({summary['steps_per_second']:,.0f} steps/s)"
     )
@@ -157,17 +138,15 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     args = parser.parse_args(argv)
-    run_dir: Path | None = None
+    folder: RunFolder | None = None
     try:
         if args.list:
             print(list_registered())
             return 0
         if args.resume:
-            run_dir = Path(args.resume)
-            steps = None
-            if args.steps is not None:
-                steps = make_steps(args.steps)
-            plan, state = resume_plan(run_dir, steps=steps, progress=False if args.no_progress else None)
+            folder = RunFolder.open(args.resume)
+            steps = make_steps(args.steps) if args.steps is not None else None
+            plan, state = resume_plan(folder, steps=steps, progress=False if args.no_progress else None)
         else:
             if not args.domain:
                 raise HarnessError("--domain is required (see --list)")
@@ -177,22 +156,20 @@ def main(argv: list[str] | None = None) -> int:
             if args.show_config:
                 print(show_config(plan))
                 return 0
-            run_dir = create_run_dir(plan, args.out)
-        train(plan, run_dir=run_dir, resume_state=state)
+            folder = create_folder(plan, args.out)
+        summary = execute(plan, folder, resume_state=state)
     except (HarnessError, DomainError, AlgorithmError) as exc:
         print(f"hypo_bench.run: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        where = f"; resume with: python -m hypo_bench.run --resume {run_dir}" if run_dir else ""
+        where = f"; resume with: python -m hypo_bench.run --resume {folder.path}" if folder else ""
         print(f"\nhypo_bench.run: interrupted{where}", file=sys.stderr)
         return 130
-    print_result(summary(run_dir), run_dir)
+    print_result(summary, folder.path)
     return 0
 
 
 def make_steps(text: str) -> int:
-    from hypo_bench.config import parse_value
-
     try:
         steps = parse_value(text, int)
     except ValueError as exc:

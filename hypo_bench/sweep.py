@@ -22,12 +22,10 @@ from __future__ import annotations
 import argparse
 import concurrent.futures as futures
 import dataclasses
-import hashlib
 import itertools
 import json
 import multiprocessing
 import os
-import shutil
 import signal
 import socket
 import sys
@@ -41,8 +39,9 @@ from agents.base import AlgorithmError
 from domains.base import DomainError
 from hypo_bench import registry as reg
 from hypo_bench.config import parse_pairs
+from hypo_bench.files import atomic_write_text
 from hypo_bench.registry import HarnessError
-from hypo_bench.training import atomic_write_text
+from hypo_bench.rundir import RunFolder, folder_name, run_id
 
 if TYPE_CHECKING:  # plan imports the training stack; a sweep's parent process does not need it
     from hypo_bench.plan import Plan
@@ -105,13 +104,11 @@ class RunSpec:
     demos: str | None = None
     demo_episodes: int | None = None
 
-    def digest(self) -> str:
-        payload = json.dumps([list(self.settings), self.demos, self.demo_episodes], sort_keys=True, default=str)
-        return hashlib.sha256(payload.encode()).hexdigest()[:8]
-
     @property
     def name(self) -> str:
-        return f"{self.domain}-{self.task}-{self.algo}-s{self.seed}-{self.digest()}"
+        """The run folder's name, as :meth:`hypo_bench.plan.Plan.folder_name` gives it."""
+        return folder_name(self.domain, self.task, self.algo, self.seed,
+                           run_id(dict(self.settings), self.demos, self.demo_episodes))
 
     def to_dict(self) -> dict[str, Any]:
         return {**dataclasses.asdict(self), "settings": [list(kv) for kv in self.settings]}
@@ -226,7 +223,7 @@ def stop_with_parent(parent_pid: int, poll_seconds: float = 1.0, grace_seconds: 
 def run_one(spec_data: dict[str, Any], root: str) -> dict[str, Any]:
     """Train one run of a sweep into ``root``: skipped if finished, resumed if interrupted. Never raises:
     the outcome is returned (this runs in pool workers and Ray tasks)."""
-    from hypo_bench.plan import resume_plan, train, write_config
+    from hypo_bench.plan import create_folder, execute, resume_plan
 
     spec = RunSpec.from_dict(spec_data)
     run_dir = Path(root) / spec.name
@@ -239,16 +236,17 @@ def run_one(spec_data: dict[str, Any], root: str) -> dict[str, Any]:
         if (run_dir / "summary.json").is_file():
             return {"name": spec.name, "status": "done", "skipped": True, "seconds": 0.0}
         marker.touch()
-        if (run_dir / "checkpoints" / "last.pt").is_file():
-            plan, state = resume_plan(run_dir, progress=False)
-            train(plan, run_dir=run_dir, resume_state=state)
+        folder = RunFolder(run_dir)
+        if folder.last_checkpoint.is_file():
+            plan, state = resume_plan(folder, progress=False)
+            execute(plan, folder, resume_state=state)
         else:
             if run_dir.exists():  # started but never reached its first checkpoint: nothing to keep
-                shutil.rmtree(run_dir)
+                folder.remove()
             plan = spec.plan()
-            run_dir.mkdir(parents=True)
-            write_config(run_dir, plan)
-            train(plan, run_dir=run_dir)
+            if plan.folder_name() != spec.name:
+                raise HarnessError(f"run {spec.name} plans as {plan.folder_name()}")
+            execute(plan, create_folder(plan, root, exact=True))
     except (HarnessError, DomainError, AlgorithmError, Exception) as exc:
         # A failed or crashed run must not take the sweep down: it is reported (and retried). Ctrl-C is
         # not caught: it stops the sweep (the run resumes from its checkpoint next time).

@@ -16,9 +16,10 @@ from agents.bc import BC, BCConfig
 from agents.gail import GAIL, GAILConfig, discriminator_loss, gail_reward
 from agents.logo import LOGO, LOGOConfig, delta_update
 from agents.pofd import POfD, POfDConfig, lambda_schedule, mix_rewards
-from agents.ppo import LEARNER_CORE, PPO, PPOConfig
+from agents.ppo import PPO, PPOConfig
 from agents.rollout import Demonstrations, Rollout
 from agents.trpo import conjugate_gradient, trpo_step
+from hypo_bench.presets import LEARNER_CORE
 
 OBS = gym.spaces.Box(-np.inf, np.inf, (2,), np.float32)
 ACT = gym.spaces.Box(-1, 1, (1,), np.float32)
@@ -212,7 +213,7 @@ def test_every_learner_shares_the_core_on_every_domain(domain, smoke_demos):
     demos = (smoke_demos(domain) or [None, None])[1]
     configs = {algo: make_plan(domain, algo=algo, settings=env, demos=demos).ctx.algo_config
                for algo in ("ppo", "gail", "pofd", "logo", "hypo")}
-    for key in LEARNER_CORE:
+    for key in (p.key for p in LEARNER_CORE):
         values = {algo: getattr(c, key) for algo, c in configs.items() if hasattr(c, key)}
         assert len(set(map(repr, values.values()))) == 1, (key, values)
     assert all(hasattr(configs["logo"], k) for k in ("gamma", "gae_lambda", "rollout_steps", "hidden"))

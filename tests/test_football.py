@@ -453,10 +453,13 @@ def test_task_defaults_and_presets():
     assert v31.config.keeper_save_prob == 1.0 and v31.config.shot_noise_per_m > make_config().shot_noise_per_m
     # the task defaults stay overridable
     assert DOMAIN.make("breakthrough", keeper_save_prob=0.5).unwrapped.config.keeper_save_prob == 0.5
-    assert DOMAIN.algo_settings["ppo"]["ent_coef"] > 0
-    assert DOMAIN.train_settings["eval_episodes"] >= 10
-    hypo = DOMAIN.algo_settings["hypo"]
-    assert hypo["eta_steps"] <= DOMAIN.budget("hypo") and hypo["kl_steps"] <= DOMAIN.budget("hypo")
+    from hypo_bench.plan import make_plan
+
+    assert make_plan("football", None, "ppo").ctx.algo_config.ent_coef > 0
+    hypo = make_plan("football", None, "hypo")
+    assert hypo.train.eval_episodes >= 10
+    assert hypo.ctx.algo_config.eta_steps <= hypo.train.total_steps
+    assert hypo.ctx.algo_config.kl_steps <= hypo.train.total_steps
 
 
 def _goal_rate(env, act, episodes: int) -> float:

@@ -25,8 +25,9 @@ import pytest
 import torch
 from conftest import ROOT, TINY, only_run_dir, run_cli
 
+from hypo_bench import presets
 from hypo_bench.registry import get_domain
-from hypo_bench.training import evaluation_seed
+from hypo_bench.seeding import RunSeeds
 
 DATA = ROOT / "hypo_bench" / "data"
 # 2 envs x 64 steps per iteration; an evaluation (2 episodes) every 128 steps: rows at 0, 128, 256.
@@ -163,7 +164,7 @@ def test_each_pipeline_task_ships_a_partial_expert_from_its_expert_run(domain, t
     # so the data and `python -m hypo_bench.run --reward dense` agree on what an expert is.
     run_command = (refs.get("source_run_command") or "").split()
     if "--steps" in run_command:
-        budget = get_domain(domain).budget("ppo", "dense", task=task)
+        budget = presets.budget(get_domain(domain), task, "ppo", learner_core=False, expert=True)
         assert int(run_command[run_command.index("--steps") + 1]) == budget, run_command
 
 
@@ -196,7 +197,7 @@ def evaluate_here(policy_path, domain: str, task: str, seeds, env_config: dict |
     return float(np.mean(dense)), float(np.mean(sparse))
 
 
-EVAL_SEED = evaluation_seed(0)  # episode i of every evaluation of seed 0 starts from EVAL_SEED + i
+EVAL_SEED = RunSeeds(0).evaluation  # episode i of every evaluation of seed 0 starts from EVAL_SEED + i
 
 
 def test_final_dense_return_is_that_of_the_saved_policy(mujoco_hypo):

@@ -141,7 +141,7 @@ def test_a_setting_added_after_a_run_compares_as_its_default(tmp_path, capsys):
     # apart from one that set another value. Seen: Hopper's sparse PPO seeds from before `train.recipe`
     # were refused beside seed 2 made after it.
     from agents.ppo import PPOConfig
-    from hypo_bench.training import config_dict
+    from hypo_bench.config import config_dict
 
     full = config_dict(PPOConfig())
     older = {k: v for k, v in full.items() if k != "anneal_lr"}

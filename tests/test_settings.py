@@ -12,10 +12,9 @@ from conftest import TINY, only_run_dir
 
 from agents.ppo import PPOConfig
 from hypo_bench import run as run_cli
-from hypo_bench.config import from_dict
+from hypo_bench.config import TrainConfig, config_dict, from_dict
 from hypo_bench.plan import make_plan, resume_plan
 from hypo_bench.registry import DATA_DIR, HarnessError
-from hypo_bench.training import TrainConfig, config_dict
 
 
 def _error_line(capsys) -> str:
@@ -136,33 +135,75 @@ def test_a_run_without_references_does_not_print_them(tmp_path, capsys):
 
 
 def test_a_task_budget_applies_to_that_task_only_and_not_to_per_algorithm_budgets():
-    from domains.base import Domain, DomainError
+    from domains.base import Domain, DomainError, Preset
     from domains.mujoco import DOMAIN
+    from hypo_bench import presets
 
-    domain = dataclasses.replace(DOMAIN, task_budgets={"walker2d": 3_000_000})
-    assert domain.budget("hypo", task="walker2d") == domain.budget("ppo", task="walker2d") == 3_000_000
-    assert domain.budget("hypo", task="hopper") == domain.budget("hypo") == 2_000_000  # the default task
-    assert domain.budget("bc", task="walker2d") == 50_000  # BC's budget is gradient steps, its own
-    assert domain.budget("ppo", "dense", task="walker2d") == 1_000_000  # the dense expert's
-    with pytest.raises(DomainError, match="unknown task"):
-        Domain(name="x", tasks=DOMAIN.tasks, default_task="hopper", task_budgets={"hoper": 1})
+    def budget(algo: str, task: str, expert: bool = False) -> int | None:
+        return presets.budget(DOMAIN, task, algo, learner_core=not expert, expert=expert)
+
+    assert budget("hypo", "walker2d") == budget("ppo", "walker2d") == 3_000_000
+    assert budget("hypo", "hopper") == 2_000_000
+    assert budget("bc", "walker2d") == 50_000  # BC's budget is gradient steps, its own
+    assert budget("ppo", "walker2d", expert=True) == 1_000_000  # the dense expert's
     # An expert's per-task budget applies to the dense reward on that task only.
-    domain = dataclasses.replace(DOMAIN, expert_task_budgets={"halfcheetah": 5_000_000})
-    assert domain.budget("ppo", "dense", task="halfcheetah") == 5_000_000
-    assert domain.budget("ppo", "dense", task="walker2d") == domain.budget("ppo", "dense") == 1_000_000
-    assert domain.budget("ppo", task="halfcheetah") == 2_000_000
-    with pytest.raises(DomainError, match="expert_task_budgets names unknown task"):
-        Domain(name="x", tasks=DOMAIN.tasks, default_task="hopper", expert_task_budgets={"cheetah": 1})
-    # make_plan reads the task's budget.
+    assert budget("ppo", "halfcheetah", expert=True) == 5_000_000
+    assert budget("ppo", "halfcheetah") == 2_000_000
+    with pytest.raises(DomainError, match="unknown task"):
+        Domain(name="x", tasks=DOMAIN.tasks, default_task="hopper",
+               presets=(Preset("train.total_steps", 1, "a typo", task="hoper"),))
+    with pytest.raises(DomainError, match="give a reason"):
+        Preset("train.total_steps", 1, " ")
+    # make_plan reads the task's budget, and the experts' budget with the dense reward.
     for task, steps in (("walker2d", 3_000_000), ("hopper", 2_000_000)):
         assert make_plan("mujoco", task, "ppo").train.total_steps == steps
+    assert make_plan("mujoco", "halfcheetah", "ppo", settings={"train.reward": "dense"}).train.total_steps == 5_000_000
+    assert make_plan("mujoco", "halfcheetah", "ppo", settings={
+        "train.reward": "dense", "train.recipe": "learner"}).train.total_steps == 2_000_000
+
+
+def test_a_third_party_domain_ships_its_own_presets_after_the_table():
+    import domains.mujoco
+    from domains.base import Preset
+    from hypo_bench import presets
+
+    mine = dataclasses.replace(domains.mujoco.DOMAIN, name="mine", presets=(
+        Preset("train.total_steps", 12_345, "my budget"), Preset("ent_coef", 0.5, "my bonus", algo="ppo"),
+        Preset("gamma", 0.9, "my core discount", when="learner")))
+    chosen = presets.matching(mine, "hopper", "ppo", learner_core=True, expert=False)
+    assert presets.layer(chosen, "train.")["total_steps"].value == 12_345
+    algo = presets.layer(chosen, None, ["ent_coef", "gamma", "rollout_steps"])
+    assert algo["ent_coef"].value == 0.5 and algo["gamma"].value == 0.9  # after the shared core's
+    assert algo["rollout_steps"].value == 512  # the shared core still applies
+    assert "nnpu" not in presets.layer(presets.matching(mine, "hopper", "hypo", learner_core=True, expert=False),
+                                       None, ["nnpu"])  # MuJoCo's own entries belong to the name mujoco
 
 
 def test_an_expert_seed_preset_names_known_tasks_and_defaults_to_0():
-    from domains.base import Domain, DomainError
     from domains.mujoco import DOMAIN
+    from hypo_bench import presets
 
-    assert DOMAIN.expert_seed("halfcheetah") == 1
-    assert DOMAIN.expert_seed("ant") == DOMAIN.expert_seed() == 0
-    with pytest.raises(DomainError, match="expert_task_seeds names unknown task"):
-        Domain(name="x", tasks=DOMAIN.tasks, default_task="hopper", expert_task_seeds={"cheetah": 1})
+    assert presets.value(DOMAIN, "halfcheetah", "demos.expert_seed", 0) == 1
+    assert presets.value(DOMAIN, "ant", "demos.expert_seed", 0) == 0
+
+
+def test_every_preset_names_a_real_setting_and_a_known_task():
+    from hypo_bench import presets, registry
+
+    algorithms = registry.registry().algorithms
+    train_fields = {f.name for f in dataclasses.fields(TrainConfig)}
+    for name, entries in presets.TABLE.items():
+        domain = registry.registry().domains.get(name)
+        for preset in entries:
+            assert name == presets.ALL or domain is not None, name
+            if preset.task is not None:
+                assert preset.task in domain.tasks, preset
+            if preset.key.startswith("train."):
+                assert preset.key[len("train."):] in train_fields, preset
+            elif preset.key.startswith("demos."):
+                assert preset.key == "demos.expert_seed", preset
+            elif preset.algo is not None:
+                assert preset.key in {f.name for f in dataclasses.fields(algorithms[preset.algo].config_class)}, preset
+            else:
+                assert any(preset.key in {f.name for f in dataclasses.fields(cls.config_class)}
+                           for cls in algorithms.values()), preset

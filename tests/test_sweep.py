@@ -17,7 +17,7 @@ from conftest import ROOT
 
 from hypo_bench import sweep
 from hypo_bench.registry import HarnessError
-from hypo_bench.training import load_checkpoint
+from hypo_bench.rundir import load_checkpoint
 
 # Dense PPO on the kinematic UAV: no demos, seconds per run.
 TINY = {"train.total_steps": 256, "train.num_envs": 2, "train.eval_episodes": 1, "train.tensorboard": False,
@@ -283,7 +283,7 @@ def test_the_progress_line_tells_running_from_queued_runs(tmp_path, monkeypatch,
 def test_the_dense_core_preset_trains_the_sparse_learners_core_on_the_dense_reward():
     # The README's dense-core table reads as "HYPO's learner, told the dense reward": its runs must
     # resolve every core field to what the sparse learners get on that task, and only the reward apart.
-    # A core value changed in agents.ppo.LEARNER_CORE (or a domain's learner settings) without the
+    # A core value changed in hypo_bench.presets.LEARNER_CORE (or a domain's learner settings) without the
     # preset would make that table another learner's.
     from hypo_bench.plan import make_plan
 

@@ -14,8 +14,10 @@ import pytest
 
 from agents.ppo import PPO, PPOConfig
 from domains.base import Domain, Task
+from hypo_bench.config import TrainConfig
 from hypo_bench.registry import HarnessError
-from hypo_bench.training import RUN_LOCK, RunContext, TrainConfig, Trainer, acquire_run_lock
+from hypo_bench.rundir import RUN_LOCK, acquire_run_lock
+from hypo_bench.training import RunContext, Trainer
 
 
 class CountdownEnv(gym.Env):
@@ -53,7 +55,7 @@ def _ctx(nan: bool) -> RunContext:
 
 def test_nan_observation_is_a_clear_error(tmp_path):
     trainer = Trainer(_ctx(nan=True), TrainConfig(total_steps=40, num_envs=2, eval_episodes=1, progress=False,
-                                                  tensorboard=False), tmp_path)
+                                                  tensorboard=False))
     with pytest.raises(HarnessError, match="non-finite observation"):
         trainer.train()
 
@@ -65,7 +67,7 @@ def test_loop_bootstraps_truncations_from_the_final_observation(tmp_path, monkey
 
     seen: list[dict] = []
     trainer = Trainer(_ctx(nan=False), TrainConfig(total_steps=40, num_envs=2, eval_episodes=1, progress=False,
-                                                   tensorboard=False), tmp_path)
+                                                   tensorboard=False))
     algo = trainer.algo
     original_update, original_gae = algo.update, agents.ppo.compute_gae
 
@@ -112,7 +114,7 @@ def test_loop_bootstraps_truncations_from_the_final_observation(tmp_path, monkey
 
 def test_non_positive_budget_is_rejected(tmp_path):
     with pytest.raises(HarnessError, match="budget"):
-        Trainer(_ctx(nan=False), TrainConfig(total_steps=0), tmp_path)
+        Trainer(_ctx(nan=False), TrainConfig(total_steps=0))
 
 
 def test_one_training_process_per_run_folder(tmp_path):

@@ -76,13 +76,5 @@ DOMAIN = Domain(
         ),
     },
     default_task="breakthrough",
-    default_budget=1_000_000,
-    budgets={"bc": 20_000},  # gradient steps
-    # PPO: an entropy bonus keeps the 19-way categorical from collapsing early (dense PPO on the
-    # earlier breakthrough layout: 5% goals after 400k steps without it, 50-80% from 240k with it).
-    # HYPO: eta and C(t) schedules over the first quarter of the budget (the MuJoCo defaults, 500k
-    # of a 2M budget, scaled to football's 1M).
-    algo_settings={"ppo": {"ent_coef": 0.01}, "hypo": {"eta_steps": 250_000, "kl_steps": 250_000}},
-    train_settings={"eval_episodes": 20},
     simulator_packages=("numpy", "gymnasium"),
 )

@@ -63,17 +63,5 @@ DOMAIN = Domain(
                                  "obstacle order, positions and shapes drawn per episode"),
     },
     default_task="corridor",
-    # Presets (measured on a 2-core machine, see the README's domain table): the dense PPO expert
-    # (kinematic backend) completes the course from about 40k steps. HYPO's main job (jsbsim,
-    # shipped demos) at 300k steps with 75k-step schedules completed every course from 233k steps
-    # on (seed 0: 100.2 normalized, demo 36.6; seed 1 from 164k) in under 8 minutes beside another
-    # training.
-    # Every learner trains 300k steps (BC: 20k gradient steps); the dense expert 200k.
-    default_budget=300_000,
-    budgets={"bc": 20_000},
-    expert_budget=200_000,
-    eval_every=10_000,
-    algo_settings={"hypo": {"eta_steps": 75_000, "kl_steps": 75_000}},
-    train_settings={"eval_episodes": 10},
     simulator_packages=("jsbsim", "numba", "pymavlink", "numpy"),
 )

@@ -20,7 +20,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from domains.base import Domain, DomainError, ReferenceScores, Task, check_reward_setting, sparse_setting
+from domains.base import Domain, DomainError, Preset, ReferenceScores, Task, check_reward_setting, sparse_setting
 
 
 @dataclass
@@ -104,8 +104,7 @@ DOMAIN = Domain(
         ),
     },
     default_task="swingup",
-    default_budget=100_000,
-    expert_budget=100_000,
+    presets=(Preset("train.total_steps", 100_000, "the swing-up is learned well within 100k steps"),),
     simulator_packages=("gymnasium",),
 )
 
