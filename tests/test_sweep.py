@@ -259,23 +259,23 @@ def test_the_progress_line_tells_running_from_queued_runs(tmp_path, monkeypatch,
     specs = sweep.expand(_grid(seeds=3))
     seen = {}
 
-    def fake_train(plan, run_dir, resume_state=None):  # stands in for training: what the sweep sees meanwhile
+    def fake_train(plan, folder, resume_state=None):  # stands in for training: what the sweep sees meanwhile
         seen["markers"] = sorted(p.name for p in tmp_path.glob(".*.running"))
         progress = sweep.Progress(tmp_path, specs, workers=1)
         for spec in specs:
             progress.mark(spec.name, status="queued")
         progress.line()
-        (run_dir / "summary.json").write_text("{}")
+        (folder.path / "summary.json").write_text("{}")
 
     import hypo_bench.plan
 
-    monkeypatch.setattr(hypo_bench.plan, "train", fake_train)
+    monkeypatch.setattr(hypo_bench.plan, "execute", fake_train)
     outcome = sweep.run_one(specs[1].to_dict(), str(tmp_path))
     assert outcome["status"] == "done" and seen["markers"] == [f".{specs[1].name}.running"]
     assert "0/3 done, 1 running, 2 queued, 0 failed" in capsys.readouterr().err
     assert not list(tmp_path.glob(".*.running"))  # the marker goes when the run ends
     # A run that fails also leaves no marker.
-    monkeypatch.setattr(hypo_bench.plan, "train", lambda *a, **k: 1 / 0)
+    monkeypatch.setattr(hypo_bench.plan, "execute", lambda *a, **k: 1 / 0)
     assert sweep.run_one(specs[2].to_dict(), str(tmp_path))["status"] == "failed"
     assert not list(tmp_path.glob(".*.running"))
 
