@@ -107,6 +107,29 @@ def _readme_main_job() -> list[str]:
     return [part.strip() for part in line.split("&&")]
 
 
+def _readme_test_command() -> list[str]:
+    """The README's test command: `pip install torch==X && pip install -e ".[test]" && ruff check . && ...`."""
+    text = (ROOT / "README.md").read_text()
+    line = next(x for x in text.splitlines() if x.startswith("pip install torch==") and "[test]" in x)
+    return [part.strip() for part in line.split("&&")]
+
+
+def test_ci_runs_the_readme_test_command_in_its_order():
+    # .ci/run is "the README's install and test": every step of the README's command, in order, is a
+    # command of the script (which adds only quiet flags, python -m, and pytest's log and cache options).
+    steps = []
+    for line in (ROOT / ".ci" / "run").read_text().splitlines():
+        line = line.strip()
+        if line and not line.startswith(("#", "set ", "cd ", "VENV=", "python3 -m venv", "source ", "status=",
+                                         "if ", "echo ", "exit", "fi")):
+            steps.append(" ".join(line.removeprefix("python -m ").replace("--quiet ", "").split()))
+    steps = [s for s in steps if s != "pip install --upgrade pip"]
+    readme = _readme_test_command()
+    assert len(steps) == len(readme), (steps, readme)
+    for ci_step, readme_step in zip(steps, readme, strict=True):
+        assert ci_step.startswith(readme_step.removeprefix("python -m ")), (ci_step, readme_step)
+
+
 def test_dockerfile_passes_hadolint():
     import shutil
     import subprocess
