@@ -17,7 +17,7 @@ Three parts, printed as tables:
   crash rates, mean dense return (the task's ``random`` reference) and mean length. Also trivial
   policies (each constant action; parking: full throttle straight ahead) and, on ``highway``, a
   scripted driver (keeps a gap, overtakes when the next lane is free) to show arrival is reachable.
-* ``candidates``: the three discrete highway-env tasks the issue offered (merge-v0, highway-fast-v0,
+* ``candidates``: three discrete highway-env tasks (merge-v0, highway-fast-v0,
   roundabout-v0) under their own success notions (merge: past the ramp, x > 370 m, no crash;
   highway-fast: its 30 s without a crash; roundabout: onto its exit road within its 11 s, no crash),
   for a random policy and each constant action: why ``highway`` asks for an arrival distance.

@@ -7,9 +7,8 @@ Plays ``--episodes`` greedy episodes (seeds 10,000 + i) of an exported policy or
 on the task (its kwargs, then the ``--set`` overrides) and prints the share of each end: a goal,
 the ball out of play, a change of possession to the keeper or a defender (each split by whether
 the controlled player had shot), or the time limit; then the goal rate of the episode's last shot
-by its distance to the goal. This is how the breakthrough task's finishing was diagnosed: the
-expert of the 0.02 rad/m setting scored 53%, and 34% of its episodes ended with a shot from
-8-12 m going out.
+by its distance to the goal. It diagnosed the breakthrough task's finishing (docs/football.md,
+"Why these settings").
 """
 
 from __future__ import annotations

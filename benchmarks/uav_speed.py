@@ -7,7 +7,7 @@ Reports, per backend, env steps/s (uniform-random actions, resets included, thro
 decoded by the in-process autopilot) and off (``mavlink=False``), and the codec's own cost per
 step: encoding a SET_POSITION_TARGET_LOCAL_NED frame (fast framing and pymavlink's ``pack``),
 decoding it (the autopilot's checked fast path and pymavlink's ``decode``), and building the
-LOCAL_POSITION_NED telemetry object. Targets (issue 5): kinematic >= 20,000 steps/s, jsbsim >=
+LOCAL_POSITION_NED telemetry object. Targets: kinematic >= 20,000 steps/s, jsbsim >=
 1,000 at a 0.5 s agent step. Timings depend on machine load and on the host's speed, which
 drifts on this machine: raw Gymnasium Hopper-v5 (random actions) is measured in every repeat for
 scale, and each rate is reported as the median over the repeats with its median ratio to Hopper.

@@ -1,12 +1,12 @@
-"""Driving: highway-env tasks with a sparse success reward (DESIGN 2.4).
+"""Driving: highway-env tasks with a sparse success reward.
 
 Two tasks over highway-env 1.12.2 (pinned), each a :class:`DrivingEnv` with a typed config:
 
 * ``parking`` (default): highway-env's ``parking-v0`` (continuous acceleration and steering). Sparse:
   +1 on the step the car is parked (highway-env's success test; the episode ends), -1 on a crash (the
   episode ends), 0 otherwise. Dense: highway-env's own reward (minus the weighted goal distance per step,
-  -5 on a crash), and a crash also costs the goal distance for every step left to the time limit: with
-  highway-env's reward alone a dense PPO expert learned to crash within 15 steps (-12.4, random -35.3).
+  -5 on a crash), and a crash also costs the goal distance for every step left to the time limit (with
+  highway-env's reward alone a dense PPO expert learned to crash early).
 * ``highway``: highway-env's ``highway-fast-v0`` (5 discrete meta-actions) with an arrival: +1 once, on
   the step the car first gets 750 m past its start (a mean 25 m/s, its start speed, over the 30 s), -1
   on a crash (the episode ends); the arrival does not end the episode (the dense reward pays per step).
@@ -15,35 +15,10 @@ Two tasks over highway-env 1.12.2 (pinned), each a :class:`DrivingEnv` with a ty
 Observations are flattened to one float32 vector (parking: ``observation, achieved_goal,
 desired_goal``; highway: the 5 x 5 Kinematics table row by row); see :class:`DrivingEnv`.
 
-Settings chosen by measurement (``benchmarks/driving_speed.py``; docs/driving.md has the tables):
-
-* Why ``highway`` and not merge or roundabout: under their own success notions a random policy
-  succeeds in 14% (merge-v0: past the ramp) and 30% (roundabout-v0: onto the exit) of 50 episodes, and
-  one constant action solves them (always slower: 96% of merges; always idle: 72% of exits);
-  highway-fast's own "30 s without a crash" is solved by always braking (25 of 25). With the 750 m
-  arrival no random episode (0 of 50) and no constant action (0 of 25 each) succeeds, while a scripted
-  gap-keeping driver arrives in 8 of 25: sparse, and reachable.
-* ``highway`` keeps highway-fast's 5 Hz simulation, 1 Hz policy, 30 s and 20 vehicles. The vehicle
-  count is the main speed knob (10 vehicles ran 1.4-2.1x faster, 50 about 3x slower), but with 10
-  vehicles constant actions arrive sometimes (idle 2 of 25); 15 Hz simulation halves the speed.
-  Random: sparse return -0.90, no episode with a positive sparse reward, 90% crashes, dense 9.06.
-* ``parking`` keeps highway-env's 15 Hz simulation, 5 Hz policy and no parked cars, with a 20 s time
-  limit (100 steps; highway-env: 100 s, after which all 50 random episodes had crashed) and no walls
-  (``add_walls``; highway-env: walls, which a dense PPO expert learned to crash into). Random (50
-  episodes): no success, dense -53.35; standing still -43.77.
-* Speed with random actions, one process, on a shared machine, relative to raw Gymnasium Hopper-v5
-  measured in the same run: highway 24 steps/s beside Hopper's 6,019 (0.0051x; median of 3; over three
-  runs 0.0039-0.0051x). Parking builds highway-env's goal observation without pandas
-  (:func:`_goal_observe`, the same numbers): 0.20x Hopper against raw ``parking-v0``'s 0.0135x in one
-  run (before: 0.0124-0.0176x, as raw), 7.3x back to back; a dense PPO expert trains 1M steps in 17 min.
-
-Shipped data (``parking``, ``python -m hypo_bench.demos --domain driving --task parking --expert-run RUN``
-on a 1M-step dense PPO run; the command is in its ``references.json``): random -51.5, expert -17.6 (it
-reaches the spot in 50 of 50 episodes and parks in 24: the other 26 stand in the spot facing the wrong
-way, which highway-env's success test rejects and its dense reward charges little), demos at 20.4
-normalized (the partial expert never comes within 3 m of the spot). docs/driving.md has the runs.
-Braking all the time on ``highway`` scores 21.42 dense (no crash, no arrival) against random's 9.06:
-highway-env's dense reward favours it.
+Settings chosen by measurement (``benchmarks/driving_speed.py``): why ``highway`` and not merge or
+roundabout (a random policy or one constant action solves those), the vehicle count and frequencies
+kept, parking's 20 s limit and no walls, the speed, and the shipped data: docs/driving.md (its tables,
+and "Why these settings").
 """
 
 from __future__ import annotations
@@ -83,8 +58,8 @@ class ParkingConfig:
     vehicles_count: int = 0
     """Parked vehicles in random spots (highway-env's parking: 0; its parking-parked-v0: 10)."""
     add_walls: bool = False
-    """Walls around the lot (highway-env's parking: on). Off: with them a dense PPO expert crashed in every
-    evaluation episode up to 143k steps (highway-env issue #473: walls made the task much harder)."""
+    """Walls around the lot (highway-env's parking: on). Off: with them a dense PPO expert learned to crash
+    into them (docs/driving.md; highway-env issue #473)."""
     success_reward: float = sparse_setting(1.0)
     """Sparse reward on the step the car is parked (highway-env's success test; the episode ends)."""
     crash_reward: float = sparse_setting(-1.0)
@@ -187,8 +162,8 @@ def _highway_class(task: str) -> type:
 def _goal_observe(self: Any) -> OrderedDict:
     """highway-env's ``KinematicsGoalObservation.observe`` without pandas, value for value (bound to an
     instance by :func:`_install_fast_goal_observation`). highway-env builds two one-row DataFrames per call
-    and parking calls it four times a step (observation, reward, termination, success): that was about 77%
-    of a parking step; this makes the step about 7x faster with the same numbers."""
+    and parking calls it four times a step (observation, reward, termination, success), most of a parking
+    step's time; this gives the same numbers several times faster (docs/driving.md, "Speed")."""
     if not self.observer_vehicle:
         return OrderedDict((key, np.zeros((len(self.features),))) for key in GOAL_KEYS)
     ego, goal = self.observer_vehicle.to_dict(), self.observer_vehicle.goal.to_dict()

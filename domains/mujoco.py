@@ -1,6 +1,6 @@
 """Sparse-reward MuJoCo locomotion over Gymnasium's v5 environments.
 
-Two sparse modes (DESIGN 2.1):
+Two sparse modes:
 
 * ``levels`` (HYPO's, the default): +1 the first time each new level of forward progress is
   reached in an episode, ``level = floor((x - x0) / level_size)`` with 2 m levels;
@@ -9,20 +9,10 @@ Two sparse modes (DESIGN 2.1):
 
 The dense reward is the v5 env's own. ``x0`` is the x position right after reset.
 
-HalfCheetah's levels are 20 m, not 2 m: it cannot fall, so a random policy drifts far enough to reach
-a 2 m level in 25% of its episodes (20 episodes) and sparse PPO with 2 m levels learned to run (97.8
-normalized at 684k steps). Sparse PPO also learned 5 m (seed 0), 10 m (2 of 5 seeds) and 15 m levels
-(seed 1). With 20 m levels sparse PPO learned on 1 seed of the 8 measured (today's code: seed 0 of
-0-2, which reaches HYPO's 3 levels by 1.84M), while the demos (a partial expert running about 65 m in
-an episode) reach three levels, so HYPO's reward form is kept on all four tasks at the smallest size
-measured that is sparse on most seeds; HalfCheetah is the suite's weakest sparse task (docs/mujoco.md).
-
-Ant keeps 2 m levels. A random policy reaches one in 10% of episodes and sparse PPO collects a few
-levels there at a costly gait: it scores near 0 normalized (3 seeds, the 2M expert's data), far
-below HYPO. Given 3M steps, one PPO seed of 3 learns to run on them (42.4; HYPO 83.4 IQM), so Ant's
-budget stays 2M. Larger levels cost HYPO more than they cost PPO (measured on Ant's first data, a 1M
-expert's): with 3 m levels HYPO's IQM fell from 95.0 to 80.1 (3 seeds) while one PPO seed still
-learned to collect levels; with 5 m levels PPO collected none, and HYPO dropped to 67.5.
+HalfCheetah's levels are 20 m, not 2 m: it cannot fall, so shorter levels are within a random
+policy's reach and sparse PPO learns them; 20 m is the smallest size measured that is sparse on most
+seeds while the demos still reach three levels. Ant keeps 2 m levels. The measurements behind both
+(level sizes, seeds, budgets): docs/mujoco.md, "Why these settings".
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """``python -m hypo_bench.demos``: dense expert, references, partial expert, Minari demos.
 
-For a task (DESIGN section 3), in four named steps:
+For a task, in four named steps:
 
 1. :func:`choose_from_run`: train a dense-reward PPO expert through :func:`hypo_bench.plan.train`,
    keeping a policy snapshot at every evaluation (dense early on, since learning curves jump), or

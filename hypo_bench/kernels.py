@@ -2,16 +2,10 @@
 
 numpy's bundled OpenBLAS picks its kernels from the CPU when it loads: on a CPU with AVX-512 the
 SkylakeX kernels, on one with AVX2 only the Haswell kernels. The two round differently, and a
-policy's matrix products feed a chaotic simulator. Measured (2026-12-21, numpy 2.4.6, mujoco
-4.1.0): the shipped Ant expert's 50 reference episodes (``references.json``) run 4,845.57 dense, as
-recorded on the development machine (an Intel Xeon, Haswell's kernels), and 4,943.88 on an AMD EPYC
-with AVX-512, which takes SkylakeX's; there a HYPO run's first evaluation (seed 0) was 35.6 where
-the Intel machine's was 31.9. With ``OPENBLAS_CORETYPE=Haswell`` the AMD machine gives the recorded
-numbers to every digit. The development machines differed between sessions: Hopper's, Walker2d's and
-HalfCheetah's references replay to every digit under SkylakeX's kernels (they were made on a machine
-with AVX-512) and Ant's under Haswell's, as do the MuJoCo suite's runs of 2026-12-19. Haswell's are
-pinned because every x86-64 CPU of the last decade runs them (SkylakeX's need AVX-512), and the
-README's current MuJoCo tables were made with them (tests/test_kernels.py replays both).
+policy's matrix products feed a chaotic simulator, so one seed gives other numbers on another CPU.
+Haswell's are pinned because every x86-64 CPU with AVX2 and FMA runs them (SkylakeX's need AVX-512).
+The measurements, and which shipped data was made with which kernels: docs/reproducibility.md
+(``tests/test_kernels.py`` replays each).
 
 OpenBLAS reads ``OPENBLAS_CORETYPE`` once, when numpy is first imported: :func:`pin_openblas_core`
 runs on ``import hypo_bench`` before anything imports numpy (a process that imported numpy

@@ -1,4 +1,4 @@
-"""Football: a small, fast 2D stand-in for Google Research Football's academy (DESIGN 2.2).
+"""Football: a small, fast 2D stand-in for Google Research Football's academy.
 
 GRF's terms throughout: pitch x in [-1, 1], y in [-0.42, 0.42], goals at x = +-1 with |y| < 0.044;
 0.1 s per step; GRF's speeds; GRF's 19 sticky actions; the ``simple115v2`` observation; academy
@@ -11,27 +11,16 @@ and ``scoring,checkpoints`` (dense).
 * :mod:`domains.football.render`: frames and ``save_episode_animation``;
 * :mod:`domains.football.heuristic`: a scripted "run at goal and shoot" policy.
 
-Benchmark difficulty (GRF's rules and rewards untouched; only the knobs of
-:class:`~domains.football.config.FootballConfig` differ, as each task's ``kwargs``):
+Benchmark difficulty: GRF's rules and rewards are untouched; only the knobs of
+:class:`~domains.football.config.FootballConfig` differ, as each task's ``kwargs``:
 
-* ``breakthrough``: the carrier kicks off at x = -0.3 (``attack_x``; the config default is -0.1),
-  the keeper saves a reachable slow ball with probability 0.75 (``keeper_save_prob``; default 0.9),
-  and shots lose accuracy with distance beyond 8 m (``shot_noise_per_m`` 0.02 rad/m past
-  ``shot_clean_distance`` 8 m; defaults 0.003 rad/m from 0 m). From -0.3 the goal is 71 m away and
-  the first checkpoint 17 m, and a long shot misses: a uniform-random policy scored twice in 3,000
-  episodes. A carrier who gets within 8 m finishes cleanly: the dense PPO expert scores in 90% of
-  its final evaluation (94% for the shipped snapshot), while sparse PPO (1M steps, 3 seeds) scored
-  in 2 evaluations of 153 (5% each). Tried before this setting (1M, seed 0 unless said): the 0.02 rad/m
-  error from 0 m: sparse 0% but the dense expert 51% (it shot from 8-12 m and missed a third of its
-  shots); clean inside 12 m: dense 75%, but sparse PPO learned it in 1 of 3 seeds (63.5% goals);
-  0.01 rad/m from 0 m: dense and sparse both near 47%; from -0.1 with the default noise: sparse 44%.
-  The shipped demos come from a snapshot that scores: demos from snapshots that never score (all
-  those below about 40 normalized here) gave HYPO no goal to learn from (measured on the 12 m setting).
-* ``3v1``: GRF's academy_3_vs_1_with_keeper layout, with a keeper that saves every reachable
-  ball up to 18 m/s and none from 30 m/s (``keeper_save_prob`` 1.0, ``keeper_save_full_speed``
-  18, ``keeper_save_zero_speed`` 30) and shots less accurate with distance
-  (``shot_noise_per_m`` 0.01): long random shots no longer beat the keeper, so the random goal
-  rate falls from about 10% to 2.4% (2,000 episodes) while shots from inside 8 m still score.
+* ``breakthrough``: the carrier kicks off further back (``attack_x`` -0.3), the keeper saves a
+  reachable slow ball with probability 0.75 and shots lose accuracy beyond 8 m, so a random policy
+  almost never scores while a carrier who gets within 8 m finishes cleanly;
+* ``3v1``: GRF's academy_3_vs_1_with_keeper layout with a keeper that saves every reachable ball up to
+  18 m/s and shots less accurate with distance, so long random shots no longer beat the keeper.
+
+The settings tried and the goal rates measured for each: docs/football.md, "Why these settings".
 """
 
 from __future__ import annotations

@@ -55,7 +55,7 @@ class FootballConfig:
     """``breakthrough`` only: x (GRF units) of the ball carrier at kick-off; the two wingers start 0.05
     ahead of it at y = +-0.22. From -0.1 the goal is 60 m away (a 27 m/s shot rolls about 54 m with the
     default friction) and the first checkpoint is 6 m ahead; a random policy scores in about 0.5% of
-    episodes (0.2 before: 1.7%)."""
+    episodes."""
     left_positions: Positions | None = None
     """Override the left team's start positions (GRF units, keeper first); None keeps the task's."""
     right_positions: Positions | None = None

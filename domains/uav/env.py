@@ -8,7 +8,7 @@ the in-process :class:`~domains.uav.mavlink.MiniAutopilot`, which flies the back
 and ATTITUDE telemetry. A NaN action component becomes 0 and out-of-range components are
 clipped; each such step is counted in ``info["setpoint_clip_count"]`` (per episode).
 
-Rewards (DESIGN 2.3, AirsimDRL's constants):
+Rewards (AirsimDRL's constants):
 
 * sparse: ``gate_reward * (1 + k/5)`` when gate k (1-based) is passed, ``crash_penalty`` (-2) on a
   crash (obstacle, wall, ceiling, floor) or on flying back past the start;
