@@ -181,3 +181,15 @@ def test_every_built_in_domain_has_smoke_settings():
         for entry in metadata.entry_points(group=reg.DOMAIN_GROUP)) if dist == reg.PROJECT}
     assert built_in >= {"mujoco", "football", "uav", "driving"}
     assert set(SMOKE_DOMAIN_ARGS) == built_in
+
+
+# ----------------------------------------------------------------------------------- the README
+def test_the_readme_is_short_and_its_links_resolve():
+    # The README is the five-minute read (results, history and details live in docs/ and CHANGELOG.md,
+    # whose links `mkdocs build --strict` checks in CI); every relative link in it names a file that exists.
+    text = (ROOT / "README.md").read_text()
+    assert len(text) <= 15_000, len(text)
+    links = [link for link in re.findall(r"\]\(([^)\s]+)\)", text) if "://" not in link]
+    assert links
+    missing = [link for link in links if not (ROOT / link.split("#")[0]).exists()]
+    assert not missing, missing
