@@ -107,6 +107,29 @@ def _readme_main_job() -> list[str]:
     return [part.strip() for part in line.split("&&")]
 
 
+def _readme_test_command() -> list[str]:
+    """The README's test command: `pip install torch==X && pip install -e ".[test]" && ruff check . && ...`."""
+    text = (ROOT / "README.md").read_text()
+    line = next(x for x in text.splitlines() if x.startswith("pip install torch==") and "[test]" in x)
+    return [part.strip() for part in line.split("&&")]
+
+
+def test_ci_runs_the_readme_test_command_in_its_order():
+    # .ci/run is "the README's install and test": every step of the README's command, in order, is a
+    # command of the script (which adds only quiet flags, python -m, and pytest's log and cache options).
+    steps = []
+    for line in (ROOT / ".ci" / "run").read_text().splitlines():
+        line = line.strip()
+        if line and not line.startswith(("#", "set ", "cd ", "VENV=", "python3 -m venv", "source ", "status=",
+                                         "if ", "echo ", "exit", "fi")):
+            steps.append(" ".join(line.removeprefix("python -m ").replace("--quiet ", "").split()))
+    steps = [s for s in steps if s != "pip install --upgrade pip"]
+    readme = _readme_test_command()
+    assert len(steps) == len(readme), (steps, readme)
+    for ci_step, readme_step in zip(steps, readme, strict=True):
+        assert ci_step.startswith(readme_step.removeprefix("python -m ")), (ci_step, readme_step)
+
+
 def test_dockerfile_passes_hadolint():
     import shutil
     import subprocess
@@ -158,3 +181,15 @@ def test_every_built_in_domain_has_smoke_settings():
         for entry in metadata.entry_points(group=reg.DOMAIN_GROUP)) if dist == reg.PROJECT}
     assert built_in >= {"mujoco", "football", "uav", "driving"}
     assert set(SMOKE_DOMAIN_ARGS) == built_in
+
+
+# ----------------------------------------------------------------------------------- the README
+def test_the_readme_is_short_and_its_links_resolve():
+    # The README is the five-minute read (results, history and details live in docs/ and CHANGELOG.md,
+    # whose links `mkdocs build --strict` checks in CI); every relative link in it names a file that exists.
+    text = (ROOT / "README.md").read_text()
+    assert len(text) <= 15_000, len(text)
+    links = [link for link in re.findall(r"\]\(([^)\s]+)\)", text) if "://" not in link]
+    assert links
+    missing = [link for link in links if not (ROOT / link.split("#")[0]).exists()]
+    assert not missing, missing
