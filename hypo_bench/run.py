@@ -3,7 +3,7 @@
     python -m hypo_bench.run --domain uav                      # HYPO, default task and budget
     python -m hypo_bench.run --domain mujoco --task hopper --algo ppo --reward dense --steps 1e6
     python -m hypo_bench.run --domain mujoco --set learning_rate=1e-4 --set train.eval_episodes=10
-    python -m hypo_bench.run --resume runs/mujoco-hopper-hypo-s0-20261213-101500
+    python -m hypo_bench.run --resume runs/mujoco-hopper-hypo-s0-b4848660
     python -m hypo_bench.run --list
 
 Bad input (unknown names, a non-positive budget, an unwritable folder, a run folder or
