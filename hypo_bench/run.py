@@ -170,13 +170,11 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def make_steps(text: str) -> int:
+    """``--steps`` of a resume, parsed as the setting it is (checked with the rest by the resume)."""
     try:
-        steps = parse_value(text, int)
+        return parse_value(text, int)
     except ValueError as exc:
         raise HarnessError(f"bad value for --steps: {exc}") from exc
-    if steps <= 0:
-        raise HarnessError(f"the budget must be a positive whole number of steps, got {text}")
-    return steps
 
 
 if __name__ == "__main__":

@@ -32,7 +32,7 @@ from agents.base import Algorithm, AlgorithmError
 from agents.rollout import Demonstrations, Rollout
 from domains.base import SIM_STATE_HOOKS, Domain, ReferenceScores, Task
 from hypo_bench.callbacks import Callback
-from hypo_bench.config import TrainConfig
+from hypo_bench.config import TrainConfig, check_train
 from hypo_bench.evaluation import clip_actions
 from hypo_bench.registry import HarnessError
 from hypo_bench.rundir import BASE_COLUMNS
@@ -71,10 +71,7 @@ class Trainer:
 
     def __init__(self, ctx: RunContext, config: TrainConfig, callbacks: Sequence[Callback] = ()):
         self.ctx, self.config = ctx, config
-        if config.total_steps <= 0:
-            raise HarnessError(f"the budget must be positive, got {config.total_steps}")
-        if config.num_envs <= 0:
-            raise HarnessError(f"num_envs must be positive, got {config.num_envs}")
+        check_train(config)
         torch.set_num_threads(max(1, config.torch_threads))
         self.seeds = RunSeeds(config.seed)
         self.seeds.seed_globals()
