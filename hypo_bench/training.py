@@ -26,7 +26,7 @@ import socket
 import sys
 import time
 from collections import deque
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
@@ -64,6 +64,22 @@ BASE_COLUMNS = (
 )
 
 
+NEUTRAL = "hypo_bench.neutral"
+"""Field metadata key of the loop settings made with :func:`neutral_setting`."""
+
+
+def neutral_setting(default: Any) -> Any:
+    """A dataclass field for a loop setting that may differ between the seeds of one experiment: the seed
+    itself, and settings of display, speed or extra files that leave what a run measures as it is. The
+    report aggregates runs that differ only in these."""
+    return field(default=default, metadata={NEUTRAL: True})
+
+
+def neutral_fields(config_class: type) -> frozenset[str]:
+    """The fields of ``config_class`` made with :func:`neutral_setting`."""
+    return frozenset(f.name for f in fields(config_class) if f.metadata.get(NEUTRAL))
+
+
 @dataclass
 class TrainConfig:
     """Settings of the loop itself (the algorithm's live in its own config)."""
@@ -72,7 +88,7 @@ class TrainConfig:
     """Env steps to train for, summed over the vector envs."""
     num_envs: int = 8
     """Environments stepped side by side (Gymnasium SyncVectorEnv, same-step autoreset)."""
-    seed: int = 0
+    seed: int = neutral_setting(0)
     """Seed of torch, numpy and the training envs; evaluation uses a separate seed derived from it."""
     reward: str = "sparse"
     """Reward the learner trains on: sparse (learners) or dense (the expert)."""
@@ -86,15 +102,15 @@ class TrainConfig:
     """Env steps between evaluations before ``eval_early_until`` (0: same as eval_every)."""
     eval_early_until: int = 0
     """Until this step, evaluate every ``eval_every_early`` steps (learning curves jump early)."""
-    snapshot_policies: bool = False
+    snapshot_policies: bool = neutral_setting(False)
     """Keep a checkpoint of every evaluation under checkpoints/ (the demo pipeline uses them)."""
-    torch_threads: int = 1
+    torch_threads: int = neutral_setting(1)
     """Torch intra-op threads (small MLPs are fastest on one)."""
-    progress: bool = True
+    progress: bool = neutral_setting(True)
     """Show a progress bar with steps/s and the latest normalized score."""
-    tensorboard: bool = True
+    tensorboard: bool = neutral_setting(True)
     """Write TensorBoard event files into the run folder."""
-    render_final: bool = False
+    render_final: bool = neutral_setting(False)
     """Render one episode of the final policy into the run folder (if the domain can)."""
     env_config: dict[str, Any] = field(default_factory=dict)
     """Config passed to the task's environment (both training and evaluation)."""
