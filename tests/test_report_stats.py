@@ -37,10 +37,10 @@ def _run(tmp_path, name, scores, demo=27.5):
 
 def test_last_ten_mean_and_the_step_past_demo_plus_25(tmp_path):
     scores = [27.0] * 5 + [52.4, 52.5, 90.0] + [80.0] * 9 + [30.0]
-    data = report._load(_run(tmp_path, "a", scores))
+    data = report.load_run(_run(tmp_path, "a", scores))
     assert data["last"] == pytest.approx((9 * 80.0 + 30.0) / 10)
     assert data["passed_step"] == 6000  # 52.5 = 27.5 + 25 is the first pass, at the 7th evaluation
-    assert report._load(_run(tmp_path, "b", [27.0] * 12))["passed_step"] is None
+    assert report.load_run(_run(tmp_path, "b", [27.0] * 12))["passed_step"] is None
 
 
 def test_table_counts_the_seeds_that_passed(tmp_path):
@@ -53,10 +53,10 @@ def test_table_counts_the_seeds_that_passed(tmp_path):
 
 def test_offline_runs_are_told_apart_for_the_curves():
     # BC's curve is over gradient steps: the figure draws it as a level, not against env steps.
-    from hypo_bench.report import _online
+    from hypo_bench.report import is_online
 
-    assert _online("bc", {}) is False and _online("hypo", {}) is True
-    assert _online("bc", {"online": True}) is True  # the run's own record wins
+    assert is_online("bc", {}) is False and is_online("hypo", {}) is True
+    assert is_online("bc", {"online": True}) is True  # the run's own record wins
 
 
 def _synthetic(tmp_path, task, algo, seed, level, config=None, *, name=None, scores=None, demos=None, demo=27.5,
@@ -160,6 +160,54 @@ def test_a_setting_added_after_a_run_compares_as_its_default(tmp_path, capsys):
     assert "differ in algo_config.anneal_lr" in capsys.readouterr().err
 
 
+# The loop settings that may differ between the seeds of one aggregate, with two values of each.
+NEUTRAL_LOOP = {"seed": (0, 1), "progress": (True, False), "tensorboard": (True, False), "torch_threads": (1, 4),
+                "render_final": (False, True), "snapshot_policies": (False, True)}
+
+
+def test_the_neutral_loop_settings_are_marked_on_train_config():
+    # A lost mark splits the seeds of one experiment; a mark added by mistake merges two experiments.
+    from hypo_bench.training import TrainConfig, neutral_fields
+
+    assert neutral_fields(TrainConfig) == set(NEUTRAL_LOOP)
+
+
+@pytest.mark.parametrize("name, values", NEUTRAL_LOOP.items())
+def test_runs_differing_in_a_neutral_loop_setting_share_an_aggregate(tmp_path, name, values):
+    for seed, value in enumerate(values):
+        _synthetic(tmp_path, "hopper", "hypo", seed, 80.0 + seed, train={name: value})
+    groups = report.group_runs(report.find_runs([tmp_path]))
+    assert [len(runs) for runs in groups.values()] == [2]
+
+
+def _changed(value):
+    """Another value of ``value``'s type."""
+    if isinstance(value, bool):
+        return not value
+    if isinstance(value, int):
+        return value + 1
+    if isinstance(value, str):
+        return value + "-other"
+    return {"other": 1}
+
+
+def test_runs_differing_in_any_other_loop_setting_are_told_apart(tmp_path):
+    from dataclasses import fields
+
+    from hypo_bench.registry import HarnessError
+    from hypo_bench.training import TrainConfig, config_dict
+
+    defaults = config_dict(TrainConfig())
+    others = [f.name for f in fields(TrainConfig) if f.name not in NEUTRAL_LOOP]
+    assert "total_steps" in others and "env_config" in others
+    for name in others:
+        root = tmp_path / name
+        _synthetic(root, "hopper", "hypo", 0, 80.0)
+        _synthetic(root, "hopper", "hypo", 1, 85.0, train={name: _changed(defaults[name])})
+        with pytest.raises(HarnessError, match=f"differ in train\\.{name}"):
+            report.group_runs(report.find_runs([root]))
+
+
 def test_mixed_configs_are_refused_unless_asked(tmp_path, capsys):
     _synthetic(tmp_path, "hopper", "hypo", 0, 80.0, {"lr": 1})
     _synthetic(tmp_path, "hopper", "hypo", 1, 85.0, {"lr": 2})
@@ -171,6 +219,7 @@ def test_mixed_configs_are_refused_unless_asked(tmp_path, capsys):
 
 def test_runs_on_two_scales_are_refused_and_renormalize_puts_them_on_the_current_one(tmp_path, capsys, monkeypatch):
     from domains.base import ReferenceScores
+    from hypo_bench import registry as reg
 
     # Same config, but seed 1 was made after the task's data was remade: its references differ.
     _synthetic(tmp_path, "hopper", "hypo", 0, 50.0, scores=[50.0] * 11 + [60.0], demo=27.5)
@@ -181,14 +230,14 @@ def test_runs_on_two_scales_are_refused_and_renormalize_puts_them_on_the_current
     assert report.main([str(tmp_path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "differ in references" in err[0]
-    assert report._load(tmp_path / "hopper-hypo-s0")["passed_step"] == 11_000  # 60 >= 27.5 + 25
+    assert report.load_run(tmp_path / "hopper-hypo-s0")["passed_step"] == 11_000  # 60 >= 27.5 + 25
     # Against current references random 0, expert 200 (by hand): seed 0's x on random 10 / expert 110 is
     # a dense return of 10 + x, so (10 + x) / 2: its last-10 mean 51 reads 30.5, its final 60 reads 35;
     # its demo line 27.5 reads 18.75, and 35 < 18.75 + 25, so it no longer passes. Seed 1 stays at 20.
     # A PPO run learned from no dataset: its demo line becomes the current data's (demo 50 dense: 25).
     _synthetic(tmp_path, "hopper", "ppo", 0, 5.0, demos={"normalized_score": 27.5, "source": "shipped references"})
-    monkeypatch.setattr(report.reg, "references", lambda *args, **kwargs: ReferenceScores(0.0, 200.0))
-    monkeypatch.setattr(report.reg, "reference_info", lambda *args, **kwargs: {"random": 0.0, "expert": 200.0,
+    monkeypatch.setattr(reg, "references", lambda *args, **kwargs: ReferenceScores(0.0, 200.0))
+    monkeypatch.setattr(reg, "reference_info", lambda *args, **kwargs: {"random": 0.0, "expert": 200.0,
                                                                                 "demo": 50.0})
     groups = report.group_runs(report.find_runs([tmp_path]), renormalize=True)
     (ppo,) = groups[("mujoco", "hopper", "ppo")]
