@@ -138,8 +138,7 @@ def test_a_report_without_hypo_writes_an_empty_improvement_table_not_an_empty_fi
 def test_a_setting_added_after_a_run_compares_as_its_default(tmp_path, capsys):
     # A run made before a setting existed has no record of it and ran with its default (a new setting's
     # default keeps the old behaviour): it aggregates with a run that records the default, and is told
-    # apart from one that set another value. Seen: Hopper's sparse PPO seeds from before `train.recipe`
-    # were refused beside seed 2 made after it.
+    # apart from one that set another value.
     from agents.ppo import PPOConfig
     from hypo_bench.training import config_dict
 
@@ -459,8 +458,7 @@ def test_reports_say_the_budget_versions_and_commit_the_runs_recorded(tmp_path, 
 
 
 def test_a_run_made_from_an_edited_tree_is_reported_as_not_its_commit(tmp_path):
-    # The suite's Hopper runs recorded commit 5218d6d2 and an edited tree (the code committed next);
-    # the report listed "5218d6d2 (5 runs)", so the runs read as that commit's and did not reproduce from it.
+    # A run made from an edited tree did not run its commit's code: the commit alone would claim it did.
     for seed, dirty in enumerate((True, False, None)):
         run = _synthetic(tmp_path / "runs", "hopper", "hypo", seed, 50.0)
         record = json.loads((run / "config.json").read_text())
