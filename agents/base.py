@@ -30,26 +30,19 @@ What it must declare
     ``metric_names``: every metric ``update`` returns, in ``metrics.csv`` order. The loop raises
     :class:`AlgorithmError` on a metric not declared (nothing is dropped silently).
 
-The on-policy core (``agents.ppo.PPO``) calls the hooks below in its update; an algorithm built on
-it overrides only these: ``update_rewards`` (the reward the update sees), ``extra_updates``
-(discriminators, guiders: run before the policy update), ``extra_loss`` (added to the policy loss
-of each minibatch), the per-step ``extras`` of ``act``, and ``acting_copies`` (the fast copies of
-the nets acting uses, rebuilt after ``refresh_acting()``).
+That is all the harness needs. The shared implementations live elsewhere in ``agents``: acting with
+one actor on normalized observations and the demos as tensors in :class:`agents.acting.ActorAlgorithm`,
+the on-policy core and the hooks an algorithm on it overrides in :mod:`agents.ppo` (``PPOHooks``).
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any, ClassVar, NamedTuple, Protocol
+from typing import Any, ClassVar, NamedTuple, Protocol
 
 import gymnasium as gym
 import numpy as np
 
 from agents.rollout import Demonstrations, Rollout
-
-if TYPE_CHECKING:
-    import torch
-
-    from agents.nets import Distribution
 
 
 class AlgorithmError(ValueError):
@@ -144,28 +137,3 @@ class Algorithm:
         """A deterministic-capable acting policy from what ``export_policy`` returned (no demos
         needed: an algorithm that learns from demos still acts with its policy alone)."""
         raise NotImplementedError
-
-    # ------------------------------------------------------------------ on-policy core hooks
-    def update_rewards(self, rollout: Rollout) -> torch.Tensor:
-        """The reward the update sees, ``[T, N]``. Default: the environment's."""
-        return rollout.rewards
-
-    def extra_updates(self, rollout: Rollout) -> dict[str, float]:
-        """Updates run before the policy update (discriminators, guiders); returns metrics. Default: none."""
-        return {}
-
-    def extra_loss(self, batch: dict[str, torch.Tensor], dist: Distribution) -> tuple[torch.Tensor, dict]:
-        """A term added to one minibatch's policy loss, and its metrics. ``batch`` holds the rollout's
-        standard fields and its extras by name. Default: none."""
-        import torch
-
-        return torch.zeros(()), {}
-
-    def acting_copies(self) -> dict[str, Any]:
-        """The fast copies of the nets ``act`` uses (the core builds them lazily; a subclass that acts
-        with more nets adds its own)."""
-        return {}
-
-    def refresh_acting(self) -> None:
-        """Drop the acting copies: call after changing a net or the normalizer outside ``update`` /
-        ``load_state_dict`` / ``update_obs_normalizer``."""

@@ -13,11 +13,9 @@ from dataclasses import asdict, dataclass
 from typing import Any, ClassVar
 
 import gymnasium as gym
-import numpy as np
 import torch
 
-from agents.base import Algorithm, AlgorithmError, PolicyStep
-from agents.nets import Actor, NumpyActor, NumpyNormalizer, ObsNormalizer, obs_dim_of
+from agents.acting import ActorAlgorithm
 from agents.optim import FlatAdam
 from agents.rollout import Demonstrations
 
@@ -46,7 +44,7 @@ class BCConfig:
     """Fit the Gaussian's log-std too (maximum likelihood); False fits the mean only."""
 
 
-class BC(Algorithm):
+class BC(ActorAlgorithm):
     """Behaviour cloning on the demos (offline; observations and actions only)."""
 
     name: ClassVar[str] = "bc"
@@ -58,48 +56,19 @@ class BC(Algorithm):
     def __init__(self, observation_space: gym.Space, action_space: gym.Space, config: BCConfig | None = None,
                  demos: Demonstrations | None = None, total_steps: int = 1, seed: int = 0) -> None:
         config = config or BCConfig()
+        # Without demos it is a policy being loaded (load_policy): it acts but cannot train.
         super().__init__(observation_space, action_space, config, demos, total_steps, seed)
-        self.obs_dim = obs_dim_of(observation_space)
-        self.discrete = isinstance(action_space, gym.spaces.Discrete)
-        self.obs_normalizer = ObsNormalizer((self.obs_dim,), enabled=config.normalize_obs)
-        self.actor = Actor(self.obs_dim, action_space, config.hidden, config.activation, config.log_std_init,
-                           config.tanh_mean)
         fitted = [p for name, p in self.actor.named_parameters() if name != "log_std" or config.fit_std]
         self.optimizer = FlatAdam(fitted, config.learning_rate)
         self.sample_rng = torch.Generator().manual_seed(int(seed))
-        self.act_rng = np.random.default_rng(int(seed) % 2**63)
-        self.demo_obs = self.demo_actions = None
-        if demos is not None:
-            if len(demos) == 0:
-                raise AlgorithmError("BC needs demonstrations (the set is empty)")
-            self.demo_obs = torch.as_tensor(demos.observations, dtype=torch.float32).reshape(len(demos), -1)
-            if self.demo_obs.shape[1] != self.obs_dim:
-                raise AlgorithmError(f"demo observations have {self.demo_obs.shape[1]} dims, the env {self.obs_dim}")
-            actions = torch.as_tensor(demos.actions)
-            self.demo_actions = actions.reshape(-1).long() if self.discrete else actions.float()
+        if self.demo_obs is not None and self.demo_actions is not None:
+            if self.discrete:
+                self.demo_actions = self.demo_actions.reshape(-1).long()  # the categorical's class indices
             self.obs_normalizer.update(self.demo_obs)
-        self._frozen: dict[str, Any] | None = None
 
     @property
     def rollout_steps(self) -> int:
         return int(self.config.steps_per_update)
-
-    # ---------------------------------------------------------------- acting
-    def acting_copies(self) -> dict[str, Any]:
-        return {"normalizer": NumpyNormalizer(self.obs_normalizer), "actor": NumpyActor(self.actor)}
-
-    def refresh_acting(self) -> None:
-        self._frozen = None
-
-    def act(self, obs: np.ndarray, deterministic: bool = False) -> PolicyStep:
-        if self._frozen is None:
-            self._frozen = self.acting_copies()
-        x = self._frozen["normalizer"](np.asarray(obs, dtype=np.float32).reshape(-1, self.obs_dim))
-        action, log_prob = self._frozen["actor"].act(x, self.act_rng, deterministic)
-        return PolicyStep(action, log_prob, None, {})
-
-    def value(self, obs: np.ndarray) -> np.ndarray:
-        raise AlgorithmError("BC has no value function (it is offline)")
 
     # ---------------------------------------------------------------- learning
     def bc_loss(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
@@ -107,23 +76,22 @@ class BC(Algorithm):
         return -self.actor(self.obs_normalizer(obs)).log_prob(actions).mean()
 
     def update(self, rollout: Any = None) -> dict[str, float]:
-        if self.demo_obs is None:
-            raise AlgorithmError("BC needs demonstrations to train (this one was loaded as a policy)")
+        demo_obs, demo_actions = self.require_demos()
         c = self.config
         loss = torch.zeros(())
         for _ in range(c.steps_per_update):
-            idx = torch.randint(0, len(self.demo_obs), (c.batch_size,), generator=self.sample_rng)
-            loss = self.bc_loss(self.demo_obs[idx], self.demo_actions[idx])
+            idx = torch.randint(0, len(demo_obs), (c.batch_size,), generator=self.sample_rng)
+            loss = self.bc_loss(demo_obs[idx], demo_actions[idx])
             self.optimizer.zero_grad()
             loss.backward()
             self.optimizer.step()
         self.refresh_acting()
         with torch.no_grad():
-            mode = self.actor(self.obs_normalizer(self.demo_obs)).mode()
+            mode = self.actor(self.obs_normalizer(demo_obs)).mode()
             if self.discrete:
-                error = float((mode != self.demo_actions).float().mean())  # the share of actions missed
+                error = float((mode != demo_actions).float().mean())  # the share of actions missed
             else:
-                error = float((mode - self.demo_actions).abs().mean())
+                error = float((mode - demo_actions).abs().mean())
         return {"bc/loss": float(loss.detach()), "bc/action_error": error, "charts/learning_rate": c.learning_rate}
 
     # ---------------------------------------------------------------- persistence

@@ -20,7 +20,6 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from agents.base import AlgorithmError
 from agents.nets import action_feature_dim, action_features, discriminator_step, mlp
 from agents.optim import FlatAdam
 from agents.ppo import PPO, PPOConfig
@@ -88,12 +87,7 @@ class GAIL(PPO):
                  demos: Demonstrations | None = None, total_steps: int = 1, seed: int = 0) -> None:
         config = config or self.config_class()
         super().__init__(observation_space, action_space, config, demos, total_steps, seed)
-        if demos is None or len(demos) == 0:
-            raise AlgorithmError(f"{self.name} needs demonstrations (none were given)")
-        self.demo_obs = torch.as_tensor(demos.observations, dtype=torch.float32).reshape(len(demos), -1)
-        self.demo_actions = torch.as_tensor(demos.actions, dtype=torch.float32)
-        if self.demo_obs.shape[1] != self.obs_dim:
-            raise AlgorithmError(f"demo observations have {self.demo_obs.shape[1]} dims, the env {self.obs_dim}")
+        self.require_demos()
         # The discriminator has random streams of its own (init and sampling), so the PPO core draws
         # exactly what it would without it: POfD with lambda 0 is PPO, to the digit.
         with torch.random.fork_rng():
@@ -110,7 +104,7 @@ class GAIL(PPO):
             logits = self.disc(obs, rollout.flat("env_actions"))
         return gail_reward(logits).reshape(rollout.rewards.shape)
 
-    # ---------------------------------------------------------------- the hooks of agents.base
+    # ---------------------------------------------------------------- the PPO core's hooks
     def extra_updates(self, rollout: Rollout) -> dict[str, float]:
         return self.update_discriminator(rollout)
 

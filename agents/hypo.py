@@ -79,7 +79,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from agents.base import AlgorithmError, PolicyStep
+from agents.base import AlgorithmError
 from agents.nets import (
     DiagGaussian,
     Distribution,
@@ -287,12 +287,7 @@ class HYPO(PPO):
         config = config or HYPOConfig()
         _validate(config)
         super().__init__(observation_space, action_space, config, demos, total_steps, seed)
-        if demos is None or len(demos) == 0:
-            raise AlgorithmError("HYPO needs demonstrations (none were given)")
-        self.demo_obs = torch.as_tensor(demos.observations, dtype=torch.float32).reshape(len(demos), -1)
-        self.demo_actions = torch.as_tensor(demos.actions, dtype=torch.float32)
-        if self.demo_obs.shape[1] != self.obs_dim:
-            raise AlgorithmError(f"demo observations have {self.demo_obs.shape[1]} dims, the env {self.obs_dim}")
+        self.require_demos()
         c = config
         self.guider = self.make_actor()
         self.disc = Discriminator(self.obs_dim, action_space, c.disc_hidden)
@@ -313,13 +308,12 @@ class HYPO(PPO):
         # step count (a log-std skipped by pre-training would otherwise take 3-6x guider_lr steps).
         self.guider_optimizer = FlatAdam(list(self.guider.parameters()), c.guider_lr)
         if c.agent_from_guider:
+            # In place: the actor's parameters stay views of the PPO core's optimizer buffer, which
+            # has taken no step yet, so that optimizer already starts from the guider's weights.
             self.actor.load_state_dict(self.guider.state_dict())
             if c.agent_log_std is not None and not self.discrete:
                 with torch.no_grad():
                     self.actor.log_std.fill_(c.agent_log_std)
-        # The actor was replaced: the agent's optimizer must track the new parameter values.
-        self.optimizer = FlatAdam(list(self.actor.parameters()) + list(self.critic.parameters()),
-                                   c.learning_rate, c.adam_eps)
         self.refresh_acting()
 
     # ---------------------------------------------------------------- data
@@ -371,17 +365,15 @@ class HYPO(PPO):
     def acting_copies(self) -> dict[str, Any]:
         return {**super().acting_copies(), "guider": NumpyActor(self.guider)}
 
-    def act(self, obs: np.ndarray, deterministic: bool = False) -> PolicyStep:
-        x = self._np_obs(obs)  # normalized once for the agent and the guider
-        step = self._act_normalized(x, deterministic)
-        if not deterministic and self.config.kl_target == "collection":
-            # The KL target is the guider as it was when the state was visited: a per-step extra the
-            # rollout stores and extra_loss reads back from the minibatch.
-            for key, value in self.frozen()["guider"].params(x).items():
-                step.extras[f"guider_{key}"] = np.ascontiguousarray(value, dtype=np.float32)
-        return step
+    def act_extras(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        """The KL target is the guider as it was when the state was visited: a per-step extra the
+        rollout stores and extra_loss reads back from the minibatch."""
+        if self.config.kl_target != "collection":
+            return {}
+        params = self.frozen()["guider"].params(x)
+        return {f"guider_{key}": np.ascontiguousarray(value, dtype=np.float32) for key, value in params.items()}
 
-    # ---------------------------------------------------------------- extension points
+    # ---------------------------------------------------------------- the PPO core's hooks
     def extra_updates(self, rollout: Rollout) -> dict[str, float]:
         c = self.config
         self.global_step = rollout.global_step

@@ -31,17 +31,13 @@ import gymnasium as gym
 import numpy as np
 import torch
 
-from agents.base import Algorithm, AlgorithmError, PolicyStep
+from agents.acting import ActorAlgorithm
+from agents.base import AlgorithmError
 from agents.gail import SADiscriminator, discriminator_loss, gail_reward
 from agents.nets import (
-    Actor,
     Critic,
-    NumpyActor,
     NumpyMLP,
-    NumpyNormalizer,
-    ObsNormalizer,
     discriminator_step,
-    obs_dim_of,
 )
 from agents.optim import FlatAdam
 from agents.ppo import PPOConfig
@@ -118,7 +114,7 @@ def delta_update(delta: float, iteration: int, current_return: float, recent: li
     return delta
 
 
-class LOGO(Algorithm):
+class LOGO(ActorAlgorithm):
     """LOGO: TRPO on the sparse reward, then a TRPO step toward the demos in a shrinking trust region."""
 
     name: ClassVar[str] = "logo"
@@ -133,70 +129,34 @@ class LOGO(Algorithm):
     def __init__(self, observation_space: gym.Space, action_space: gym.Space, config: LOGOConfig | None = None,
                  demos: Demonstrations | None = None, total_steps: int = 1, seed: int = 0) -> None:
         config = config or LOGOConfig()
+        # Without demos it is a policy being loaded: it acts but cannot train.
         super().__init__(observation_space, action_space, config, demos, total_steps, seed)
         c = config
-        self.obs_dim = obs_dim_of(observation_space)
-        self.discrete = isinstance(action_space, gym.spaces.Discrete)
-        self.obs_normalizer = ObsNormalizer((self.obs_dim,), enabled=c.normalize_obs)
-        self.actor = Actor(self.obs_dim, action_space, c.hidden, c.activation, c.log_std_init, c.tanh_mean)
-        self.critic = Critic(self.obs_dim, c.hidden, c.activation)
+        self.critic: Critic  # V of the sparse reward (built by ActorAlgorithm: LOGO is online)
         self.critic_demo = Critic(self.obs_dim, c.hidden, c.activation)
-        self.act_rng = np.random.default_rng(int(seed) % 2**63)
-        self.demo_obs = self.demo_actions = None
-        if demos is not None:
-            if len(demos) == 0:
-                raise AlgorithmError("LOGO needs demonstrations (the set is empty)")
-            self.demo_obs = torch.as_tensor(demos.observations, dtype=torch.float32).reshape(len(demos), -1)
-            if self.demo_obs.shape[1] != self.obs_dim:
-                raise AlgorithmError(f"demo observations have {self.demo_obs.shape[1]} dims, the env {self.obs_dim}")
-            self.demo_actions = torch.as_tensor(demos.actions, dtype=torch.float32)
         self.disc = SADiscriminator(self.obs_dim, action_space, c.disc_hidden)
         self.disc_optimizer = FlatAdam(list(self.disc.parameters()), c.disc_lr)
         self.delta = float(c.delta_0)
         self.iteration = 0
         self.recent_returns: deque[float] = deque(maxlen=c.delta_window)
         self.episode_acc: np.ndarray | None = None
-        self._frozen: dict[str, Any] | None = None
 
     # ---------------------------------------------------------------- acting
     def acting_copies(self) -> dict[str, Any]:
-        return {"normalizer": NumpyNormalizer(self.obs_normalizer), "actor": NumpyActor(self.actor),
-                "critic": NumpyMLP(self.critic.net), "critic_demo": NumpyMLP(self.critic_demo.net)}
+        return {**super().acting_copies(), "critic_demo": NumpyMLP(self.critic_demo.net)}
 
-    def refresh_acting(self) -> None:
-        self._frozen = None
-
-    def _copies(self) -> dict[str, Any]:
-        if self._frozen is None:
-            self._frozen = self.acting_copies()
-        return self._frozen
-
-    def _np_obs(self, obs: np.ndarray) -> np.ndarray:
-        return self._copies()["normalizer"](np.asarray(obs, dtype=np.float32).reshape(-1, self.obs_dim))
-
-    def act(self, obs: np.ndarray, deterministic: bool = False) -> PolicyStep:
-        x = self._np_obs(obs)
-        copies = self._copies()
-        action, log_prob = copies["actor"].act(x, self.act_rng, deterministic)
-        if deterministic:
-            return PolicyStep(action, log_prob, None, {})
-        # The demo critic's value rides along as a per-step extra (its GAE needs it).
-        return PolicyStep(action, log_prob, copies["critic"](x)[:, 0], {"value_demo": copies["critic_demo"](x)[:, 0]})
-
-    def value(self, obs: np.ndarray) -> np.ndarray:
-        return self._copies()["critic"](self._np_obs(obs))[:, 0]
+    def act_extras(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        """The demo critic's value rides along as a per-step extra (its GAE needs it)."""
+        return {"value_demo": self.frozen()["critic_demo"](x)[:, 0]}
 
     def value_demo(self, obs: np.ndarray) -> np.ndarray:
-        return self._copies()["critic_demo"](self._np_obs(obs))[:, 0]
-
-    def update_obs_normalizer(self, obs: np.ndarray) -> None:
-        self.obs_normalizer.update(obs)
-        self.refresh_acting()
+        return self.frozen()["critic_demo"](self.normalized(obs))[:, 0]
 
     # ---------------------------------------------------------------- learning
     def update(self, rollout: Rollout | None) -> dict[str, float]:
-        if rollout is None or self.demo_obs is None:
-            raise AlgorithmError("LOGO learns from rollouts and demonstrations")
+        if rollout is None:
+            raise AlgorithmError("LOGO learns from rollouts")
+        self.require_demos()
         c = self.config
         metrics = self.update_discriminator(rollout)
         obs = self.obs_normalizer(rollout.flat("obs"))

@@ -1,16 +1,18 @@
 """PPO with a clipped surrogate: the shared on-policy core.
 
-Every online algorithm of hypo-bench is this class plus some of the hooks ``agents.base`` declares:
+GAIL, POfD and HYPO are this class plus some of the hooks :class:`PPOHooks` declares, and nothing
+else of the core changes for them:
 
-* ``update_rewards``: the reward the update sees (GAIL's discriminator reward, POfD's mix);
 * ``extra_updates``: extra updates per iteration, run before the policy update
   (a discriminator, HYPO's guider);
+* ``update_rewards``: the reward the update sees (GAIL's discriminator reward, POfD's mix);
 * ``extra_loss``: extra terms in the policy loss (HYPO's KL to the guider);
-* per-step ``extras`` from ``act`` (HYPO: the guider's action distribution at collection) and
-  ``acting_copies`` (the numpy copies of the nets acting uses).
+* and, from acting (:class:`agents.acting.ActorAlgorithm`), ``act_extras`` (per-step arrays the
+  rollout stores: HYPO's guider distribution at collection) and ``acting_copies`` (more nets to act with).
 
-One update is three named steps, as SB3 separates collecting from training: ``prepare_batch``
-(rewards, GAE, the flat batch), ``minibatch_step`` (one gradient step), ``explained_variance``.
+One update is one named pipeline, in this order: ``extra_updates``, ``prepare_batch`` (``update_rewards``,
+GAE, the flat batch), ``update_epochs`` passes of ``minibatch_step`` (one gradient step, with
+``extra_loss``), ``explained_variance``.
 
 ``ppo`` itself trains on the environment's reward alone: the sparse reward as a baseline, the
 dense reward as the expert.
@@ -23,20 +25,10 @@ from dataclasses import fields as dataclass_fields
 from typing import Any, ClassVar
 
 import gymnasium as gym
-import numpy as np
 import torch
 
-from agents.base import Algorithm, PolicyStep
-from agents.nets import (
-    Actor,
-    Critic,
-    Distribution,
-    NumpyActor,
-    NumpyMLP,
-    NumpyNormalizer,
-    ObsNormalizer,
-    obs_dim_of,
-)
+from agents.acting import ActorAlgorithm
+from agents.nets import Distribution
 from agents.optim import FlatAdam
 from agents.ppo_loss import GaussianPPOLoss
 from agents.rollout import Demonstrations, Rollout, compute_gae
@@ -105,7 +97,28 @@ override some in ``Domain.learner_settings``): the harness sets each field an al
 so ppo, gail, pofd, logo and hypo differ by their method only. The dense expert keeps PPO's defaults."""
 
 
-class PPO(Algorithm):
+class PPOHooks:
+    """What an algorithm on the PPO core may override; the defaults are plain PPO.
+
+    ``PPO.update`` calls ``extra_updates`` once, then ``update_rewards`` once (while preparing the
+    batch), then ``extra_loss`` on every minibatch.
+    """
+
+    def extra_updates(self, rollout: Rollout) -> dict[str, float]:
+        """Updates run before the policy update (discriminators, guiders); returns metrics."""
+        return {}
+
+    def update_rewards(self, rollout: Rollout) -> torch.Tensor:
+        """The reward the update sees, ``[T, N]``: the environment's."""
+        return rollout.rewards
+
+    def extra_loss(self, batch: dict[str, torch.Tensor], dist: Distribution) -> tuple[torch.Tensor, dict[str, float]]:
+        """A term added to one minibatch's policy loss, and its metrics. ``batch`` holds the rollout's
+        standard fields and its extras by name; ``dist`` is the actor's distribution on ``batch["obs"]``."""
+        return torch.zeros(()), {}
+
+
+class PPO(PPOHooks, ActorAlgorithm):
     """Proximal policy optimization (clipped surrogate, GAE, truncation bootstrapping)."""
 
     name: ClassVar[str] = "ppo"
@@ -131,14 +144,9 @@ class PPO(Algorithm):
     ) -> None:
         config = config or self.config_class()
         super().__init__(observation_space, action_space, config, demos, total_steps, seed)
-        self.obs_dim = obs_dim_of(observation_space)
-        self.obs_normalizer = ObsNormalizer((self.obs_dim,), enabled=config.normalize_obs)
-        self.actor = self.make_actor()
-        self.critic = Critic(self.obs_dim, config.hidden, config.activation)
         self.optimizer = FlatAdam(
             list(self.actor.parameters()) + list(self.critic.parameters()), config.learning_rate, config.adam_eps
         )
-        self.discrete = self.actor.discrete
         # Divisor of the joint entropy/KL when they are averaged over action dimensions.
         self.action_dims = 1 if self.discrete or not config.average_action_dims else int(action_space.shape[0])
         self.num_updates = 0
@@ -149,55 +157,6 @@ class PPO(Algorithm):
             and type(self).policy_loss is PPO.policy_loss
             and type(self).value_loss is PPO.value_loss
         )
-        # Acting runs on frozen numpy copies of the nets (see agents.nets.NumpyMLP), sampled with this RNG.
-        self.act_rng = np.random.default_rng(int(seed) % 2**63)
-        self._frozen: dict[str, Any] | None = None
-
-    def make_actor(self) -> Actor:
-        c = self.config
-        return Actor(self.obs_dim, self.action_space, c.hidden, c.activation, c.log_std_init, c.tanh_mean)
-
-    # ---------------------------------------------------------------- acting
-    def _obs(self, obs: np.ndarray) -> torch.Tensor:
-        x = torch.as_tensor(obs, dtype=torch.float32).reshape(-1, self.obs_dim)
-        return self.obs_normalizer(x)
-
-    def acting_copies(self) -> dict[str, Any]:
-        """Numpy copies of what acting needs. Subclasses add their own nets (HYPO: the guider)."""
-        return {
-            "normalizer": NumpyNormalizer(self.obs_normalizer),
-            "actor": NumpyActor(self.actor),
-            "critic": NumpyMLP(self.critic.net),
-        }
-
-    def frozen(self) -> dict[str, Any]:
-        """The acting copies, rebuilt on first use after :meth:`refresh_acting`."""
-        if self._frozen is None:
-            self._frozen = self.acting_copies()
-        return self._frozen
-
-    def refresh_acting(self) -> None:
-        self._frozen = None
-
-    def _np_obs(self, obs: np.ndarray) -> np.ndarray:
-        return self.frozen()["normalizer"](np.asarray(obs, dtype=np.float32).reshape(-1, self.obs_dim))
-
-    def act(self, obs: np.ndarray, deterministic: bool = False) -> PolicyStep:
-        return self._act_normalized(self._np_obs(obs), deterministic)
-
-    def _act_normalized(self, x: np.ndarray, deterministic: bool) -> PolicyStep:
-        """``act`` on already-normalized observations (subclasses reuse ``x`` for their own nets)."""
-        frozen = self.frozen()
-        action, log_prob = frozen["actor"].act(x, self.act_rng, deterministic)
-        value = None if deterministic else frozen["critic"](x)[:, 0]
-        return PolicyStep(action, log_prob, value, {})
-
-    def value(self, obs: np.ndarray) -> np.ndarray:
-        return self.frozen()["critic"](self._np_obs(obs))[:, 0]
-
-    def update_obs_normalizer(self, obs: np.ndarray) -> None:
-        self.obs_normalizer.update(obs)
-        self.refresh_acting()
 
     # ---------------------------------------------------------------- learning
     def learning_rate_now(self, global_step: int) -> float:

@@ -197,3 +197,16 @@ class Demonstrations:
     @property
     def num_episodes(self) -> int:
         return int(np.sum(self.episode_starts))
+
+    def tensors(self, obs_dim: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """The form every learner samples from: observations ``[N, obs_dim]`` and actions
+        ``[N, *action_shape]``, both float32 tensors (Discrete actions as whole numbers).
+
+        Raises ValueError if the set is empty or its observations are not ``obs_dim`` wide.
+        """
+        if len(self) == 0:
+            raise ValueError("the set of demonstrations is empty")
+        obs = torch.as_tensor(self.observations, dtype=torch.float32).reshape(len(self), -1)
+        if obs.shape[1] != obs_dim:
+            raise ValueError(f"demo observations have {obs.shape[1]} dims, the env {obs_dim}")
+        return obs, torch.as_tensor(self.actions, dtype=torch.float32)

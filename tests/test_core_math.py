@@ -227,7 +227,7 @@ def test_acting_copies_follow_updates_and_normalization():
     before = algo.value(x)
     algo.update_obs_normalizer(x * 10 + 3)  # new statistics must reach the numpy normalizer
     with torch.no_grad():
-        expected = algo.critic(algo._obs(x)).numpy()
+        expected = algo.critic(algo.obs_normalizer(torch.as_tensor(x))).numpy()
     np.testing.assert_allclose(algo.value(x), expected, atol=1e-5)
     assert not np.allclose(algo.value(x), before)
     with torch.no_grad():
