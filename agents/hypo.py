@@ -1,71 +1,20 @@
 """HYPO: Hybrid Policy Optimization from Imperfect Demonstrations (Yang et al., NeurIPS 2023).
 
-Three learners per iteration, on top of the shared PPO core:
+Four parts, on the shared PPO core (``agents.ppo``, through its hooks):
 
-1. a discriminator ``d(s, a, log pi_b(a|s))`` trained with the positive-unlabeled loss
-   ``eta E_D[-log d] + E_B[-log(1 - d)] - eta E_D[-log(1 - d)]`` (demos D positive, the agent's
-   recent transitions B unlabeled, class prior eta);
-2. a guider ``pi_b``, trained by behaviour cloning weighted with ``F(d) = alpha - eta/(d(1-d))``
-   on demo samples and ``G(d) = 1/(1-d)`` on agent samples (d clipped to [0.1, 0.9]);
-3. the agent: PPO on the sparse reward plus ``C(t) * KL(pi_agent || pi_b)``, C decreasing.
+1. a discriminator ``d(s, a, log pi_b(a|s))`` with a positive-unlabeled loss, demos positive and a
+   buffer of the agent's recent transitions unlabeled (:func:`pu_loss`; ``extra_updates``);
+2. a guider ``pi_b``: behaviour cloning on both, weighted by ``F(d)`` on demos and ``G(d)`` on the
+   agent's samples (:func:`guider_weights`; ``extra_updates``);
+3. the agent: PPO on the sparse reward plus ``C(t) * KL(pi_agent || pi_b)`` (``extra_loss``; the KL
+   target is stored per step by ``act_extras``);
+4. two schedules: the class prior eta rises, the KL weight C falls (:func:`eta_schedule`,
+   :func:`kl_coef_schedule`).
 
-eta increases over training. Where the paper and the authors' code differ, a switch chooses
-(``weight_mode``, ``per_dim_ratio``, ``guider_pretrain_steps``, ``kl_target``, ``nnpu``); the
-authors' bugs (see the project's reference notes) are not reproduced: the loop stores executed
-(clipped) actions for imitation, demo episodes are kept apart, and GAE stops at time limits.
-
-One choice of ours matters most on sparse Hopper: the guider's BC pre-training fits its mean only
-(``pretrain_fits_std=False``). Fitted by maximum likelihood, the std shrinks to the demos' spread
-(about 0.13 on the shipped Hopper demos), and ``KL(pi_agent || pi_b)`` with C near 1 then drags the
-agent's std down to it within a few iterations: the agent stops exploring and stays at the demo
-level (4 of 6 seeds at 2M steps). Keeping the initial std, every seed tried took off past the demos.
-
-Defaults that differ from the authors' code (github.com/joenghl/HYPO; ``shared/reference/hypo-official.md``
-sections 2-5), with what restores the authors' choice:
-
-* guider BC pre-training, 2000 steps on the demos (authors: none, random guider): ``guider_pretrain_steps=0``;
-* agent log-std -0.5 after copying the guider (authors: 0, the guider's initial): ``agent_log_std=None``
-  (with no pre-training, or ``pretrain_fits_std=False``, the guider's log-std is ``log_std_init=0``);
-* observation normalization by running statistics, clipped at 10, and seeded from the demos when the
-  guider is pre-trained (authors: none): ``normalize_obs=False``;
-* Gaussian mean not squashed (authors: ``tanh(MLP(s))``, also the deterministic evaluation action):
-  ``tanh_mean=True``;
-* joint PPO ratio (authors: clipped per action dimension, averaged over dims): ``per_dim_ratio=True``;
-* advantages standardized per minibatch of 256 (authors: once over the whole 4096-step rollout): no switch
-  (``norm_adv=False`` turns normalization off, which is not the authors' either);
-* one Adam over actor and critic, one gradient-norm clip (10) of their joint gradient, loss
-  ``pg - ent + 0.5 * 0.5 * MSE`` (authors: separate actor and critic Adams, each clipped at 10, a critic
-  step then an actor step per minibatch, plain MSE): no switch;
-* orthogonal init with zero biases (gain sqrt 2 hidden, 0.01 policy output, 1 critic and discriminator
-  output) for agent, critic, guider and discriminator (authors: PyTorch's default init): no switch;
-* 8 envs x 512 steps per rollout (authors: 1 env x 4096; same batch): ``--num-envs 1
-  --set rollout_steps=4096`` (a training-loop setting, not a HYPOConfig field);
-* the guider's BC losses (online and pre-training) use the joint log-prob summed over action dims
-  (authors: averaged over dims; under Adam this rescaling only matters through eps): no switch;
-* the discriminator's ``log pi_b`` features are clamped below at -20 (authors: not clamped): no switch;
-* C(t) is read at the step the rollout started (authors: the step of the update, one rollout later;
-  4096 of 500k steps); eta is read at the same step, which matches the authors' one-update lag: no switch;
-* the deliberate fixes above (executed actions in the agent buffer, GAE cut at time limits, demo
-  episodes kept apart): no switch.
-
-Where the defaults are the authors' and the paper differs (as far as it is known: its method sections and
-hyper-parameter tables were not retrievable, so these are the paper/code differences the design notes
-list, DESIGN.md section 4):
-
-* guider weights from the batch-mean d (authors) rather than per transition (paper): ``weight_mode="per_sample"``;
-* F divided by 10 and clamped at 0, G divided by 3 (authors; not in the paper's F and G):
-  ``demo_weight_scale=1, agent_weight_scale=1`` remove the rescaling, the clamp at 0 has no switch;
-* entropy and KL averaged over action dimensions (authors), where the paper's KL between the two policies
-  is the joint one: ``average_action_dims=False``;
-* the KL target is the guider as stored at collection, one update stale (authors): ``kl_target="fresh"``;
-* the joint PPO ratio and the guider pre-training above are also listed there as paper/code differences.
-
-On MuJoCo the harness's learner core (shared by every learner there) decays the learning rate linearly to 0
-over the budget (authors: ``use_lr_decay``, off by default): ``--set anneal_lr=false`` restores a constant rate.
-
-The training loop's evaluation also differs: 10 deterministic episodes on MuJoCo from fixed start states,
-every 1/50 of the budget (authors: 5 episodes every 10,000 steps), and the MuJoCo budget is 2M steps
-(authors: 6-10M), both on Gymnasium's v5 envs (authors: gym v2).
+Where the paper and the authors' code differ, a config switch chooses (``weight_mode``,
+``per_dim_ratio``, ``average_action_dims``, ``kl_target``, ``guider_pretrain_steps``, ``nnpu``, the
+weight scales). Every default that departs from either, with the switch that restores it and why,
+is listed in ``docs/hypo.md``.
 """
 
 from __future__ import annotations
@@ -104,7 +53,7 @@ class HYPOConfig(PPOConfig):
     """HYPO settings. Numbers (gamma, lambda, rollout 4096 = 8 envs x 512, minibatch, entropy, learning rates,
     step counts, schedules, weights, nets' widths) are the authors'; the defaults that depart from their code
     (pre-training, agent log-std, observation normalization, no tanh mean, joint ratio, per-minibatch
-    advantages, one optimizer, orthogonal init, ...) are listed in the module docstring with their switches.
+    advantages, one optimizer, orthogonal init, ...) are listed in ``docs/hypo.md`` with their switches.
     """
 
     rollout_steps: int = 512

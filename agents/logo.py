@@ -1,6 +1,6 @@
 """LOGO (Rengarajan et al., ICLR 2022): learning guidance from offline demonstrations, two TRPO steps.
 
-Per iteration (``DesikRengarajan/LOGO``'s ``update_params``, ``shared/reference/peers.md`` 7.1):
+Per iteration (as ``DesikRengarajan/LOGO``'s ``update_params``):
 
 1. the discriminator ``D(s, a)`` (demos labelled 1, the rollout's executed actions 0; one Adam step on
    the whole rollout against the whole demo set, as LOGO's) and the demo reward ``-log(1 - D)``
