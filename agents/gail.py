@@ -95,7 +95,6 @@ class GAIL(PPO):
             self.disc = SADiscriminator(self.obs_dim, action_space, config.disc_hidden)
         self.disc_rng = torch.Generator().manual_seed(int(seed) + 8_888)
         self.disc_optimizer = FlatAdam(list(self.disc.parameters()), config.disc_lr)
-        self._last_reward_mean = float("nan")
 
     def discriminator_reward(self, rollout: Rollout) -> torch.Tensor:
         """``-log(1 - D(s, a))`` of every rollout step, ``[T, N]`` (executed actions)."""
@@ -108,15 +107,9 @@ class GAIL(PPO):
     def extra_updates(self, rollout: Rollout) -> dict[str, float]:
         return self.update_discriminator(rollout)
 
-    def update_rewards(self, rollout: Rollout) -> torch.Tensor:
+    def update_rewards(self, rollout: Rollout) -> tuple[torch.Tensor, dict[str, float]]:
         reward = self.discriminator_reward(rollout)
-        self._last_reward_mean = float(reward.mean())
-        return reward
-
-    def update(self, rollout: Rollout | None) -> dict[str, float]:
-        metrics = super().update(rollout)
-        metrics["gail/reward_mean"] = self._last_reward_mean
-        return metrics
+        return reward, {"gail/reward_mean": float(reward.mean())}
 
     def update_discriminator(self, rollout: Rollout) -> dict[str, float]:
         c = self.config

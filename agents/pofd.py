@@ -75,13 +75,8 @@ class POfD(GAIL):
         super().__init__(observation_space, action_space, config, demos, total_steps, seed)
         self.lam = lambda_schedule(0, config)
 
-    def update_rewards(self, rollout: Rollout) -> torch.Tensor:
+    def update_rewards(self, rollout: Rollout) -> tuple[torch.Tensor, dict[str, float]]:
         self.lam = lambda_schedule(rollout.global_step, self.config)
         disc = self.discriminator_reward(rollout)
-        self._last_reward_mean = float(disc.mean())
-        return mix_rewards(rollout.rewards, disc, self.lam, self.config.mix)
-
-    def update(self, rollout: Rollout | None) -> dict[str, float]:
-        metrics = super().update(rollout)
-        metrics["pofd/lambda"] = self.lam
-        return metrics
+        mixed = mix_rewards(rollout.rewards, disc, self.lam, self.config.mix)
+        return mixed, {"gail/reward_mean": float(disc.mean()), "pofd/lambda": self.lam}

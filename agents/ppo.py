@@ -100,17 +100,18 @@ so ppo, gail, pofd, logo and hypo differ by their method only. The dense expert 
 class PPOHooks:
     """What an algorithm on the PPO core may override; the defaults are plain PPO.
 
-    ``PPO.update`` calls ``extra_updates`` once, then ``update_rewards`` once (while preparing the
-    batch), then ``extra_loss`` on every minibatch.
+    ``PPO.update`` calls ``extra_updates`` once, then ``update_rewards`` once, then ``extra_loss`` on
+    every minibatch; the metrics each returns join the update's (declare them in ``metric_names``).
     """
 
     def extra_updates(self, rollout: Rollout) -> dict[str, float]:
         """Updates run before the policy update (discriminators, guiders); returns metrics."""
         return {}
 
-    def update_rewards(self, rollout: Rollout) -> torch.Tensor:
-        """The reward the update sees, ``[T, N]``: the environment's."""
-        return rollout.rewards
+    def update_rewards(self, rollout: Rollout) -> tuple[torch.Tensor, dict[str, float]]:
+        """The reward the update sees, ``[T, N]`` (run without gradients), and its metrics. Default: the
+        environment's reward."""
+        return rollout.rewards, {}
 
     def extra_loss(self, batch: dict[str, torch.Tensor], dist: Distribution) -> tuple[torch.Tensor, dict[str, float]]:
         """A term added to one minibatch's policy loss, and its metrics. ``batch`` holds the rollout's
@@ -197,9 +198,12 @@ class PPO(PPOHooks, ActorAlgorithm):
         assert rollout is not None, "PPO learns from rollouts"
         c = self.config
         metrics: dict[str, float] = dict(self.extra_updates(rollout))
+        with torch.no_grad():
+            rewards, reward_metrics = self.update_rewards(rollout)
+        metrics.update(reward_metrics)
         lr = self.learning_rate_now(rollout.global_step)
         self.optimizer.lr = lr
-        batch = self.prepare_batch(rollout)
+        batch = self.prepare_batch(rollout, rewards)
         size = batch["obs"].shape[0]
         mb = min(c.minibatch_size, size)
         sums: dict[str, float] = {}
@@ -221,12 +225,12 @@ class PPO(PPOHooks, ActorAlgorithm):
         self.refresh_acting()
         return metrics
 
-    def prepare_batch(self, rollout: Rollout) -> dict[str, torch.Tensor]:
-        """The flat training batch: the update's rewards, GAE advantages and returns, normalized
-        observations (the normalizer is frozen during the update), and the rollout's extras."""
+    def prepare_batch(self, rollout: Rollout, rewards: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The flat training batch: GAE advantages and returns of ``rewards`` (``[T, N]``, what
+        ``update_rewards`` gave), normalized observations (the normalizer is frozen during the update),
+        and the rollout's extras."""
         c = self.config
         with torch.no_grad():
-            rewards = self.update_rewards(rollout)
             advantages, returns = compute_gae(
                 rewards, rollout.values, rollout.next_values, rollout.terminated, rollout.ended,
                 c.gamma, c.gae_lambda,

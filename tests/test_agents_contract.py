@@ -81,7 +81,7 @@ class _Recording(PPO):
 
     def update_rewards(self, rollout):
         self.calls.append("update_rewards")
-        return torch.zeros_like(rollout.rewards)
+        return torch.zeros_like(rollout.rewards), {"hook/rewards": 3.0}
 
     def extra_loss(self, batch, dist):
         self.calls.append("extra_loss")
@@ -96,10 +96,10 @@ def test_ppo_calls_its_hooks_in_its_update_pipeline():
     metrics = algo.update(ro)
     minibatches = 2 * (T * N // 4)
     assert algo.calls == ["extra_updates", "update_rewards"] + ["extra_loss"] * minibatches
-    assert metrics["hook/updates"] == 1.0 and metrics["hook/loss"] == 2.0
+    assert metrics["hook/updates"] == 1.0 and metrics["hook/rewards"] == 3.0 and metrics["hook/loss"] == 2.0
     # update_rewards is the reward GAE sees: the hook's zeros, not the rollout's rewards.
     c = algo.config
-    batch = algo.prepare_batch(ro)
+    batch = algo.prepare_batch(ro, algo.update_rewards(ro)[0])
     hooked, _ = compute_gae(torch.zeros_like(ro.rewards), ro.values, ro.next_values, ro.terminated, ro.ended,
                             c.gamma, c.gae_lambda)
     env, _ = compute_gae(ro.rewards, ro.values, ro.next_values, ro.terminated, ro.ended, c.gamma, c.gae_lambda)
