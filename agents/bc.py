@@ -1,10 +1,11 @@
 """Behaviour cloning: maximum likelihood of the demos' actions, offline.
 
-The policy is the PPO core's actor (Gaussian with a state-independent log-std for Box actions,
-categorical for Discrete); it sees observations and actions only. Observations are normalized with
-the demos' own statistics, fixed at the start and saved with the model. The training loop calls
-``update(None)``; each call is ``rollout_steps`` gradient steps (``steps_per_update``), so a BC
-curve is over gradient steps, evaluated like every other learner's (deterministic, dense reward).
+The policy is the actor every learner acts with (``agents.acting``: Gaussian with a
+state-independent log-std for Box actions, categorical for Discrete); it sees observations and
+actions only. Observations are normalized with the demos' own statistics, fixed at the start and
+saved with the model. The training loop calls ``update(None)``; each call is ``rollout_steps``
+gradient steps (``steps_per_update``), so a BC curve is over gradient steps, evaluated like every
+other learner's (deterministic, dense reward).
 """
 
 from __future__ import annotations

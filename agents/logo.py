@@ -34,11 +34,7 @@ import torch
 from agents.acting import ActorAlgorithm
 from agents.base import AlgorithmError
 from agents.gail import SADiscriminator, discriminator_loss, gail_reward
-from agents.nets import (
-    Critic,
-    NumpyMLP,
-    discriminator_step,
-)
+from agents.nets import Critic, NumpyMLP, discriminator_step
 from agents.optim import FlatAdam
 from agents.ppo import PPOConfig
 from agents.rollout import Demonstrations, Rollout, compute_gae
@@ -132,7 +128,6 @@ class LOGO(ActorAlgorithm):
         # Without demos it is a policy being loaded: it acts but cannot train.
         super().__init__(observation_space, action_space, config, demos, total_steps, seed)
         c = config
-        self.critic: Critic  # V of the sparse reward (built by ActorAlgorithm: LOGO is online)
         self.critic_demo = Critic(self.obs_dim, c.hidden, c.activation)
         self.disc = SADiscriminator(self.obs_dim, action_space, c.disc_hidden)
         self.disc_optimizer = FlatAdam(list(self.disc.parameters()), c.disc_lr)
