@@ -1,7 +1,7 @@
 """PPO with a clipped surrogate: the shared on-policy core.
 
-GAIL, POfD and HYPO are this class plus some of the hooks :class:`PPOHooks` declares, and nothing
-else of the core changes for them:
+GAIL, POfD and HYPO are this class with nets and state of their own; they change what the core
+does only through the hooks :class:`PPOHooks` declares:
 
 * ``extra_updates``: extra updates per iteration, run before the policy update
   (a discriminator, HYPO's guider);
@@ -10,9 +10,9 @@ else of the core changes for them:
 * and, from acting (:class:`agents.acting.ActorAlgorithm`), ``act_extras`` (per-step arrays the
   rollout stores: HYPO's guider distribution at collection) and ``acting_copies`` (more nets to act with).
 
-One update is one named pipeline, in this order: ``extra_updates``, ``prepare_batch`` (``update_rewards``,
-GAE, the flat batch), ``update_epochs`` passes of ``minibatch_step`` (one gradient step, with
-``extra_loss``), ``explained_variance``.
+One update is one named pipeline, in this order: ``extra_updates``, ``update_rewards``,
+``prepare_batch`` (GAE, the flat batch), ``update_epochs`` passes of ``minibatch_step`` (one
+gradient step, with ``extra_loss``), ``explained_variance``.
 
 ``ppo`` itself trains on the environment's reward alone: the sparse reward as a baseline, the
 dense reward as the expert.
