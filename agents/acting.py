@@ -11,6 +11,7 @@ The same class turns the demonstrations into tensors once (``demo_obs``, ``demo_
 
 from __future__ import annotations
 
+from dataclasses import asdict
 from typing import Any
 
 import gymnasium as gym
@@ -113,3 +114,8 @@ class ActorAlgorithm(Algorithm):
     def update_obs_normalizer(self, obs: np.ndarray) -> None:
         self.obs_normalizer.update(obs)
         self.refresh_acting()
+
+    def export_policy(self) -> dict[str, Any]:
+        """The actor, the normalizer and the config (its net settings are what ``load_policy`` reads)."""
+        return {"config": asdict(self.config), "actor": self.actor.state_dict(),
+                "obs_normalizer": self.obs_normalizer.state_dict()}

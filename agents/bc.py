@@ -109,10 +109,6 @@ class BC(ActorAlgorithm):
         self.act_rng.bit_generator.state = state["act_rng"]
         self.refresh_acting()
 
-    def export_policy(self) -> dict[str, Any]:
-        return {"config": asdict(self.config), "actor": self.actor.state_dict(),
-                "obs_normalizer": self.obs_normalizer.state_dict()}
-
     @classmethod
     def load_policy(cls, exported: dict[str, Any], observation_space: gym.Space, action_space: gym.Space) -> BC:
         policy = cls(observation_space, action_space, BCConfig(**exported["config"]))

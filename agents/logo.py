@@ -36,7 +36,6 @@ from agents.base import AlgorithmError
 from agents.gail import SADiscriminator, discriminator_loss, gail_reward
 from agents.nets import Critic, NumpyMLP, discriminator_step
 from agents.optim import FlatAdam
-from agents.ppo import PPOConfig
 from agents.rollout import Demonstrations, Rollout, compute_gae
 from agents.trpo import trpo_step
 
@@ -266,15 +265,10 @@ class LOGO(ActorAlgorithm):
         self.act_rng.bit_generator.state = state["act_rng"]
         self.refresh_acting()
 
-    def export_policy(self) -> dict[str, Any]:
-        # The PPO core's export format: LOGO's actor and normalizer are the same classes.
-        names = {f for f in PPOConfig.__dataclass_fields__}
-        return {"config": {k: v for k, v in asdict(self.config).items() if k in names},
-                "actor": self.actor.state_dict(), "obs_normalizer": self.obs_normalizer.state_dict()}
-
     @classmethod
     def load_policy(cls, exported: dict[str, Any], observation_space: gym.Space, action_space: gym.Space):
         from agents.ppo import PPO
 
+        # LOGO's actor and normalizer are the PPO core's: it acts as a PPO with the same net settings.
         return PPO.load_policy(exported, observation_space, action_space)
 

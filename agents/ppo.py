@@ -320,13 +320,6 @@ class PPO(PPOHooks, ActorAlgorithm):
             self.act_rng.bit_generator.state = state["act_rng"]
         self.refresh_acting()
 
-    def export_policy(self) -> dict[str, Any]:
-        return {
-            "config": asdict(self.config),
-            "actor": self.actor.state_dict(),
-            "obs_normalizer": self.obs_normalizer.state_dict(),
-        }
-
     @classmethod
     def load_policy(cls, exported: dict[str, Any], observation_space: gym.Space, action_space: gym.Space) -> PPO:
         # Acting needs the PPO core's nets only: an algorithm built on it (HYPO) acts as a PPO with the

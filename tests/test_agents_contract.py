@@ -159,6 +159,19 @@ def test_every_algorithm_acts_through_the_one_acting_implementation(space):
     assert {k for k in steps[3].extras} == {f"guider_{k}" for k in algos[3].guider(torch.zeros(1, 2)).params()}
 
 
+@pytest.mark.parametrize("space", [BOX, DISCRETE], ids=["box", "discrete"])
+def test_every_exported_policy_acts_as_the_algorithm_did(space):
+    demos = _demos(space=space)
+    obs = np.random.default_rng(3).normal(3.0, 2.0, (6, 2)).astype(np.float32)
+    for algo in (PPO(OBS, space, PPOConfig(**NETS, tanh_mean=True)), BC(OBS, space, BCConfig(**NETS), demos=demos),
+                 LOGO(OBS, space, LOGOConfig(**NETS)), GAIL(OBS, space, GAILConfig(**NETS), demos=demos),
+                 HYPO(OBS, space, HYPOConfig(**NETS, guider_pretrain_steps=5, batch_size=8), demos=demos)):
+        algo.update_obs_normalizer(obs * 2)
+        policy = type(algo).load_policy(algo.export_policy(), OBS, space)  # no demos needed
+        np.testing.assert_array_equal(policy.act(obs, deterministic=True).actions,
+                                      algo.act(obs, deterministic=True).actions)
+
+
 # ------------------------------------------------------------------------------------------ demos, one form
 def test_demonstrations_become_the_tensors_every_learner_samples():
     demos = _demos(5, obs_shape=(2, 3))
