@@ -26,6 +26,7 @@ nav:
       - Football: football.md
       - UAV: uav.md
       - Driving: driving.md
+  - HYPO: hypo.md
   - Demo study: demo-study.md
   - Adding an algorithm: adding-an-algorithm.md
   - Adding a domain: adding-a-domain.md

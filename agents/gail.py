@@ -20,7 +20,6 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from agents.base import AlgorithmError
 from agents.nets import action_feature_dim, action_features, discriminator_step, mlp
 from agents.optim import FlatAdam
 from agents.ppo import PPO, PPOConfig
@@ -88,12 +87,7 @@ class GAIL(PPO):
                  demos: Demonstrations | None = None, total_steps: int = 1, seed: int = 0) -> None:
         config = config or self.config_class()
         super().__init__(observation_space, action_space, config, demos, total_steps, seed)
-        if demos is None or len(demos) == 0:
-            raise AlgorithmError(f"{self.name} needs demonstrations (none were given)")
-        self.demo_obs = torch.as_tensor(demos.observations, dtype=torch.float32).reshape(len(demos), -1)
-        self.demo_actions = torch.as_tensor(demos.actions, dtype=torch.float32)
-        if self.demo_obs.shape[1] != self.obs_dim:
-            raise AlgorithmError(f"demo observations have {self.demo_obs.shape[1]} dims, the env {self.obs_dim}")
+        self.require_demos()
         # The discriminator has random streams of its own (init and sampling), so the PPO core draws
         # exactly what it would without it: POfD with lambda 0 is PPO, to the digit.
         with torch.random.fork_rng():
@@ -101,7 +95,6 @@ class GAIL(PPO):
             self.disc = SADiscriminator(self.obs_dim, action_space, config.disc_hidden)
         self.disc_rng = torch.Generator().manual_seed(int(seed) + 8_888)
         self.disc_optimizer = FlatAdam(list(self.disc.parameters()), config.disc_lr)
-        self._last_reward_mean = float("nan")
 
     def discriminator_reward(self, rollout: Rollout) -> torch.Tensor:
         """``-log(1 - D(s, a))`` of every rollout step, ``[T, N]`` (executed actions)."""
@@ -110,19 +103,13 @@ class GAIL(PPO):
             logits = self.disc(obs, rollout.flat("env_actions"))
         return gail_reward(logits).reshape(rollout.rewards.shape)
 
-    # ---------------------------------------------------------------- the hooks of agents.base
+    # ---------------------------------------------------------------- the PPO core's hooks
     def extra_updates(self, rollout: Rollout) -> dict[str, float]:
         return self.update_discriminator(rollout)
 
-    def update_rewards(self, rollout: Rollout) -> torch.Tensor:
+    def update_rewards(self, rollout: Rollout) -> tuple[torch.Tensor, dict[str, float]]:
         reward = self.discriminator_reward(rollout)
-        self._last_reward_mean = float(reward.mean())
-        return reward
-
-    def update(self, rollout: Rollout | None) -> dict[str, float]:
-        metrics = super().update(rollout)
-        metrics["gail/reward_mean"] = self._last_reward_mean
-        return metrics
+        return reward, {"gail/reward_mean": float(reward.mean())}
 
     def update_discriminator(self, rollout: Rollout) -> dict[str, float]:
         c = self.config

@@ -1,71 +1,20 @@
 """HYPO: Hybrid Policy Optimization from Imperfect Demonstrations (Yang et al., NeurIPS 2023).
 
-Three learners per iteration, on top of the shared PPO core:
+Four parts, on the shared PPO core (``agents.ppo``, through its hooks):
 
-1. a discriminator ``d(s, a, log pi_b(a|s))`` trained with the positive-unlabeled loss
-   ``eta E_D[-log d] + E_B[-log(1 - d)] - eta E_D[-log(1 - d)]`` (demos D positive, the agent's
-   recent transitions B unlabeled, class prior eta);
-2. a guider ``pi_b``, trained by behaviour cloning weighted with ``F(d) = alpha - eta/(d(1-d))``
-   on demo samples and ``G(d) = 1/(1-d)`` on agent samples (d clipped to [0.1, 0.9]);
-3. the agent: PPO on the sparse reward plus ``C(t) * KL(pi_agent || pi_b)``, C decreasing.
+1. a discriminator ``d(s, a, log pi_b(a|s))`` with a positive-unlabeled loss, demos positive and a
+   buffer of the agent's recent transitions unlabeled (:func:`pu_loss`; ``extra_updates``);
+2. a guider ``pi_b``: behaviour cloning on both, weighted by ``F(d)`` on demos and ``G(d)`` on the
+   agent's samples (:func:`guider_weights`; ``extra_updates``);
+3. the agent: PPO on the sparse reward plus ``C(t) * KL(pi_agent || pi_b)`` (``extra_loss``; the KL
+   target is stored per step by ``act_extras``);
+4. two schedules: the class prior eta rises, the KL weight C falls (:func:`eta_schedule`,
+   :func:`kl_coef_schedule`).
 
-eta increases over training. Where the paper and the authors' code differ, a switch chooses
-(``weight_mode``, ``per_dim_ratio``, ``guider_pretrain_steps``, ``kl_target``, ``nnpu``); the
-authors' bugs (see the project's reference notes) are not reproduced: the loop stores executed
-(clipped) actions for imitation, demo episodes are kept apart, and GAE stops at time limits.
-
-One choice of ours matters most on sparse Hopper: the guider's BC pre-training fits its mean only
-(``pretrain_fits_std=False``). Fitted by maximum likelihood, the std shrinks to the demos' spread
-(about 0.13 on the shipped Hopper demos), and ``KL(pi_agent || pi_b)`` with C near 1 then drags the
-agent's std down to it within a few iterations: the agent stops exploring and stays at the demo
-level (4 of 6 seeds at 2M steps). Keeping the initial std, every seed tried took off past the demos.
-
-Defaults that differ from the authors' code (github.com/joenghl/HYPO; ``shared/reference/hypo-official.md``
-sections 2-5), with what restores the authors' choice:
-
-* guider BC pre-training, 2000 steps on the demos (authors: none, random guider): ``guider_pretrain_steps=0``;
-* agent log-std -0.5 after copying the guider (authors: 0, the guider's initial): ``agent_log_std=None``
-  (with no pre-training, or ``pretrain_fits_std=False``, the guider's log-std is ``log_std_init=0``);
-* observation normalization by running statistics, clipped at 10, and seeded from the demos when the
-  guider is pre-trained (authors: none): ``normalize_obs=False``;
-* Gaussian mean not squashed (authors: ``tanh(MLP(s))``, also the deterministic evaluation action):
-  ``tanh_mean=True``;
-* joint PPO ratio (authors: clipped per action dimension, averaged over dims): ``per_dim_ratio=True``;
-* advantages standardized per minibatch of 256 (authors: once over the whole 4096-step rollout): no switch
-  (``norm_adv=False`` turns normalization off, which is not the authors' either);
-* one Adam over actor and critic, one gradient-norm clip (10) of their joint gradient, loss
-  ``pg - ent + 0.5 * 0.5 * MSE`` (authors: separate actor and critic Adams, each clipped at 10, a critic
-  step then an actor step per minibatch, plain MSE): no switch;
-* orthogonal init with zero biases (gain sqrt 2 hidden, 0.01 policy output, 1 critic and discriminator
-  output) for agent, critic, guider and discriminator (authors: PyTorch's default init): no switch;
-* 8 envs x 512 steps per rollout (authors: 1 env x 4096; same batch): ``--num-envs 1
-  --set rollout_steps=4096`` (a training-loop setting, not a HYPOConfig field);
-* the guider's BC losses (online and pre-training) use the joint log-prob summed over action dims
-  (authors: averaged over dims; under Adam this rescaling only matters through eps): no switch;
-* the discriminator's ``log pi_b`` features are clamped below at -20 (authors: not clamped): no switch;
-* C(t) is read at the step the rollout started (authors: the step of the update, one rollout later;
-  4096 of 500k steps); eta is read at the same step, which matches the authors' one-update lag: no switch;
-* the deliberate fixes above (executed actions in the agent buffer, GAE cut at time limits, demo
-  episodes kept apart): no switch.
-
-Where the defaults are the authors' and the paper differs (as far as it is known: its method sections and
-hyper-parameter tables were not retrievable, so these are the paper/code differences the design notes
-list, DESIGN.md section 4):
-
-* guider weights from the batch-mean d (authors) rather than per transition (paper): ``weight_mode="per_sample"``;
-* F divided by 10 and clamped at 0, G divided by 3 (authors; not in the paper's F and G):
-  ``demo_weight_scale=1, agent_weight_scale=1`` remove the rescaling, the clamp at 0 has no switch;
-* entropy and KL averaged over action dimensions (authors), where the paper's KL between the two policies
-  is the joint one: ``average_action_dims=False``;
-* the KL target is the guider as stored at collection, one update stale (authors): ``kl_target="fresh"``;
-* the joint PPO ratio and the guider pre-training above are also listed there as paper/code differences.
-
-On MuJoCo the harness's learner core (shared by every learner there) decays the learning rate linearly to 0
-over the budget (authors: ``use_lr_decay``, off by default): ``--set anneal_lr=false`` restores a constant rate.
-
-The training loop's evaluation also differs: 10 deterministic episodes on MuJoCo from fixed start states,
-every 1/50 of the budget (authors: 5 episodes every 10,000 steps), and the MuJoCo budget is 2M steps
-(authors: 6-10M), both on Gymnasium's v5 envs (authors: gym v2).
+Where the paper and the authors' code differ, a config switch chooses (``weight_mode``,
+``per_dim_ratio``, ``average_action_dims``, ``kl_target``, ``guider_pretrain_steps``, ``nnpu``, the
+weight scales). Every default that departs from either, with the switch that restores it and why,
+is listed in ``docs/hypo.md``.
 """
 
 from __future__ import annotations
@@ -79,7 +28,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from agents.base import AlgorithmError, PolicyStep
+from agents.base import AlgorithmError
 from agents.nets import (
     DiagGaussian,
     Distribution,
@@ -104,7 +53,7 @@ class HYPOConfig(PPOConfig):
     """HYPO settings. Numbers (gamma, lambda, rollout 4096 = 8 envs x 512, minibatch, entropy, learning rates,
     step counts, schedules, weights, nets' widths) are the authors'; the defaults that depart from their code
     (pre-training, agent log-std, observation normalization, no tanh mean, joint ratio, per-minibatch
-    advantages, one optimizer, orthogonal init, ...) are listed in the module docstring with their switches.
+    advantages, one optimizer, orthogonal init, ...) are listed in ``docs/hypo.md`` with their switches.
     """
 
     rollout_steps: int = 512
@@ -287,12 +236,7 @@ class HYPO(PPO):
         config = config or HYPOConfig()
         _validate(config)
         super().__init__(observation_space, action_space, config, demos, total_steps, seed)
-        if demos is None or len(demos) == 0:
-            raise AlgorithmError("HYPO needs demonstrations (none were given)")
-        self.demo_obs = torch.as_tensor(demos.observations, dtype=torch.float32).reshape(len(demos), -1)
-        self.demo_actions = torch.as_tensor(demos.actions, dtype=torch.float32)
-        if self.demo_obs.shape[1] != self.obs_dim:
-            raise AlgorithmError(f"demo observations have {self.demo_obs.shape[1]} dims, the env {self.obs_dim}")
+        self.require_demos()
         c = config
         self.guider = self.make_actor()
         self.disc = Discriminator(self.obs_dim, action_space, c.disc_hidden)
@@ -313,13 +257,12 @@ class HYPO(PPO):
         # step count (a log-std skipped by pre-training would otherwise take 3-6x guider_lr steps).
         self.guider_optimizer = FlatAdam(list(self.guider.parameters()), c.guider_lr)
         if c.agent_from_guider:
+            # In place: the actor's parameters stay views of the PPO core's optimizer buffer, which
+            # has taken no step yet, so that optimizer already starts from the guider's weights.
             self.actor.load_state_dict(self.guider.state_dict())
             if c.agent_log_std is not None and not self.discrete:
                 with torch.no_grad():
                     self.actor.log_std.fill_(c.agent_log_std)
-        # The actor was replaced: the agent's optimizer must track the new parameter values.
-        self.optimizer = FlatAdam(list(self.actor.parameters()) + list(self.critic.parameters()),
-                                   c.learning_rate, c.adam_eps)
         self.refresh_acting()
 
     # ---------------------------------------------------------------- data
@@ -371,17 +314,15 @@ class HYPO(PPO):
     def acting_copies(self) -> dict[str, Any]:
         return {**super().acting_copies(), "guider": NumpyActor(self.guider)}
 
-    def act(self, obs: np.ndarray, deterministic: bool = False) -> PolicyStep:
-        x = self._np_obs(obs)  # normalized once for the agent and the guider
-        step = self._act_normalized(x, deterministic)
-        if not deterministic and self.config.kl_target == "collection":
-            # The KL target is the guider as it was when the state was visited: a per-step extra the
-            # rollout stores and extra_loss reads back from the minibatch.
-            for key, value in self.frozen()["guider"].params(x).items():
-                step.extras[f"guider_{key}"] = np.ascontiguousarray(value, dtype=np.float32)
-        return step
+    def act_extras(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        """The KL target is the guider as it was when the state was visited: a per-step extra the
+        rollout stores and extra_loss reads back from the minibatch."""
+        if self.config.kl_target != "collection":
+            return {}
+        params = self.frozen()["guider"].params(x)
+        return {f"guider_{key}": np.ascontiguousarray(value, dtype=np.float32) for key, value in params.items()}
 
-    # ---------------------------------------------------------------- extension points
+    # ---------------------------------------------------------------- the PPO core's hooks
     def extra_updates(self, rollout: Rollout) -> dict[str, float]:
         c = self.config
         self.global_step = rollout.global_step

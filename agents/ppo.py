@@ -1,16 +1,18 @@
 """PPO with a clipped surrogate: the shared on-policy core.
 
-Every online algorithm of hypo-bench is this class plus some of the hooks ``agents.base`` declares:
+GAIL, POfD and HYPO are this class with nets and state of their own; they change what the core
+does only through the hooks :class:`PPOHooks` declares:
 
-* ``update_rewards``: the reward the update sees (GAIL's discriminator reward, POfD's mix);
 * ``extra_updates``: extra updates per iteration, run before the policy update
   (a discriminator, HYPO's guider);
+* ``update_rewards``: the reward the update sees (GAIL's discriminator reward, POfD's mix);
 * ``extra_loss``: extra terms in the policy loss (HYPO's KL to the guider);
-* per-step ``extras`` from ``act`` (HYPO: the guider's action distribution at collection) and
-  ``acting_copies`` (the numpy copies of the nets acting uses).
+* and, from acting (:class:`agents.acting.ActorAlgorithm`), ``act_extras`` (per-step arrays the
+  rollout stores: HYPO's guider distribution at collection) and ``acting_copies`` (more nets to act with).
 
-One update is three named steps, as SB3 separates collecting from training: ``prepare_batch``
-(rewards, GAE, the flat batch), ``minibatch_step`` (one gradient step), ``explained_variance``.
+One update is one named pipeline, in this order: ``extra_updates``, ``update_rewards``,
+``prepare_batch`` (GAE, the flat batch), ``update_epochs`` passes of ``minibatch_step`` (one
+gradient step, with ``extra_loss``), ``explained_variance``.
 
 ``ppo`` itself trains on the environment's reward alone: the sparse reward as a baseline, the
 dense reward as the expert.
@@ -23,20 +25,10 @@ from dataclasses import fields as dataclass_fields
 from typing import Any, ClassVar
 
 import gymnasium as gym
-import numpy as np
 import torch
 
-from agents.base import Algorithm, PolicyStep
-from agents.nets import (
-    Actor,
-    Critic,
-    Distribution,
-    NumpyActor,
-    NumpyMLP,
-    NumpyNormalizer,
-    ObsNormalizer,
-    obs_dim_of,
-)
+from agents.acting import ActorAlgorithm
+from agents.nets import Distribution
 from agents.optim import FlatAdam
 from agents.ppo_loss import GaussianPPOLoss
 from agents.rollout import Demonstrations, Rollout, compute_gae
@@ -94,7 +86,29 @@ class PPOConfig:
     """Gaussian policies: compute the loss's gradient in closed form (agents.ppo_loss; same values, faster)."""
 
 
-class PPO(Algorithm):
+class PPOHooks:
+    """What an algorithm on the PPO core may override; the defaults are plain PPO.
+
+    ``PPO.update`` calls ``extra_updates`` once, then ``update_rewards`` once, then ``extra_loss`` on
+    every minibatch; the metrics each returns join the update's (declare them in ``metric_names``).
+    """
+
+    def extra_updates(self, rollout: Rollout) -> dict[str, float]:
+        """Updates run before the policy update (discriminators, guiders); returns metrics."""
+        return {}
+
+    def update_rewards(self, rollout: Rollout) -> tuple[torch.Tensor, dict[str, float]]:
+        """The reward the update sees, ``[T, N]`` (run without gradients), and its metrics. Default: the
+        environment's reward."""
+        return rollout.rewards, {}
+
+    def extra_loss(self, batch: dict[str, torch.Tensor], dist: Distribution) -> tuple[torch.Tensor, dict[str, float]]:
+        """A term added to one minibatch's policy loss, and its metrics. ``batch`` holds the rollout's
+        standard fields and its extras by name; ``dist`` is the actor's distribution on ``batch["obs"]``."""
+        return torch.zeros(()), {}
+
+
+class PPO(PPOHooks, ActorAlgorithm):
     """Proximal policy optimization (clipped surrogate, GAE, truncation bootstrapping)."""
 
     name: ClassVar[str] = "ppo"
@@ -120,14 +134,9 @@ class PPO(Algorithm):
     ) -> None:
         config = config or self.config_class()
         super().__init__(observation_space, action_space, config, demos, total_steps, seed)
-        self.obs_dim = obs_dim_of(observation_space)
-        self.obs_normalizer = ObsNormalizer((self.obs_dim,), enabled=config.normalize_obs)
-        self.actor = self.make_actor()
-        self.critic = Critic(self.obs_dim, config.hidden, config.activation)
         self.optimizer = FlatAdam(
             list(self.actor.parameters()) + list(self.critic.parameters()), config.learning_rate, config.adam_eps
         )
-        self.discrete = self.actor.discrete
         # Divisor of the joint entropy/KL when they are averaged over action dimensions.
         self.action_dims = 1 if self.discrete or not config.average_action_dims else int(action_space.shape[0])
         self.num_updates = 0
@@ -138,55 +147,6 @@ class PPO(Algorithm):
             and type(self).policy_loss is PPO.policy_loss
             and type(self).value_loss is PPO.value_loss
         )
-        # Acting runs on frozen numpy copies of the nets (see agents.nets.NumpyMLP), sampled with this RNG.
-        self.act_rng = np.random.default_rng(int(seed) % 2**63)
-        self._frozen: dict[str, Any] | None = None
-
-    def make_actor(self) -> Actor:
-        c = self.config
-        return Actor(self.obs_dim, self.action_space, c.hidden, c.activation, c.log_std_init, c.tanh_mean)
-
-    # ---------------------------------------------------------------- acting
-    def _obs(self, obs: np.ndarray) -> torch.Tensor:
-        x = torch.as_tensor(obs, dtype=torch.float32).reshape(-1, self.obs_dim)
-        return self.obs_normalizer(x)
-
-    def acting_copies(self) -> dict[str, Any]:
-        """Numpy copies of what acting needs. Subclasses add their own nets (HYPO: the guider)."""
-        return {
-            "normalizer": NumpyNormalizer(self.obs_normalizer),
-            "actor": NumpyActor(self.actor),
-            "critic": NumpyMLP(self.critic.net),
-        }
-
-    def frozen(self) -> dict[str, Any]:
-        """The acting copies, rebuilt on first use after :meth:`refresh_acting`."""
-        if self._frozen is None:
-            self._frozen = self.acting_copies()
-        return self._frozen
-
-    def refresh_acting(self) -> None:
-        self._frozen = None
-
-    def _np_obs(self, obs: np.ndarray) -> np.ndarray:
-        return self.frozen()["normalizer"](np.asarray(obs, dtype=np.float32).reshape(-1, self.obs_dim))
-
-    def act(self, obs: np.ndarray, deterministic: bool = False) -> PolicyStep:
-        return self._act_normalized(self._np_obs(obs), deterministic)
-
-    def _act_normalized(self, x: np.ndarray, deterministic: bool) -> PolicyStep:
-        """``act`` on already-normalized observations (subclasses reuse ``x`` for their own nets)."""
-        frozen = self.frozen()
-        action, log_prob = frozen["actor"].act(x, self.act_rng, deterministic)
-        value = None if deterministic else frozen["critic"](x)[:, 0]
-        return PolicyStep(action, log_prob, value, {})
-
-    def value(self, obs: np.ndarray) -> np.ndarray:
-        return self.frozen()["critic"](self._np_obs(obs))[:, 0]
-
-    def update_obs_normalizer(self, obs: np.ndarray) -> None:
-        self.obs_normalizer.update(obs)
-        self.refresh_acting()
 
     # ---------------------------------------------------------------- learning
     def learning_rate_now(self, global_step: int) -> float:
@@ -227,9 +187,12 @@ class PPO(Algorithm):
         assert rollout is not None, "PPO learns from rollouts"
         c = self.config
         metrics: dict[str, float] = dict(self.extra_updates(rollout))
+        with torch.no_grad():
+            rewards, reward_metrics = self.update_rewards(rollout)
+        metrics.update(reward_metrics)
         lr = self.learning_rate_now(rollout.global_step)
         self.optimizer.lr = lr
-        batch = self.prepare_batch(rollout)
+        batch = self.prepare_batch(rollout, rewards)
         size = batch["obs"].shape[0]
         mb = min(c.minibatch_size, size)
         sums: dict[str, float] = {}
@@ -251,12 +214,12 @@ class PPO(Algorithm):
         self.refresh_acting()
         return metrics
 
-    def prepare_batch(self, rollout: Rollout) -> dict[str, torch.Tensor]:
-        """The flat training batch: the update's rewards, GAE advantages and returns, normalized
-        observations (the normalizer is frozen during the update), and the rollout's extras."""
+    def prepare_batch(self, rollout: Rollout, rewards: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The flat training batch: GAE advantages and returns of ``rewards`` (``[T, N]``, what
+        ``update_rewards`` gave), normalized observations (the normalizer is frozen during the update),
+        and the rollout's extras."""
         c = self.config
         with torch.no_grad():
-            rewards = self.update_rewards(rollout)
             advantages, returns = compute_gae(
                 rewards, rollout.values, rollout.next_values, rollout.terminated, rollout.ended,
                 c.gamma, c.gae_lambda,
@@ -345,13 +308,6 @@ class PPO(Algorithm):
         if "act_rng" in state:
             self.act_rng.bit_generator.state = state["act_rng"]
         self.refresh_acting()
-
-    def export_policy(self) -> dict[str, Any]:
-        return {
-            "config": asdict(self.config),
-            "actor": self.actor.state_dict(),
-            "obs_normalizer": self.obs_normalizer.state_dict(),
-        }
 
     @classmethod
     def load_policy(cls, exported: dict[str, Any], observation_space: gym.Space, action_space: gym.Space) -> PPO:
