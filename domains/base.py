@@ -34,8 +34,9 @@ class DomainError(ValueError):
 
 
 SIM_STATE_HOOKS = ("get_sim_state", "set_sim_state")
-"""``get_sim_state() -> state`` (picklable: everything the next steps and resets depend on, the reset
-RNG included) and ``set_sim_state(state)``, on the unwrapped env."""
+"""``get_sim_state() -> state`` (everything the next steps and resets depend on, the reset RNG included,
+as plain data: dicts, lists, tuples, strings, numbers, None, numpy arrays; a checkpoint holds nothing
+else) and ``set_sim_state(state)``, on the unwrapped env."""
 
 DATA_NEUTRAL = "hypo_bench.data_neutral"
 """Field-metadata key of an environment setting that does not change what the shipped data measures."""

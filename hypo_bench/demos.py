@@ -36,7 +36,6 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import torch
 
 from agents.base import ActingPolicy, AlgorithmError
 from domains.base import Domain, DomainError, ReferenceScores, Task
@@ -45,11 +44,12 @@ from hypo_bench import registry as reg
 from hypo_bench.config import env_settings, split_overrides
 from hypo_bench.datasets import write_dataset
 from hypo_bench.evaluation import EvalResult, clip_actions, random_policy, run_episodes
+from hypo_bench.files import atomic_write_text, load_state
 from hypo_bench.plan import make_plan
 from hypo_bench.plan import train as train_run
 from hypo_bench.policies import export_policy, greedy, load_policy, noisy
 from hypo_bench.registry import HarnessError
-from hypo_bench.training import atomic_write_text, load_checkpoint
+from hypo_bench.training import load_checkpoint
 
 
 # ------------------------------------------------------------------------------------------
@@ -264,7 +264,7 @@ def choose_from_policies(s: Setup, args: argparse.Namespace) -> Chosen:
     selection["remade_from_versions"] = previous.get("versions") if previous else None
 
     def step_of(path: Path) -> int | None:
-        return (torch.load(path, map_location="cpu", weights_only=False).get("info") or {}).get("step")
+        return (load_state(path, "policy file").get("info") or {}).get("step")
 
     return Chosen(expert, partial, step_of(expert_path), step_of(partial_path),
                   _random_reference(s, args.reference_episodes), previous.get("source_run"),

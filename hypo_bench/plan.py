@@ -29,13 +29,13 @@ from hypo_bench import provenance
 from hypo_bench import registry as reg
 from hypo_bench.config import apply_layer, env_settings, from_dict, split_settings
 from hypo_bench.datasets import load_demos_for_run
+from hypo_bench.files import atomic_write_text
 from hypo_bench.registry import HarnessError
 from hypo_bench.training import (
     RECIPES,
     RunContext,
     TrainConfig,
     Trainer,
-    atomic_write_text,
     config_dict,
     load_checkpoint,
     uses_learner_core,

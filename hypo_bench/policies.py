@@ -3,7 +3,8 @@
 A policy file holds what the algorithm's ``export_policy()`` returned, its name, the spaces and an
 ``info`` dict; :func:`load_policy` hands it back to the algorithm class's ``load_policy``. The harness
 never reads an algorithm's own keys. Training checkpoints carry the same export (``"policy"``), so a
-checkpoint loads as a policy too.
+checkpoint loads as a policy too. Both are plain-data files (:mod:`hypo_bench.files`): loading one never
+runs code from it, so a policy file from anyone can be evaluated or flown.
 """
 
 from __future__ import annotations
@@ -13,15 +14,16 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import torch
 
 from agents.base import ActingPolicy
 from hypo_bench import registry as reg
+from hypo_bench.files import load_state, save_state
 from hypo_bench.registry import HarnessError
-from hypo_bench.training import atomic_torch_save, load_checkpoint
+from hypo_bench.training import load_checkpoint
 
-POLICY_FORMAT = 2
-"""2: the algorithm's own export under ``policy``. (1, before the algorithm contract, is not read.)"""
+POLICY_FORMAT = 3
+"""3: the algorithm's own export under ``policy``, plain data with the spaces as specs. (Earlier formats
+pickled objects and are refused; ``benchmarks/convert_policies.py`` converts format 2.)"""
 
 
 def export_policy(checkpoint: dict[str, Any], path: Path, info: dict[str, Any]) -> None:
@@ -37,16 +39,13 @@ def export_policy(checkpoint: dict[str, Any], path: Path, info: dict[str, Any]) 
         "info": info,
     }
     path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_torch_save(state, path)
+    save_state(state, path)
 
 
 def load_policy(path: Path | str) -> ActingPolicy:
     """A policy that can ``act``, from a file written by :func:`export_policy` or a training checkpoint."""
     path = Path(path)
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as exc:
-        raise HarnessError(f"corrupt policy file {path}: {type(exc).__name__}") from exc
+    state = load_state(path, "policy file")  # plain data only: never runs code from the file
     if not (isinstance(state, dict) and state.get("format") == POLICY_FORMAT and "policy" in state):
         state = load_checkpoint(path)
         if "policy" not in state:

@@ -41,8 +41,8 @@ from agents.base import AlgorithmError
 from domains.base import DomainError
 from hypo_bench import registry as reg
 from hypo_bench.config import parse_pairs
+from hypo_bench.files import atomic_write_text
 from hypo_bench.registry import HarnessError
-from hypo_bench.training import atomic_write_text
 
 if TYPE_CHECKING:  # plan imports the training stack; a sweep's parent process does not need it
     from hypo_bench.plan import Plan

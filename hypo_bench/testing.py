@@ -11,8 +11,10 @@ actions (a domain's own tests can call it from states random actions do not reac
 from __future__ import annotations
 
 import math
+import tempfile
 import warnings
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -20,6 +22,7 @@ import numpy as np
 from gymnasium.utils.env_checker import check_env
 
 from domains.base import REWARD_SETTINGS, SIM_STATE_HOOKS, Domain
+from hypo_bench.files import load_state, save_state
 
 
 def _rollout(env, seed: int, steps: int) -> tuple[list[np.ndarray], list[float], int]:
@@ -101,12 +104,15 @@ def check_domain(domain: Domain, steps: int = 300, **config: Any) -> None:
 
 def check_sim_state_hooks(original: gym.Env, fresh: gym.Env, choose_action: Callable[[gym.Env], Any],
                           steps: int = 1500, info_keys: tuple[str, ...] = ("sparse_reward", "dense_reward")) -> int:
-    """Put ``original``'s ``get_sim_state()`` into ``fresh`` (another env of the task, reset from another
-    seed), then step both with the same actions, ``choose_action(original)`` each step, resetting each
-    when its episode ends: asserts the same observations, rewards, flags, ``info_keys`` values and next
-    episodes' first observations. Returns how many episodes ended (so a test can ask that the reset RNG
-    was exercised)."""
-    fresh.unwrapped.set_sim_state(original.unwrapped.get_sim_state())
+    """Put ``original``'s ``get_sim_state()``, through a checkpoint file's safe save and load (plain data
+    only), into ``fresh`` (another env of the task, reset from another seed), then step both with the
+    same actions, ``choose_action(original)`` each step, resetting each when its episode ends: asserts
+    the same observations, rewards, flags, ``info_keys`` values and next episodes' first observations.
+    Returns how many episodes ended (so a test can ask that the reset RNG was exercised)."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "sim_state.pt"
+        save_state(original.unwrapped.get_sim_state(), path)
+        fresh.unwrapped.set_sim_state(load_state(path, "simulator state"))
     traces: tuple[list, list] = ([], [])
     for _ in range(steps):
         action = choose_action(original)

@@ -38,9 +38,13 @@ from agents.base import Algorithm, AlgorithmError
 from agents.rollout import Demonstrations, Rollout
 from domains.base import SIM_STATE_HOOKS, Domain, ReferenceScores, Task
 from hypo_bench.evaluation import EvalResult, clip_actions, normalized, run_episodes
+from hypo_bench.files import atomic_write_bytes, atomic_write_text, load_state, save_state
 from hypo_bench.registry import HarnessError
 
-CHECKPOINT_FORMAT = 1
+CHECKPOINT_FORMAT = 2
+"""2: plain data only (hypo_bench.files); 1 pickled objects and is refused."""
+
+
 def evaluation_seed(seed: int) -> int:
     """The first start-state seed of a run's evaluations (episode i starts from it + i), apart from
     the training envs' seeds."""
@@ -125,35 +129,9 @@ class RunContext:
     """What is known about the demos (source, episodes, normalized score)."""
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` so that a crash leaves either the old file or the new one."""
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    with open(tmp, "wb") as fh:
-        fh.write(data)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    atomic_write_bytes(path, text.encode())
-
-
-def atomic_torch_save(obj: Any, path: Path) -> None:
-    buffer = io.BytesIO()
-    torch.save(obj, buffer)
-    atomic_write_bytes(path, buffer.getvalue())
-
-
 def load_checkpoint(path: Path | str) -> dict[str, Any]:
     """Load a checkpoint written by :class:`Trainer`, or raise HarnessError naming the problem."""
-    path = Path(path)
-    if not path.is_file():
-        raise HarnessError(f"no checkpoint at {path}")
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as exc:
-        raise HarnessError(f"corrupt checkpoint {path}: {type(exc).__name__}") from exc
+    state = load_state(path, "checkpoint")  # plain data only: never runs code from the file
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT or "algorithm" not in state:
         raise HarnessError(f"corrupt checkpoint {path}: not a hypo-bench checkpoint")
     return state
@@ -345,9 +323,9 @@ class Trainer:
         ckpt_dir = self.run_dir / "checkpoints"
         ckpt_dir.mkdir(exist_ok=True)
         state = self._checkpoint_state()
-        atomic_torch_save(state, ckpt_dir / "last.pt")
+        save_state(state, ckpt_dir / "last.pt")
         if self.config.snapshot_policies:
-            atomic_torch_save(state, ckpt_dir / f"step_{self.global_step:09d}.pt")
+            save_state(state, ckpt_dir / f"step_{self.global_step:09d}.pt")
 
     def _restore(self, state: dict[str, Any]) -> None:
         self.algo.load_state_dict(state["algorithm"])

@@ -10,7 +10,6 @@ The env ends episodes itself (GRF academy rules) and truncates at ``max_steps``.
 
 from __future__ import annotations
 
-import copy
 from typing import Any
 
 import gymnasium as gym
@@ -87,16 +86,15 @@ class FootballEnv(gym.Env):
         reward = dense if self.reward_setting == "dense" else sparse
         return obs, reward, terminated, truncated, info
 
-    # The harness's optional exact-resume hook (domains.base.SIM_STATE_HOOKS). The simulator is plain
-    # Python (its own random.Random inside), so a deep copy is its whole state.
+    # The harness's optional exact-resume hook (domains.base.SIM_STATE_HOOKS), as plain data.
     def get_sim_state(self) -> dict[str, Any]:
-        """The simulator, the reset RNG, the active player and the checkpoints collected."""
-        return {"sim": copy.deepcopy(self.sim), "rng": self.np_random.bit_generator.state,
+        """The simulator's match state, the reset RNG, the active player and the checkpoints collected."""
+        return {"sim": self.sim.get_state(), "rng": self.np_random.bit_generator.state,
                 "active": self.active, "collected": self._collected}
 
     def set_sim_state(self, state: dict[str, Any]) -> None:
         """Put back what :meth:`get_sim_state` returned."""
-        self.sim = self.core.sim = copy.deepcopy(state["sim"])
+        self.sim.set_state(state["sim"])
         self.np_random.bit_generator.state = state["rng"]
         self.active, self._collected = int(state["active"]), int(state["collected"])
 

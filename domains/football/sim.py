@@ -146,6 +146,50 @@ class FootballSim:
         self.truncated = False
         self.end_reason = ""
 
+    # Everything a step or reset changes, as plain data (the harness's exact resume saves it in a
+    # checkpoint); the rest (config, layout, derived constants) comes from the config alone.
+    _BALL_AND_MATCH = ("owner_team", "prev_owner_team", "last_touch_team", "bx", "by", "bz", "bvx", "bvy", "bvz",
+                       "shot", "keeper_cooldown", "steps", "game_mode", "scored", "terminated", "truncated",
+                       "end_reason")
+    _FROM_CONFIG = frozenset({"cfg", "layout", "n_left", "n_right", "_alpha", "_decay", "_air_decay"})
+
+    def get_state(self) -> dict:
+        """The match as plain data: players' slots, the ball and match fields, owner and receiver as
+        ``[team, index]``, the RNG's state as lists."""
+        known = self._FROM_CONFIG | {"left", "right", "owner", "receiver", "rng", *self._BALL_AND_MATCH}
+        unknown = sorted(set(vars(self)) - known)
+        if unknown:  # a new field would be silently lost on resume
+            raise RuntimeError(f"FootballSim.get_state does not save {', '.join(unknown)}")
+        version, internal, gauss = self.rng.getstate()
+        return {
+            "players": [[[getattr(p, k) for k in Player.__slots__] for p in team] for team in (self.left, self.right)],
+            "owner": None if self.owner is None else [self.owner.team, self.owner.index],
+            "receiver": None if self.receiver is None else [self.receiver.team, self.receiver.index],
+            "fields": {k: getattr(self, k) for k in self._BALL_AND_MATCH},
+            "rng": [version, list(internal), gauss],
+        }
+
+    def set_state(self, state: dict) -> None:
+        """Put back what :meth:`get_state` returned (from a sim of the same config)."""
+        teams = []
+        for side, (values, size) in enumerate(zip(state["players"], (self.n_left, self.n_right), strict=True)):
+            if len(values) != size:
+                raise ValueError(f"a state with {len(values)} players on team {side} does not fit {size}")
+            players = []
+            for slots in values:
+                p = Player.__new__(Player)
+                for k, v in zip(Player.__slots__, slots, strict=True):
+                    setattr(p, k, v)
+                players.append(p)
+            teams.append(players)
+        self.left, self.right = teams
+        self.owner = None if state["owner"] is None else teams[state["owner"][0]][state["owner"][1]]
+        self.receiver = None if state["receiver"] is None else teams[state["receiver"][0]][state["receiver"][1]]
+        for k in self._BALL_AND_MATCH:
+            setattr(self, k, state["fields"][k])
+        version, internal, gauss = state["rng"]
+        self.rng.setstate((version, tuple(internal), gauss))
+
     def set_ball(self, x: float, y: float, z: float = 0.0, vx: float = 0.0, vy: float = 0.0,
                  vz: float = 0.0, owner: Player | None = None) -> None:
         """Place the ball (metres, m/s); a loose ball unless ``owner`` is given. For tests and tools."""
