@@ -90,25 +90,27 @@ def spec_to_space(spec: dict[str, Any]) -> gym.Space:
 
 
 # ---------------------------------------------------------------------- plain data <-> values
+_SCALARS = (bool, int, float, str, bytes)
+
 def to_plain(obj: Any, where: str = "state") -> Any:
     """``obj`` with every numpy array/scalar and gym space replaced by a tagged plain dict; any other
     type than plain data is a HarnessError naming where it sits."""
-    if obj is None or isinstance(obj, bool | int | float | str | bytes | torch.Tensor | torch.Size | torch.dtype):
-        return obj
-    if isinstance(obj, np.ndarray | np.generic):
+    if isinstance(obj, np.ndarray | np.generic):  # first: np.float64 is also a float, but pickles as numpy's
         arr = np.asarray(obj)
         if arr.dtype.hasobject:
             raise HarnessError(f"cannot save {where}: a numpy array of Python objects is not plain data")
         return {TAG: "ndarray" if isinstance(obj, np.ndarray) else "scalar", "dtype": arr.dtype.str,
                 "shape": list(arr.shape), "data": np.ascontiguousarray(arr).tobytes()}
+    if obj is None or type(obj) in _SCALARS or isinstance(obj, torch.Tensor | torch.Size | torch.dtype):
+        return obj  # exact types: a subclass (an IntEnum, a str subclass) would pickle as its own class
     if isinstance(obj, gym.Space):
         return {TAG: "space", "spec": space_to_spec(obj)}
-    if isinstance(obj, dict):
+    if type(obj) in (dict, OrderedDict):
         if TAG in obj:
             raise HarnessError(f"cannot save {where}: the key {TAG!r} is reserved")
         out = {k: to_plain(v, f"{where}[{k!r}]") for k, v in obj.items()}
         return OrderedDict(out) if isinstance(obj, OrderedDict) else out
-    if isinstance(obj, list | tuple):
+    if type(obj) in (list, tuple):
         items = [to_plain(v, f"{where}[{i}]") for i, v in enumerate(obj)]
         return items if isinstance(obj, list) else tuple(items)
     raise HarnessError(f"cannot save {where}: a {type(obj).__module__}.{type(obj).__qualname__} is not plain data")
@@ -143,7 +145,13 @@ def from_plain(obj: Any) -> Any:
 # ---------------------------------------------------------------------- state files
 def save_state(obj: Any, path: Path | str) -> None:
     """Write ``obj`` (plain data, tensors, numpy values, spaces) atomically as a safe state file."""
-    atomic_torch_save(to_plain(obj), Path(path))
+    buffer = io.BytesIO()
+    torch.save(to_plain(obj), buffer)
+    data = buffer.getvalue()
+    unsafe = _unsafe_names(data, default="")
+    if unsafe:  # never write a file the safe loader would refuse
+        raise HarnessError(f"cannot save {path}: it would hold objects other than plain data ({unsafe})")
+    atomic_write_bytes(Path(path), data)
 
 
 def load_state(path: Path | str, what: str) -> Any:
@@ -166,14 +174,14 @@ def load_state(path: Path | str, what: str) -> Any:
         raise HarnessError(_refusal(path, what, str(exc))) from None
 
 
-def _unsafe_names(data: bytes) -> str:
-    """What the file would have imported (for the error line only; the safe loader already refused)."""
+def _unsafe_names(data: bytes, default: str = "pickle instructions the safe loader does not allow") -> str:
+    """What a torch archive names beyond torch's safe allow-list (a static read of its pickle)."""
     try:
         names = sorted(torch.serialization.get_unsafe_globals_in_checkpoint(io.BytesIO(data)))
     except Exception:
         names = []
     if not names:
-        return "pickle instructions the safe loader does not allow"
+        return default
     return ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
 
 

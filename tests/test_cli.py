@@ -84,9 +84,9 @@ def test_kill_and_resume_gives_the_uninterrupted_row_count(tmp_path):
     proc.wait()
     assert run_dir is not None, "the run never wrote its first evaluations"
     assert not (run_dir / "summary.json").exists(), "the run finished before it was killed"
-    import torch
+    from hypo_bench.files import load_state
 
-    stopped_at = int(torch.load(run_dir / "checkpoints" / "last.pt", weights_only=False)["global_step"])
+    stopped_at = int(load_state(run_dir / "checkpoints" / "last.pt", "checkpoint")["global_step"])
     resumed = run_cli("--resume", str(run_dir), "--no-progress")
     assert resumed.returncode == 0, resumed.stderr[-2000:]
     rows = _rows(run_dir)
@@ -143,8 +143,7 @@ def _untimed(rows):
 def test_a_resume_continues_the_same_episodes_and_says_when_it_cannot(tmp_path, domain, algo, reward):
     """A run resumed from a mid-run checkpoint gives the uninterrupted run's rows; one whose checkpoint
     holds no simulator states (a domain without the hooks, an older checkpoint) reseeds, and says so."""
-    import torch
-
+    from hypo_bench.files import load_state, save_state
     from hypo_bench.report import provenance_lines
 
     args = ["--domain", domain, "--algo", algo, "--reward", reward, "--steps", "4096", "--seed", "1", *TINY,
@@ -159,11 +158,11 @@ def test_a_resume_continues_the_same_episodes_and_says_when_it_cannot(tmp_path, 
         run_dir = tmp_path / name / full_dir.name
         shutil.copytree(full_dir, run_dir)
         (run_dir / "summary.json").unlink()
-        state = torch.load(run_dir / "checkpoints" / f"step_{middle:09d}.pt", weights_only=False)
+        state = load_state(run_dir / "checkpoints" / f"step_{middle:09d}.pt", "checkpoint")
         assert state["global_step"] == middle and len(state["sim_states"]) == 2
         if drop_states:
             state["sim_states"] = None
-        torch.save(state, run_dir / "checkpoints" / "last.pt")
+        save_state(state, run_dir / "checkpoints" / "last.pt")
         proc = run_cli("--resume", str(run_dir), "--no-progress")
         assert proc.returncode == 0, proc.stderr[-2000:]
         return run_dir, _untimed(_rows(run_dir)), json.loads((run_dir / "summary.json").read_text())

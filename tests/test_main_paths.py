@@ -25,6 +25,7 @@ import pytest
 import torch
 from conftest import ROOT, TINY, only_run_dir, run_cli
 
+from hypo_bench.files import load_state
 from hypo_bench.registry import get_domain
 from hypo_bench.training import evaluation_seed
 
@@ -220,7 +221,7 @@ def expert_run(tmp_path_factory, domain: str, *extra: str):
 
 
 def _actor(path):
-    state = torch.load(path, map_location="cpu", weights_only=False)
+    state = load_state(path, "policy file")
     return state["policy"]["actor"]  # PPO's export, in a policy file and in a checkpoint alike
 
 
