@@ -15,6 +15,7 @@ from __future__ import annotations
 import io
 import os
 import pickle
+import pickletools
 from collections import OrderedDict
 from pathlib import Path
 from typing import Any
@@ -148,7 +149,7 @@ def save_state(obj: Any, path: Path | str) -> None:
     buffer = io.BytesIO()
     torch.save(to_plain(obj), buffer)
     data = buffer.getvalue()
-    unsafe = _unsafe_names(data, default="")
+    unsafe = _unsafe_names(data)
     if unsafe:  # never write a file the safe loader would refuse
         raise HarnessError(f"cannot save {path}: it would hold objects other than plain data ({unsafe})")
     atomic_write_bytes(Path(path), data)
@@ -165,23 +166,36 @@ def load_state(path: Path | str, what: str) -> Any:
     try:
         raw = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
     except pickle.UnpicklingError:
-        raise HarnessError(_refusal(path, what, _unsafe_names(data))) from None
+        # Refused either way; the line says which: objects it names, or bytes that are no pickle at all.
+        names = _unsafe_names(data)
+        raise HarnessError(_refusal(path, what, names) if names else f"corrupt {what} {path}: not a torch archive "
+                           "of plain data") from None
     except Exception as exc:
         raise HarnessError(f"corrupt {what} {path}: {type(exc).__name__}") from None
     try:
         return from_plain(raw)
-    except (KeyError, TypeError, ValueError) as exc:
+    except (KeyError, TypeError, ValueError) as exc:  # loaded plain data, but not of this module's making
         raise HarnessError(_refusal(path, what, str(exc))) from None
 
 
-def _unsafe_names(data: bytes, default: str = "pickle instructions the safe loader does not allow") -> str:
-    """What a torch archive names beyond torch's safe allow-list (a static read of its pickle)."""
+def _unsafe_names(data: bytes) -> str:
+    """What the file names beyond torch's safe allow-list, read statically (nothing is unpickled):
+    from the archive's pickle, or from a bare pickle; "" if it names nothing (not a pickle at all)."""
     try:
-        names = sorted(torch.serialization.get_unsafe_globals_in_checkpoint(io.BytesIO(data)))
-    except Exception:
-        names = []
-    if not names:
-        return default
+        names = set(torch.serialization.get_unsafe_globals_in_checkpoint(io.BytesIO(data)))
+    except Exception:  # not a torch archive: scan it as a bare pickle
+        names, strings = set(), []
+        try:
+            for op, arg, _ in pickletools.genops(data):
+                if op.name == "GLOBAL":
+                    names.add(str(arg).replace(" ", "."))
+                elif op.name == "STACK_GLOBAL" and len(strings) >= 2:
+                    names.add(f"{strings[-2]}.{strings[-1]}")
+                elif isinstance(arg, str):
+                    strings.append(arg)
+        except Exception:
+            pass  # the bytes stop being a pickle: what was read so far
+    names = sorted(names)
     return ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
 
 
