@@ -127,7 +127,9 @@ class Algorithm:
         """Fold a rollout's raw observations into the normalization statistics (saved with the model)."""
 
     def state_dict(self) -> dict[str, Any]:
-        """Everything needed to continue training exactly (nets, optimizers, RNGs, buffers)."""
+        """Everything needed to continue training exactly (nets, optimizers, RNGs, buffers), as plain
+        data: tensors, numpy arrays, numbers, strings, None, lists, tuples and dicts (checkpoints hold
+        nothing else and are loaded without unpickling objects)."""
         raise NotImplementedError
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -135,7 +137,8 @@ class Algorithm:
 
     def export_policy(self) -> dict[str, Any]:
         """The acting part only (weights, normalization statistics, the config they need): what
-        ``load_policy`` rebuilds. Tensors, numbers, strings, lists and dicts only."""
+        ``load_policy`` rebuilds. Tensors, numbers, strings, lists and dicts only (policy files are
+        loaded without unpickling objects, so anyone's can be evaluated)."""
         raise NotImplementedError
 
     @classmethod
