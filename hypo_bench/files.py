@@ -48,11 +48,7 @@ def atomic_write_text(path: Path, text: str) -> None:
     atomic_write_bytes(path, text.encode())
 
 
-def atomic_torch_save(obj: Any, path: Path) -> None:
-    """``torch.save`` through :func:`atomic_write_bytes` (no plain-data check: see :func:`save_state`)."""
-    buffer = io.BytesIO()
-    torch.save(obj, buffer)
-    atomic_write_bytes(path, buffer.getvalue())
+# Every .pt the harness writes goes through :func:`save_state` (checked plain data), none through torch.save alone.
 
 
 # ---------------------------------------------------------------------- spaces as data
@@ -118,8 +114,8 @@ def to_plain(obj: Any, where: str = "state") -> Any:
 
 
 def from_plain(obj: Any) -> Any:
-    """Undo :func:`to_plain`; anything but plain data is a ValueError (the safe loader lets through
-    only plain data and tensors, so this is a second check, not the first)."""
+    """Undo :func:`to_plain`; anything but plain data is refused (the safe loader lets through only
+    plain data and tensors, so this is a second check, not the first)."""
     if obj is None or isinstance(obj, bool | int | float | str | bytes | torch.Tensor | torch.Size | torch.dtype):
         return obj
     if isinstance(obj, dict):
@@ -127,7 +123,7 @@ def from_plain(obj: Any) -> Any:
         if kind in ("ndarray", "scalar"):
             dtype = np.dtype(obj["dtype"])
             if dtype.hasobject:
-                raise ValueError("a numpy array of Python objects")
+                raise _NotPlain("a numpy array of Python objects")
             arr = np.frombuffer(obj["data"], dtype=dtype).reshape([int(n) for n in obj["shape"]]).copy()
             return arr if kind == "ndarray" else arr[()]
         if kind == "space":
@@ -140,7 +136,11 @@ def from_plain(obj: Any) -> Any:
         return [from_plain(v) for v in obj]
     if isinstance(obj, tuple):
         return tuple(from_plain(v) for v in obj)
-    raise ValueError(f"a {type(obj).__module__}.{type(obj).__qualname__}")
+    raise _NotPlain(f"a {type(obj).__module__}.{type(obj).__qualname__}")
+
+
+class _NotPlain(TypeError):
+    """An object the safe loader should not have let through (a process-wide allow-list widened)."""
 
 
 # ---------------------------------------------------------------------- state files
@@ -174,8 +174,10 @@ def load_state(path: Path | str, what: str) -> Any:
         raise HarnessError(f"corrupt {what} {path}: {type(exc).__name__}") from None
     try:
         return from_plain(raw)
-    except (KeyError, TypeError, ValueError) as exc:  # loaded plain data, but not of this module's making
+    except _NotPlain as exc:
         raise HarnessError(_refusal(path, what, str(exc))) from None
+    except (AssertionError, KeyError, TypeError, ValueError) as exc:  # plain data, but malformed tagged values
+        raise HarnessError(f"corrupt {what} {path}: {type(exc).__name__}: {exc}") from None
 
 
 def _unsafe_names(data: bytes) -> str:
