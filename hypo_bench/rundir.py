@@ -29,15 +29,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
-from hypo_bench.files import atomic_torch_save, atomic_write_bytes, atomic_write_text
+from hypo_bench.files import atomic_write_bytes, atomic_write_text, load_state, save_state
 from hypo_bench.registry import HarnessError
 
 CONFIG, METRICS, SUMMARY, CURVE, CHECKPOINTS, RUN_LOCK = (
     "config.json", "metrics.csv", "summary.json", "curve.png", "checkpoints", "train.lock")
 LAST_CHECKPOINT = "last.pt"
-CHECKPOINT_FORMAT = 1
+CHECKPOINT_FORMAT = 2
+"""2: plain data only (hypo_bench.files); 1 pickled objects and is refused."""
 
 LAST_EVALUATIONS = 10
 """summary.json's ``last_*`` figures average this many final evaluations."""
@@ -185,9 +185,9 @@ class RunFolder:
         folder = self.path / CHECKPOINTS
         folder.mkdir(exist_ok=True)
         record = {"format": CHECKPOINT_FORMAT, **state}
-        atomic_torch_save(record, folder / LAST_CHECKPOINT)
+        save_state(record, folder / LAST_CHECKPOINT)
         if snapshot_step is not None:
-            atomic_torch_save(record, folder / f"step_{snapshot_step:09d}.pt")
+            save_state(record, folder / f"step_{snapshot_step:09d}.pt")
 
     def snapshots(self) -> dict[int, Path]:
         """The policy snapshots by step."""
@@ -207,13 +207,7 @@ class RunFolder:
 
 def load_checkpoint(path: Path | str) -> dict[str, Any]:
     """A checkpoint written by :meth:`RunFolder.save_checkpoint`, or one HarnessError naming the problem."""
-    path = Path(path)
-    if not path.is_file():
-        raise HarnessError(f"no checkpoint at {path}")
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as exc:
-        raise HarnessError(f"corrupt checkpoint {path}: {type(exc).__name__}") from exc
+    state = load_state(path, "checkpoint")  # plain data only: never runs code from the file
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT or "algorithm" not in state:
         raise HarnessError(f"corrupt checkpoint {path}: not a hypo-bench checkpoint")
     return state
