@@ -25,7 +25,7 @@ import torch
 from hypo_bench.files import atomic_write_text, load_state, save_state
 from hypo_bench.policies import POLICY_FORMAT, load_policy
 from hypo_bench.registry import HarnessError
-from hypo_bench.training import CHECKPOINT_FORMAT, load_checkpoint
+from hypo_bench.rundir import CHECKPOINT_FORMAT, load_checkpoint
 
 OLD_POLICY_FORMAT, OLD_CHECKPOINT_FORMAT = 2, 1
 COMMAND = "python benchmarks/convert_policies.py"

@@ -71,7 +71,7 @@ def one_error_line(proc: subprocess.CompletedProcess, *needles: str) -> str:
 @pytest.mark.parametrize("raw_pickle", [False, True], ids=["torch-archive", "bare-pickle"])
 def test_a_file_that_would_run_code_is_refused_unread(tmp_path, raw_pickle):
     from hypo_bench.policies import load_policy
-    from hypo_bench.training import load_checkpoint
+    from hypo_bench.rundir import load_checkpoint
 
     marker = tmp_path / "marker"
     for like, load in (("policy", load_policy), ("checkpoint", load_checkpoint)):
