@@ -56,11 +56,11 @@ def running_marker(root: Path, name: str) -> Path:
 
 
 PRESETS: dict[str, dict[str, Any]] = {
-    # Two cores, under 30 minutes: HYPO against its sparse-PPO control on the fast domains at short budgets.
+    # HYPO against its sparse-PPO control on the fast domains at short budgets (sized for a two-core machine).
     "quick": {"tasks": ["uav/corridor", "mujoco/hopper"], "algos": ["hypo", "ppo"], "seeds": [0, 1, 2],
               "steps": 300_000, "task_settings": {"uav/corridor": {"env.backend": "kinematic"}},
               "out": "runs/quick"},
-    # The paper's MuJoCo grid (Figure 4): for a cluster (about 2,400 CPU-hours at 6-10M steps).
+    # The paper's MuJoCo grid (Figure 4), at the paper's 6M-step budget: for a cluster.
     "paper-mujoco": {"tasks": ["mujoco/hopper", "mujoco/walker2d", "mujoco/halfcheetah", "mujoco/ant"],
                      "algos": ["hypo", "ppo", "bc", "gail", "pofd", "logo"], "seeds": list(range(10)),
                      "steps": 6_000_000, "out": "runs/paper-mujoco"},
@@ -77,8 +77,7 @@ PRESETS: dict[str, dict[str, Any]] = {
     # HYPO's own learner core (agents.ppo.LEARNER_CORE, MuJoCo's decaying rate, the learners' budget) trained
     # by PPO on the dense reward: how far the learner HYPO drives gets when told everything (the README's
     # dense-core table). `--reward dense` alone would train the experts' recipe; `train.recipe=learner` keeps
-    # the core. (Session 18 made these runs by setting the 8 core values by hand, the command in
-    # results/mujoco-dense-core/NOTE.md; both resolve to the same configs, hence the same runs.)
+    # the core.
     "dense-core": {"tasks": ["mujoco/halfcheetah", "mujoco/hopper", "mujoco/ant"], "algos": ["ppo"],
                    "seeds": [0, 1, 2], "settings": {"train.reward": "dense", "train.recipe": "learner"},
                    "out": "runs/densecore"},
@@ -202,11 +201,11 @@ _orphaned = threading.Event()
 def stop_with_parent(parent_pid: int, poll_seconds: float = 1.0, grace_seconds: float = 120.0) -> None:
     """Pool-worker initializer: when the sweep process is gone, stop this worker.
 
-    A killed sweep's workers otherwise train their runs to the end, unseen (seen: two orphaned runs
-    shared the cores for 1 h 49 min). A worker in a run gets SIGTERM, which the training loop takes
-    at its next update (the run resumes from its last checkpoint, saved at every evaluation, when the
-    same sweep command is given again); then, or at once if idle, the worker exits, and a run the
-    pool had already queued to it does not start.
+    A killed sweep's workers otherwise train their runs to the end, unseen, holding the machine's
+    cores. A worker in a run gets SIGTERM, which the training loop takes at its next update (the run
+    resumes from its last checkpoint, saved at every evaluation, when the same sweep command is given
+    again); then, or at once if idle, the worker exits, and a run the pool had already queued to it
+    does not start.
     """
 
     def watch() -> None:
@@ -493,4 +492,9 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # Run by `python -m`, this file is `__main__`, and Ray's cloudpickle would copy the remote function
+    # `run_one` by value with this module's globals (threading.Event cannot be pickled). The imported
+    # module runs instead, so every function a worker receives pickles by reference to hypo_bench.sweep.
+    from hypo_bench import sweep as _sweep
+
+    sys.exit(_sweep.main())

@@ -1,5 +1,5 @@
-"""Sweeps: the grid, its run names, the local and Ray backends giving the same runs, restarting a
-killed sweep (nothing run twice, nothing lost), retries and failure reports, and bad input."""
+"""Sweeps: the grid, its run names, the README's sweep command giving the same runs on the local and Ray
+backends, restarting a killed sweep (nothing run twice, nothing lost), retries and failure reports, and bad input."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
-from conftest import ROOT
+from conftest import ROOT, run_cli
 
 from hypo_bench import sweep
 from hypo_bench.registry import HarnessError
@@ -88,14 +88,31 @@ def test_local_sweep_runs_each_run_once_and_skips_finished_ones(tmp_path):
     assert [(r / "summary.json").stat().st_mtime_ns for r in runs] == stamps
 
 
-def test_local_pool_and_ray_give_the_same_runs(tmp_path):
-    specs = sweep.expand(_grid())
-    sweep.run_sweep(specs, tmp_path / "local", backend="local", workers=2, quiet=True)
-    sweep.run_sweep(specs, tmp_path / "ray", backend="ray", workers=2, quiet=True)
-    names = sorted(p.name for p in (tmp_path / "local").iterdir() if p.is_dir())
-    assert names == sorted(p.name for p in (tmp_path / "ray").iterdir() if p.is_dir()) == sorted(s.name for s in specs)
+# The README's Ray sweep as a user types it, at a tiny budget. Run by `python -m`, the sweep module is
+# `__main__`; the backends must get its functions by reference to hypo_bench.sweep (Ray's cloudpickle
+# copies a `__main__` function by value, with globals that cannot be pickled).
+README_SWEEP = ["--tasks", "mujoco/hopper", "--algos", "ppo", "--seeds", "0,1", "--steps", "2048"]
+
+
+def _numbers(run_dir: Path) -> list[dict[str, str]]:
+    """metrics.csv's step, evaluation and loss columns (wall times and throughput differ run to run)."""
+    return [{k: v for k, v in row.items() if k == "step" or k.startswith(("eval/", "losses/"))}
+            for row in _rows(run_dir)]
+
+
+def test_the_readme_sweep_command_gives_the_same_runs_on_local_and_ray(tmp_path):
+    for backend in ("local", "ray"):
+        proc = run_cli(*README_SWEEP, "--backend", backend, "--out", str(tmp_path / backend),
+                       module="hypo_bench.sweep", timeout=600)
+        assert proc.returncode == 0, f"--backend {backend}:\n{proc.stderr[-3000:]}"
+    specs = sweep.expand(sweep.grid_from_args(sweep.build_parser().parse_args(README_SWEEP)))
+    names = sorted(s.name for s in specs)
+    assert len(names) == 2
+    for backend in ("local", "ray"):
+        assert sorted(p.name for p in (tmp_path / backend).iterdir() if p.is_dir()) == names, backend
     for name in names:
-        assert _evals(tmp_path / "local" / name) == _evals(tmp_path / "ray" / name)
+        local, ray = _numbers(tmp_path / "local" / name), _numbers(tmp_path / "ray" / name)
+        assert len(local) >= 2 and local == ray, name
 
 
 def test_a_failed_run_is_retried_then_reported(tmp_path, monkeypatch, capsys):
