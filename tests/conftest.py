@@ -16,10 +16,18 @@ import sys
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, settings
 
 import hypo_bench  # noqa: F401  (pins numpy's BLAS kernels before any test module loads numpy: hypo_bench/kernels.py)
 
 ROOT = Path(__file__).resolve().parents[1]
+
+# Property-based tests (Hypothesis): a bounded number of examples by default (CI), many more on demand with
+# HYPOTHESIS_PROFILE=thorough. No deadline: an example's time depends on the simulator and the machine's load.
+_SLOW_OK = [HealthCheck.too_slow, HealthCheck.data_too_large]
+settings.register_profile("ci", max_examples=150, deadline=None, suppress_health_check=_SLOW_OK)
+settings.register_profile("thorough", max_examples=5000, deadline=None, suppress_health_check=_SLOW_OK)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 ALLOWED_SKIPS = Path(__file__).with_name("allowed_skips.txt")
 
 # A tiny but complete run: 2 envs x 64 steps per iteration, 1 evaluation episode.

@@ -289,18 +289,19 @@ def test_codec_round_trip_and_velocity_type_mask():
     from domains.uav.backends import KinematicBackend
 
     ap = MiniAutopilot(KinematicBackend())
+    ap.reset()  # armed, flying in GUIDED: setpoints are taken in GUIDED only
     assert ap.take_setpoint_frame(fast.encode_velocity(1.0, 1.5, -0.5)) and ap.setpoint == pytest.approx((1, 1.5, -0.5))
     bad = bytearray(fast.encode_velocity(0.3, 0.3, 0.3))
     bad[-1] ^= 0xFF
     assert not ap.take_setpoint_frame(bytes(bad)) and ap.setpoint == pytest.approx((1, 1.5, -0.5))
     assert ap.take_setpoint_frame(fast.encode_velocity(9.0, 9.0, -9.0)) and ap.clamped == 1
     assert ap.setpoint == pytest.approx((1.5, 2.0, -1.5))
-    # a position-only mask is not a velocity command
+    # a position-only mask is not a velocity command: refused, and the vehicle stops
     pos_only = mavlink2.MAVLink_set_position_target_local_ned_message(
         0, 1, 1, mavlink2.MAV_FRAME_LOCAL_NED, 0b110111111000, 1, 2, 3, 0, 0, 0, 0, 0, 0, 0, 0).pack(fast.mav)
-    assert not ap.take_setpoint_frame(pos_only) and ap.rejected == 2
-    # the parser skips garbage and resyncs; a datagram is parsed on its own
-    disarm = fast.encode_command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0)
+    assert not ap.take_setpoint_frame(pos_only) and ap.rejected == 2 and ap.setpoint == (0.0, 0.0, 0.0)
+    # the parser skips garbage and resyncs; a datagram is parsed on its own (a disarm in flight is forced)
+    disarm = fast.encode_command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 0, 21196)
     replies = ap.receive_bytes(b"\x00\x01garbage" + disarm)
     assert [r.get_type() for r in replies] == ["COMMAND_ACK"] and not ap.armed
     assert ap.receive_bytes(b"\xfd\x07truncated", datagram=True) == []

@@ -82,8 +82,10 @@ class UAVCorridorEnv(gym.Env):
         else:
             try:
                 a0, a1, a2 = (float(v) for v in np.asarray(action, dtype=np.float64).reshape(3).tolist())
-            except (ValueError, TypeError):
-                raise DomainError(f"uav action must have 3 numeric components, got {action!r}") from None
+            except (ValueError, TypeError, OverflowError):  # OverflowError: a Python int beyond float range
+                shown = " ".join(repr(action).split())  # one line, however large or nested
+                shown = shown if len(shown) <= 80 else shown[:77] + "..."
+                raise DomainError(f"uav action must have 3 numeric components, got {shown}") from None
         clipped = False
         if not (-1.0 <= a0 <= 1.0 and -1.0 <= a1 <= 1.0 and -1.0 <= a2 <= 1.0):
             clipped = True

@@ -13,12 +13,20 @@
 The env runs both ends in-process (bytes in memory, no sockets, deterministic); ``serve.py`` puts
 the same autopilot on a UDP link.
 
+Every field the vehicle reads is read as ArduCopter's GCS_MAVLink handlers read it (docs/reliability.md
+has the table): enumerations and flags only at their exact values (arm on param1 = 1, disarm on 0, in
+flight only with param2 = 21196; a mode as whole numbers with the custom-mode flag), numbers only when
+finite and in range, each refusal answered with the MAV_RESULT ArduPilot gives. A message addressed to
+another system, or of a type it does not handle, is ignored. No message raises: a handler failure is
+logged (one line) and a command answered MAV_RESULT_FAILED.
+
 Frames: MAVLink LOCAL_NED has x north, y east, z down; the course frame (``course.py``) is
 (x north, y east, h up), so ``z = -h`` and ``vz = -vh``.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import struct
@@ -72,6 +80,31 @@ ends the flight: a landing in LAND mode, else a crash into the floor)."""
 
 _LOCAL_FRAMES = (mavlink2.MAV_FRAME_LOCAL_NED, mavlink2.MAV_FRAME_LOCAL_OFFSET_NED)
 _BODY_FRAMES = (mavlink2.MAV_FRAME_BODY_NED, mavlink2.MAV_FRAME_BODY_OFFSET_NED)
+_FORCE_SET = mavlink2.POSITION_TARGET_TYPEMASK_FORCE_SET
+_HANDLED = frozenset({"SET_POSITION_TARGET_LOCAL_NED", "COMMAND_LONG", "SET_MODE"})
+_SENT_MESSAGES = frozenset({mavlink2.MAVLINK_MSG_ID_HEARTBEAT, mavlink2.MAVLINK_MSG_ID_ATTITUDE,
+                            mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED, mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE})
+"""What the vehicle sends, hence what MAV_CMD_REQUEST_MESSAGE may ask for."""
+
+FORCE_ARM_DISARM = 21196.0
+"""ArduPilot's (and MAVLink's) force value of MAV_CMD_COMPONENT_ARM_DISARM's param2: disarm in flight."""
+SANE_VELOCITY = 1000.0
+"""m/s: a velocity setpoint component above this (or NaN) is refused, as ArduCopter refuses it."""
+_FLT_EPSILON = 2.0**-23  # float32's epsilon: the tolerance of ArduPilot's is_equal / is_zero on a float parameter
+_log = logging.getLogger(__name__)
+
+
+def _is_equal(value: float, target: float) -> bool:
+    """ArduPilot's ``is_equal`` on a float parameter (NaN equals nothing)."""
+    return abs(value - target) < _FLT_EPSILON
+
+
+def _whole(value: float, high: int, low: int = 0) -> int | None:
+    """``value`` as an integer if it is a finite whole number in [low, high], else None: an enumeration
+    or id sent in a float parameter is taken only at an exact value."""
+    if not (math.isfinite(value) and value == int(value) and low <= value <= high):
+        return None
+    return int(value)
 
 
 class _Sink:
@@ -170,16 +203,18 @@ class Telemetry:
 class MiniAutopilot:
     """A small GUIDED-mode autopilot over a dynamics backend (see the module docstring).
 
-    ``limits`` are ``(vn_max, ve_min, ve_max, vd_max)``: setpoints outside are clamped and NaN
-    setpoints ignored, each counted in ``clamped`` / ``rejected``. ``setpoint_timeout`` (s) makes
-    the vehicle hold still when setpoints stop arriving (None: keep the last one).
+    ``limits`` are ``(vn_max, ve_min, ve_max, vd_max)``: setpoints outside are clamped (counted in
+    ``clamped``); a MAVLink setpoint the vehicle does not fly stops it (counted in ``rejected``; see
+    :meth:`apply_setpoint_message`). ``setpoint_timeout`` (s) makes the vehicle hold still when
+    setpoints stop arriving (None: keep the last one). ``failures`` counts handler failures.
 
     Ground states (the served vehicle starts landed; the env starts flying): ``landed`` (on the
     ground, motors stopped, setpoints ignored) ends with MAV_CMD_NAV_TAKEOFF or a climbing
     setpoint while armed in GUIDED; ``airborne`` becomes true once above
     :data:`AIRBORNE_ALTITUDE`. A touchdown in LAND mode, or a disarmed vehicle that reaches the
-    ground, is ``landed`` again (LAND also disarms). Disarming stops the motors (in the air the
-    vehicle falls). ``events`` collects STATUSTEXT lines ``(severity, text)`` for a real link.
+    ground, is ``landed`` again (LAND also disarms). Disarming stops the motors; in the air only a
+    forced disarm does, and the vehicle falls. ``events`` collects STATUSTEXT lines
+    ``(severity, text)`` for a real link.
     """
 
     def __init__(self, backend, limits: tuple[float, float, float, float] = (1.5, -1.0, 2.0, 1.5),
@@ -203,6 +238,8 @@ class MiniAutopilot:
         self.clamped = 0
         self.rejected = 0
         self.received = 0
+        self.failures = 0
+        self._requested: list = []
         self.time = 0.0
         self.landed = False
         self.airborne = True
@@ -240,12 +277,16 @@ class MiniAutopilot:
     def take_setpoint_frame(self, frame: bytes) -> bool:
         """Fast path of the in-process link: one complete MAVLink 2 SET_POSITION_TARGET_LOCAL_NED
         frame, checked (length, message id, CRC with its CRC_EXTRA) and unpacked with the layout
-        pymavlink generated; anything else goes through :meth:`decode_frame`. True if taken."""
+        pymavlink generated. Only the common case (addressed here, the velocity-only mask in
+        LOCAL_NED, GUIDED) is taken here; anything else goes through :meth:`handle`. True if taken."""
         n = len(frame)
         if n < 12 or frame[0] != 0xFD or frame[2] != 0 or n != 12 + frame[1] or \
                 (frame[7] | frame[8] << 8 | frame[9] << 16) != _SP_ID:
             msg = self.decode_frame(frame)
-            return self.handle(msg) is None and msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED"
+            if msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED":
+                return self._for_me(msg) and self.apply_setpoint_message(msg)
+            self.handle(msg)
+            return False
         end = 10 + frame[1]
         if _crc16(frame[1:end], _SP_CRC_EXTRA) != (frame[end] | frame[end + 1] << 8):
             self.rejected += 1
@@ -255,14 +296,15 @@ class MiniAutopilot:
             payload = payload + bytes(_SP_SIZE - len(payload))
         f = _SP_UNPACK(payload)
         # wire order: time, x, y, z, vx, vy, vz, afx, afy, afz, yaw, yaw_rate, mask, sys, comp, frame
+        if f[12] != VELOCITY_TYPE_MASK or f[15] != mavlink2.MAV_FRAME_LOCAL_NED or self.custom_mode != GUIDED:
+            msg = self.decode_frame(frame)
+            return self._for_me(msg) and self.apply_setpoint_message(msg)
         if f[13] not in (0, self.system_id):
             return False
-        if f[12] & _IGNORE_VEL or f[15] not in _LOCAL_FRAMES:
-            if f[15] in _BODY_FRAMES and not f[12] & _IGNORE_VEL:
-                return self.apply_setpoint_message(self.decode_frame(frame))
-            self.rejected += 1
-            return False
-        return self.set_velocity(f[4], f[5], f[6])
+        vn, ve, vd = f[4], f[5], f[6]
+        if not (abs(vn) <= SANE_VELOCITY and abs(ve) <= SANE_VELOCITY and abs(vd) <= SANE_VELOCITY):
+            return self._hold()  # NaN fails the comparison too
+        return self.set_velocity(vn, ve, vd)
 
     def receive_bytes(self, data: bytes, datagram: bool = False) -> list:
         """Feed raw bytes; handle every message; return the replies to send.
@@ -285,6 +327,8 @@ class MiniAutopilot:
             reply = self.handle(msg)
             if reply is not None:
                 replies.append(reply)
+            replies += self._requested
+            self._requested = []
         return replies
 
     def _reset_parser(self) -> None:
@@ -295,40 +339,75 @@ class MiniAutopilot:
         mav.have_prefix_error = False
 
     def _for_me(self, msg) -> bool:
+        """Addressed to this vehicle or to every system (ArduPilot's routing: the target component is
+        not checked when no other component is known)."""
         target = getattr(msg, "target_system", 0)
         return target in (0, self.system_id)
 
     def handle(self, msg):
-        """Act on one decoded message; return a reply message (COMMAND_ACK) or None."""
+        """Act on one decoded message; return a reply (COMMAND_ACK) or None.
+
+        Never raises: a handler that fails is logged (one line), counted in ``failures``, and a
+        command is answered MAV_RESULT_FAILED.
+        """
         kind = msg.get_type()
-        if kind == "SET_POSITION_TARGET_LOCAL_NED":
-            if self._for_me(msg):
-                self.apply_setpoint_message(msg)
-            return None
-        if kind == "COMMAND_LONG":
-            if not self._for_me(msg):
+        try:
+            if kind not in _HANDLED or not self._for_me(msg):
                 return None
-            result = self._command(msg)
-            return mavlink2.MAVLink_command_ack_message(msg.command, result, 0, 0, msg.get_srcSystem(),
-                                                        msg.get_srcComponent())
-        if kind == "SET_MODE":
-            if self._for_me(msg) and msg.custom_mode in MODE_NAMES:
-                self.custom_mode = int(msg.custom_mode)
+            if kind == "SET_POSITION_TARGET_LOCAL_NED":
+                self.apply_setpoint_message(msg)
+                return None
+            if kind == "COMMAND_LONG":
+                return self._ack(msg, msg.command, self._command(msg))
+            # SET_MODE: ArduPilot answers it with a COMMAND_ACK whose command is the message id (11)
+            return self._ack(msg, mavlink2.MAVLINK_MSG_ID_SET_MODE, self._set_mode(msg.base_mode, msg.custom_mode))
+        except Exception as exc:
+            self.failures += 1
+            text = f"{type(exc).__name__}: {exc}".replace("\n", " ")
+            _log.error("uav vehicle: the %s handler failed (%s); answered MAV_RESULT_FAILED, still serving", kind, text)
+            if kind == "COMMAND_LONG":
+                return self._ack(msg, msg.command, mavlink2.MAV_RESULT_FAILED)
+            if kind == "SET_MODE":
+                return self._ack(msg, mavlink2.MAVLINK_MSG_ID_SET_MODE, mavlink2.MAV_RESULT_FAILED)
             return None
-        return None
+
+    @staticmethod
+    def _ack(msg, command: int, result: int):
+        return mavlink2.MAVLink_command_ack_message(command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent())
 
     def apply_setpoint_message(self, msg) -> bool:
-        """Take a SET_POSITION_TARGET_LOCAL_NED if its mask commands velocity; True if taken."""
-        mask = msg.type_mask
-        if mask & _IGNORE_VEL or msg.coordinate_frame not in _LOCAL_FRAMES + _BODY_FRAMES:
-            self.rejected += 1
+        """Take a SET_POSITION_TARGET_LOCAL_NED as ArduCopter's GUIDED does; True if it flies it.
+
+        Outside GUIDED it is ignored. In GUIDED, a velocity target (any position-ignore bit set, no
+        velocity-ignore bit) in a local or body frame, each component finite and at most
+        :data:`SANE_VELOCITY`, is flown (clamped to the limits); anything else stops the vehicle
+        (ArduCopter's answer to an invalid target: a frame it does not take, force with an
+        acceleration, a non-finite or absurd velocity). Position and acceleration targets, which
+        ArduCopter flies, stop this velocity-only vehicle too. Yaw fields are not read.
+        """
+        if self.custom_mode != GUIDED:
             return False
+        mask, frame = msg.type_mask, msg.coordinate_frame
+        if frame not in _LOCAL_FRAMES + _BODY_FRAMES or (mask & _FORCE_SET and not mask & _IGNORE_ACC):
+            return self._hold()
+        if not mask & _IGNORE_POS or mask & _IGNORE_VEL:  # a position, acceleration or empty target
+            return self._hold()
         vn, ve, vd = msg.vx, msg.vy, msg.vz
-        if msg.coordinate_frame in _BODY_FRAMES:  # body axes: rotate by yaw
+        if not (abs(vn) <= SANE_VELOCITY and abs(ve) <= SANE_VELOCITY and abs(vd) <= SANE_VELOCITY):
+            return self._hold()  # NaN fails the comparison too
+        if frame in _BODY_FRAMES:  # body axes: rotate by yaw
             yaw = self.backend.yaw
             c, s = math.cos(yaw), math.sin(yaw)
             vn, ve = c * vn - s * ve, s * vn + c * ve
         return self.set_velocity(vn, ve, vd)
+
+    def _hold(self) -> bool:
+        """Refuse a setpoint and stop: hold with zero velocity (counted in ``rejected``)."""
+        self.rejected += 1
+        self.setpoint = (0.0, 0.0, 0.0)
+        self.setpoint_time = self.time
+        self.takeoff_altitude = None
+        return False
 
     def set_velocity(self, vn: float, ve: float, vd: float) -> bool:
         """Take a velocity setpoint (m/s, NED), clamped to the limits; NaN is rejected."""
@@ -350,42 +429,103 @@ class MiniAutopilot:
         return True
 
     def _command(self, msg) -> int:
+        """A COMMAND_LONG's MAV_RESULT, each parameter read as ArduPilot reads it (see the module docstring)."""
         cmd = msg.command
         if cmd == mavlink2.MAV_CMD_COMPONENT_ARM_DISARM:
-            if msg.param1 >= 0.5:
-                self.armed = True
-            else:
-                if self.armed and not self.landed and self.backend.altitude > GROUND_ALTITUDE:
-                    self.events.append((mavlink2.MAV_SEVERITY_WARNING, "disarmed in flight: motors stopped"))
-                self.armed = False
-                self.setpoint = (0.0, 0.0, 0.0)
-                self.takeoff_altitude = None
-                if self.backend.altitude <= GROUND_ALTITUDE:
-                    self.landed = True
-            return mavlink2.MAV_RESULT_ACCEPTED
+            return self._arm_disarm(msg.param1, msg.param2)
         if cmd == mavlink2.MAV_CMD_NAV_TAKEOFF:
-            if not self.armed or self.custom_mode != GUIDED:
-                return mavlink2.MAV_RESULT_TEMPORARILY_REJECTED
-            altitude = float(msg.param7)
-            if not (math.isfinite(altitude) and altitude > 0):
-                return mavlink2.MAV_RESULT_DENIED
-            self.takeoff_altitude = altitude
-            self._lift_off()
-            return mavlink2.MAV_RESULT_ACCEPTED
+            return self._takeoff(msg.param7)
         if cmd == mavlink2.MAV_CMD_NAV_LAND:
-            self.custom_mode = LAND
+            self._set_custom_mode(LAND)
             if self.landed:
                 self.armed = False  # already down: LAND disarms at once
             return mavlink2.MAV_RESULT_ACCEPTED
         if cmd == mavlink2.MAV_CMD_DO_SET_MODE:
-            mode = int(msg.param2)
-            if mode not in MODE_NAMES:
+            base, custom = _whole(msg.param1, 0xFF), _whole(msg.param2, 0xFFFFFFFF)
+            if base is None or custom is None:
                 return mavlink2.MAV_RESULT_DENIED
-            self.custom_mode = mode
+            return self._set_mode(base, custom)
+        if cmd == mavlink2.MAV_CMD_REQUEST_MESSAGE:
+            message_id = _whole(msg.param1, 0xFFFFFFFF)
+            if message_id is None:
+                return mavlink2.MAV_RESULT_DENIED
+            if message_id not in _SENT_MESSAGES:
+                return mavlink2.MAV_RESULT_FAILED
+            self._requested.append(self._message(message_id))
             return mavlink2.MAV_RESULT_ACCEPTED
-        if cmd == mavlink2.MAV_CMD_REQUEST_MESSAGE or cmd == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL:
-            return mavlink2.MAV_RESULT_ACCEPTED
+        if cmd == mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL:
+            message_id, interval = _whole(msg.param1, 0xFFFFFFFF), _whole(msg.param2, 2**31 - 1, -(2**31))
+            if message_id is None or interval is None:
+                return mavlink2.MAV_RESULT_DENIED
+            # the rates are fixed (--telemetry-hz): only "the default rate" (0) of a sent message holds
+            ok = message_id in _SENT_MESSAGES and interval == 0
+            return mavlink2.MAV_RESULT_ACCEPTED if ok else mavlink2.MAV_RESULT_FAILED
         return mavlink2.MAV_RESULT_UNSUPPORTED
+
+    def _arm_disarm(self, param1: float, param2: float) -> int:
+        """Arm on param1 = 1, disarm on param1 = 0 (ArduPilot's is_equal / is_zero); a disarm in flight
+        only with param2 = :data:`FORCE_ARM_DISARM`; any other param1 is MAV_RESULT_UNSUPPORTED. No
+        pre-arm checks are modelled, so param2's force values change nothing when arming."""
+        if _is_equal(param1, 1.0):
+            self.armed = True
+            return mavlink2.MAV_RESULT_ACCEPTED
+        if not _is_equal(param1, 0.0):
+            return mavlink2.MAV_RESULT_UNSUPPORTED
+        if not self.armed:
+            return mavlink2.MAV_RESULT_ACCEPTED
+        if not self.landed and not _is_equal(param2, FORCE_ARM_DISARM):
+            return mavlink2.MAV_RESULT_FAILED  # ArduCopter refuses a GCS disarm while flying
+        if self.backend.altitude > GROUND_ALTITUDE:
+            self.events.append((mavlink2.MAV_SEVERITY_WARNING, "disarmed in flight: motors stopped"))
+        self.armed = False
+        self.setpoint = (0.0, 0.0, 0.0)
+        self.takeoff_altitude = None
+        if self.backend.altitude <= GROUND_ALTITUDE:
+            self.landed = True
+        return mavlink2.MAV_RESULT_ACCEPTED
+
+    def _takeoff(self, altitude: float) -> int:
+        """MAV_CMD_NAV_TAKEOFF to ``altitude`` m (param7): armed, on the ground, in GUIDED, above the
+        vehicle (else MAV_RESULT_FAILED, as ArduCopter's user take-off); a non-finite altitude is
+        MAV_RESULT_DENIED."""
+        if not math.isfinite(altitude):
+            return mavlink2.MAV_RESULT_DENIED
+        if not self.armed or not self.landed or self.custom_mode != GUIDED or altitude <= self.backend.altitude:
+            return mavlink2.MAV_RESULT_FAILED
+        self.takeoff_altitude = float(altitude)
+        self._lift_off()
+        return mavlink2.MAV_RESULT_ACCEPTED
+
+    def _set_mode(self, base_mode: int, custom_mode: int) -> int:
+        """DO_SET_MODE and SET_MODE (ArduPilot's common handling): with the custom-mode flag in
+        ``base_mode``, a mode this vehicle has (else MAV_RESULT_FAILED); the safety-switch form
+        (base mode 128: custom 0 is safety off, accepted; 1 would turn on a switch this vehicle does
+        not have, failed); anything else MAV_RESULT_DENIED."""
+        if base_mode & mavlink2.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
+            if custom_mode not in MODE_NAMES:
+                return mavlink2.MAV_RESULT_FAILED
+            self._set_custom_mode(custom_mode)
+            return mavlink2.MAV_RESULT_ACCEPTED
+        if base_mode == mavlink2.MAV_MODE_FLAG_DECODE_POSITION_SAFETY:
+            return {0: mavlink2.MAV_RESULT_ACCEPTED, 1: mavlink2.MAV_RESULT_FAILED}.get(
+                custom_mode, mavlink2.MAV_RESULT_DENIED)
+        return mavlink2.MAV_RESULT_DENIED
+
+    def _set_custom_mode(self, mode: int) -> None:
+        if mode == GUIDED and self.custom_mode != GUIDED:  # entering GUIDED: hold until a setpoint comes
+            self.setpoint = (0.0, 0.0, 0.0)
+            self.setpoint_time = self.time
+            self.takeoff_altitude = None
+        self.custom_mode = mode
+
+    def _message(self, message_id: int):
+        """The message ``message_id`` (one of :data:`_SENT_MESSAGES`) for the current state."""
+        if message_id == mavlink2.MAVLINK_MSG_ID_HEARTBEAT:
+            return self.heartbeat()
+        if message_id == mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE:
+            return self.extended_sys_state()
+        lp, att = self.telemetry_messages()
+        return lp if message_id == mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED else att
 
     # ------------------------------------------------------------------ flight
     def command_velocity(self) -> tuple[float, float, float]:

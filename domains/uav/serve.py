@@ -9,9 +9,13 @@ motors stopped). It sends HEARTBEAT at 1 Hz (and at once when the armed state ch
 LOCAL_POSITION_NED, ATTITUDE and EXTENDED_SYS_STATE (``landed_state``) at ``--telemetry-hz`` (20 Hz
 by default) of simulated time (so ``--speedup`` times that on the wall clock, at most 400 Hz: a
 sped-up vehicle's telemetry is as fresh in sim seconds as at real time), answers COMMAND_LONG
-(arm/disarm, takeoff, land, set mode) with COMMAND_ACK, takes SET_MODE, and in GUIDED mode takes
-off (MAV_CMD_NAV_TAKEOFF, or a climbing setpoint) and follows SET_POSITION_TARGET_LOCAL_NED
-velocity setpoints (it holds still ``--setpoint-timeout`` seconds of sim time after the last one).
+(arm/disarm, takeoff, land, set mode, message requests) and SET_MODE with COMMAND_ACK, and in
+GUIDED mode takes off (MAV_CMD_NAV_TAKEOFF, or a climbing setpoint) and follows
+SET_POSITION_TARGET_LOCAL_NED velocity setpoints (it holds still ``--setpoint-timeout`` seconds of
+sim time after the last one). Every field is read as ArduCopter reads it, each refusal answered with
+ArduPilot's MAV_RESULT (``domains/uav/mavlink.py``; the table in docs/reliability.md): a disarm in
+flight needs param2 = 21196, a bad setpoint in GUIDED stops the vehicle. No datagram ends the
+server: a handler that fails answers MAV_RESULT_FAILED and logs one line on stderr.
 Simulated time runs ``--speedup`` times faster than the wall clock.
 
 Crashes: touching an obstacle, a wall or the ceiling (with a course, ``--task``), flying or
@@ -125,6 +129,7 @@ class VehicleServer:
         self.datagrams = 0
         self.ignored = 0
         self.crashes = 0
+        self.failures = 0
 
     def _send(self, msg) -> None:
         if self.peer is None:
@@ -156,20 +161,30 @@ class VehicleServer:
             except OSError:  # e.g. ICMP port unreachable from a vanished peer
                 return
             self.datagrams += 1
-            before = self.autopilot.received
-            armed_before = self.autopilot.armed
-            replies = self.autopilot.receive_bytes(data, datagram=True)
-            if replies or self.autopilot.received != before or self._looks_like_mavlink(data):
-                self.peer = addr
-            else:
-                self.ignored += 1
-            if self.crashed and self.autopilot.armed and not armed_before:
-                self.crashed = None  # re-armed after a crash: fly again (from the start pad)
-            for reply in replies:
-                self._send(reply)
-            self._flush_events()
-            if self.autopilot.armed != armed_before:
-                self._send(self.autopilot.heartbeat())  # the new armed state at once, not within 1 s
+            try:
+                self._take(data, addr)
+            except Exception as exc:  # never expected (the autopilot's handlers catch their own): keep serving
+                self.failures += 1
+                text = f"{type(exc).__name__}: {exc}".replace("\n", " ")
+                print(f"serve: a datagram from {addr[0]}:{addr[1]} failed ({text}); still serving",
+                      file=sys.stderr, flush=True)
+
+    def _take(self, data: bytes, addr: tuple[str, int]) -> None:
+        """Handle one datagram: the autopilot's replies, its events, a heartbeat if the armed state changed."""
+        before = self.autopilot.received
+        armed_before = self.autopilot.armed
+        replies = self.autopilot.receive_bytes(data, datagram=True)
+        if replies or self.autopilot.received != before or self._looks_like_mavlink(data):
+            self.peer = addr
+        else:
+            self.ignored += 1
+        if self.crashed and self.autopilot.armed and not armed_before:
+            self.crashed = None  # re-armed after a crash: fly again (from the start pad)
+        for reply in replies:
+            self._send(reply)
+        self._flush_events()
+        if self.autopilot.armed != armed_before:
+            self._send(self.autopilot.heartbeat())  # the new armed state at once, not within 1 s
 
     def _looks_like_mavlink(self, data: bytes) -> bool:
         mav = self.mavlink2.MAVLink(None)
