@@ -440,6 +440,27 @@ def test_the_served_vehicle_survives_any_datagram_and_keeps_serving(backend, fly
     assert server.autopilot.failures == 0 and server.failures == 0
 
 
+def test_a_datagram_the_server_cannot_handle_is_one_line_and_the_server_keeps_serving(monkeypatch, capsys):
+    server, client = _server("kinematic")
+    address = server.sock.getsockname()
+
+    def broken(data, datagram=False):
+        raise RuntimeError("parser\nexploded")
+
+    monkeypatch.setattr(server.autopilot, "receive_bytes", broken)
+    client.sendto(frame(_COMMAND(1, 1, DO_SET_MODE, 0, 1.0, 4.0, 0, 0, 0, 0, 0)), address)
+    server._receive()  # what the serve loop calls: it must not raise
+    monkeypatch.undo()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "parser exploded" in err[0] and "still serving" in err[0]
+    assert server.failures == 1
+    server.failures = 0
+    _acks(client, DO_SET_MODE)
+    client.sendto(frame(_COMMAND(1, 1, DO_SET_MODE, 0, 1.0, 5.0, 0, 0, 0, 0, 0)), address)
+    server._receive()
+    assert _acks(client, DO_SET_MODE) == [M.MAV_RESULT_ACCEPTED] and server.autopilot.custom_mode == 5
+
+
 # ------------------------------------------------------------------------------------------ env actions
 def _action_arrays(dtype) -> st.SearchStrategy:
     info = np.finfo(dtype)
