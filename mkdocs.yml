@@ -21,6 +21,7 @@ nav:
   - Reproducibility: reproducibility.md
   - Results: results.md
   - Speed: speed.md
+  - Reliability: reliability.md
   - Domains:
       - MuJoCo: mujoco.md
       - Football: football.md
