@@ -63,19 +63,19 @@ PRESETS: dict[str, dict[str, Any]] = {
     "paper-mujoco": {"tasks": ["mujoco/hopper", "mujoco/walker2d", "mujoco/halfcheetah", "mujoco/ant"],
                      "algos": ["hypo", "ppo", "bc", "gail", "pofd", "logo"], "seeds": list(range(10)),
                      "steps": 6_000_000, "out": "runs/paper-mujoco"},
-    # The README's MuJoCo suite table: HYPO against its sparse-PPO control, each task at its own budget
+    # The MuJoCo suite (docs/results.md): HYPO against its sparse-PPO control, each task at its own budget
     # (Walker2d 3M, the others 2M). Hopper's HYPO row has seeds 3 and 4 too:
     #   python -m hypo_bench.sweep --preset mujoco-suite --tasks mujoco/hopper --algos hypo --seeds 3,4
     "mujoco-suite": {"tasks": ["mujoco/hopper", "mujoco/walker2d", "mujoco/halfcheetah", "mujoco/ant"],
                      "algos": ["hypo", "ppo"], "seeds": [0, 1, 2], "out": "runs/readme"},
-    # The README's baselines tables: every algorithm on Hopper, football and the UAV at their budgets
+    # The baselines (docs/results.md): every algorithm on Hopper, football and the UAV at their budgets
     # (the same root as the suite: the Hopper runs both tables share run once).
     "baselines": {"tasks": ["mujoco/hopper", "football/breakthrough", "uav/corridor"],
                   "algos": ["hypo", "ppo", "bc", "gail", "pofd", "logo"], "seeds": [0, 1, 2],
                   "out": "runs/readme"},
-    # HYPO's own learner core (agents.ppo.LEARNER_CORE, MuJoCo's decaying rate, the learners' budget) trained
-    # by PPO on the dense reward: how far the learner HYPO drives gets when told everything (the README's
-    # dense-core table). `--reward dense` alone would train the experts' recipe; `train.recipe=learner` keeps
+    # HYPO's own learner core (hypo_bench.presets.LEARNER_CORE, MuJoCo's decaying rate, the learners' budget)
+    # trained by PPO on the dense reward: how far the learner HYPO drives gets when told everything
+    # (docs/results.md's dense-core table). `--reward dense` alone would train the experts' recipe; `train.recipe=learner` keeps
     # the core.
     "dense-core": {"tasks": ["mujoco/halfcheetah", "mujoco/hopper", "mujoco/ant"], "algos": ["ppo"],
                    "seeds": [0, 1, 2], "settings": {"train.reward": "dense", "train.recipe": "learner"},

@@ -20,7 +20,7 @@ HEADER = ["domain/task", "algo", "seeds", "steps", "last-10 mean per seed", "IQM
 
 COMPACT = ("algo", "seeds", "steps", "passed demo + 25 (first step)", "last-10 mean per seed", "IQM [95% CI]",
            "demo")
-"""The columns of ``--compact`` (the README's per-task tables)."""
+"""The columns of ``--compact`` (the per-task tables of docs/results.md)."""
 
 
 def table(groups: Groups, markdown: bool = True, compact: bool = False) -> str:
