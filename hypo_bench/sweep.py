@@ -21,8 +21,6 @@ from __future__ import annotations
 
 import argparse
 import concurrent.futures as futures
-import dataclasses
-import itertools
 import json
 import multiprocessing
 import os
@@ -32,167 +30,30 @@ import sys
 import threading
 import time
 import tomllib
+from collections.abc import Callable
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from agents.base import AlgorithmError
 from domains.base import DomainError
-from hypo_bench import registry as reg
 from hypo_bench.config import parse_pairs
 from hypo_bench.files import atomic_write_text
+from hypo_bench.grids import GRID_KEYS, PRESETS, RunSpec, expand, validate
 from hypo_bench.registry import HarnessError
-from hypo_bench.rundir import RunFolder, folder_name, run_id
+from hypo_bench.rundir import RunFolder
 
-if TYPE_CHECKING:  # plan imports the training stack; a sweep's parent process does not need it
-    from hypo_bench.plan import Plan
-
-GRID_KEYS = {"tasks", "algos", "seeds", "steps", "settings", "task_settings", "vary", "demos", "demo_episodes", "out",
-             "retries"}
-
-def running_marker(root: Path, name: str) -> Path:
-    """The file that says run ``name`` left the queue and is training (a hidden file beside its folder)."""
-    return Path(root) / f".{name}.running"
-
-
-PRESETS: dict[str, dict[str, Any]] = {
-    # HYPO against its sparse-PPO control on the fast domains at short budgets (sized for a two-core machine).
-    "quick": {"tasks": ["uav/corridor", "mujoco/hopper"], "algos": ["hypo", "ppo"], "seeds": [0, 1, 2],
-              "steps": 300_000, "task_settings": {"uav/corridor": {"env.backend": "kinematic"}},
-              "out": "runs/quick"},
-    # The paper's MuJoCo grid (Figure 4), at the paper's 6M-step budget: for a cluster.
-    "paper-mujoco": {"tasks": ["mujoco/hopper", "mujoco/walker2d", "mujoco/halfcheetah", "mujoco/ant"],
-                     "algos": ["hypo", "ppo", "bc", "gail", "pofd", "logo"], "seeds": list(range(10)),
-                     "steps": 6_000_000, "out": "runs/paper-mujoco"},
-    # The MuJoCo suite (docs/results.md): HYPO against its sparse-PPO control, each task at its own budget
-    # (Walker2d 3M, the others 2M). Hopper's HYPO row has seeds 3 and 4 too:
-    #   python -m hypo_bench.sweep --preset mujoco-suite --tasks mujoco/hopper --algos hypo --seeds 3,4
-    "mujoco-suite": {"tasks": ["mujoco/hopper", "mujoco/walker2d", "mujoco/halfcheetah", "mujoco/ant"],
-                     "algos": ["hypo", "ppo"], "seeds": [0, 1, 2], "out": "runs/readme"},
-    # The baselines (docs/results.md): every algorithm on Hopper, football and the UAV at their budgets
-    # (the same root as the suite: the Hopper runs both tables share run once).
-    "baselines": {"tasks": ["mujoco/hopper", "football/breakthrough", "uav/corridor"],
-                  "algos": ["hypo", "ppo", "bc", "gail", "pofd", "logo"], "seeds": [0, 1, 2],
-                  "out": "runs/readme"},
-    # HYPO's own learner core (hypo_bench.presets.LEARNER_CORE, MuJoCo's decaying rate, the learners' budget)
-    # trained by PPO on the dense reward: how far the learner HYPO drives gets when told everything
-    # (docs/results.md's dense-core table). `--reward dense` alone would train the experts' recipe; `train.recipe=learner` keeps
-    # the core.
-    "dense-core": {"tasks": ["mujoco/halfcheetah", "mujoco/hopper", "mujoco/ant"], "algos": ["ppo"],
-                   "seeds": [0, 1, 2], "settings": {"train.reward": "dense", "train.recipe": "learner"},
-                   "out": "runs/densecore"},
-    # The demo count and quality study (Figure 5) on Hopper: HYPO, GAIL and LOGO from 1, 5, 10 and 20
-    # episodes of partial experts at 10, 25 and 50 normalized, all from one expert run; make the data first:
-    #   python -m hypo_bench.demos --domain mujoco --task hopper --expert-run RUN --qualities 10,25,50 \
-    #       --episodes 20 --out data/study
-    "demo-study": {"tasks": ["mujoco/hopper"], "algos": ["hypo", "gail", "logo"], "seeds": [0],
-                   "demos": [f"data/study/mujoco/hopper/quality={q}/demos" for q in (10, 25, 50)],
-                   "demo_episodes": [1, 5, 10, 20], "out": "runs/demo-study"},
-}
-
-
-@dataclasses.dataclass(frozen=True)
-class RunSpec:
-    """One run of a grid."""
-
-    domain: str
-    task: str
-    algo: str
-    seed: int
-    settings: tuple[tuple[str, Any], ...] = ()
-    """The run's own settings layer (``train.X``, ``env.X``, algorithm fields), sorted by key."""
-    demos: str | None = None
-    demo_episodes: int | None = None
-
-    @property
-    def name(self) -> str:
-        """The run folder's name, as :meth:`hypo_bench.plan.Plan.folder_name` gives it."""
-        return folder_name(self.domain, self.task, self.algo, self.seed,
-                           run_id(dict(self.settings), self.demos, self.demo_episodes))
-
-    def to_dict(self) -> dict[str, Any]:
-        return {**dataclasses.asdict(self), "settings": [list(kv) for kv in self.settings]}
-
-    def plan(self) -> Plan:
-        """The run's :class:`hypo_bench.plan.Plan`: its settings layer, its seed, no progress bar (a
-        sweep prints its own progress line)."""
-        from hypo_bench.plan import make_plan
-
-        return make_plan(self.domain, self.task, self.algo,
-                         settings={**dict(self.settings), "train.seed": self.seed, "train.progress": False},
-                         demos=self.demos, demo_episodes=self.demo_episodes)
-
-    @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> RunSpec:
-        return cls(**{**data, "settings": tuple(tuple(kv) for kv in data["settings"])})
-
-
-# ------------------------------------------------------------------------------------------ the grid
-def _as_list(value: Any) -> list[Any]:
-    return list(value) if isinstance(value, list | tuple) else [value]
-
-
-def expand(grid: dict[str, Any]) -> list[RunSpec]:
-    """Every run of ``grid`` (keys as in a grid file), in a fixed order."""
-    unknown = sorted(set(grid) - GRID_KEYS)
-    if unknown:
-        raise HarnessError(f"unknown grid key(s) {', '.join(map(repr, unknown))} "
-                           f"(valid: {', '.join(sorted(GRID_KEYS))})")
-    tasks, algos = _as_list(grid.get("tasks") or []), _as_list(grid.get("algos") or ["hypo"])
-    if not tasks:
-        raise HarnessError("the grid names no tasks (tasks = [\"mujoco/hopper\", ...])")
-    seeds = grid.get("seeds", [0])
-    seeds = list(range(seeds)) if isinstance(seeds, int) and not isinstance(seeds, bool) else _as_list(seeds)
-    if not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds):
-        raise HarnessError(f"grid key 'seeds' must be a count or a list of integers, got {grid.get('seeds')!r}")
-    if not seeds:
-        # A count of 0 is what `--seeds 0` says; a sweep of no runs that exits 0 hides the mistake.
-        raise HarnessError(f"grid key 'seeds' gives no seeds ({grid.get('seeds')!r}): a count is how many "
-                           "(seeds = 1: seed 0 alone), a list names them (seeds = [0, 4]; --seeds 0,4)")
-    shared = dict(grid.get("settings") or {})
-    if not isinstance(shared, dict) or not isinstance(grid.get("vary") or {}, dict):
-        raise HarnessError("grid keys 'settings' and 'vary' must be tables (key = value)")
-    if grid.get("steps") is not None:
-        shared["train.total_steps"] = grid["steps"]
-    vary = {k: _as_list(v) for k, v in (grid.get("vary") or {}).items()}
-    demos = _as_list(grid.get("demos")) if grid.get("demos") is not None else [None]
-    episodes = _as_list(grid.get("demo_episodes")) if grid.get("demo_episodes") is not None else [None]
-    specs = []
-    per_task = grid.get("task_settings") or {}
-    if not isinstance(per_task, dict) or not all(isinstance(v, dict) for v in per_task.values()):
-        raise HarnessError("grid key 'task_settings' must map a task to a table of settings")
-    for task_ref in tasks:
-        domain_name, _, task_name = str(task_ref).partition("/")
-        domain = reg.get_domain(domain_name)
-        task = reg.get_task(domain, task_name or None).name
-        own = {**per_task.get(domain.name, {}), **per_task.get(f"{domain.name}/{task}", {})}
-        for algo, combo, demo, n in itertools.product(algos, itertools.product(*vary.values()), demos, episodes):
-            settings = {**shared, **own, **dict(zip(vary, combo, strict=True))}
-            for seed in seeds:
-                specs.append(RunSpec(domain.name, task, str(algo), int(seed), tuple(sorted(settings.items())),
-                                     demo, n))
-    return specs
-
-
-def validate(specs: list[RunSpec]) -> None:
-    """Plan the first seed of every distinct configuration: unknown keys, wrong types, missing demos
-    fail here, before anything runs."""
-    seen = set()
-    for spec in specs:
-        key = dataclasses.replace(spec, seed=0)
-        if key in seen:
-            continue
-        seen.add(key)
-        try:
-            spec.plan()
-        except HarnessError as exc:
-            raise HarnessError(f"grid run {spec.name}: {exc}") from exc
-
+__all__ = ["GRID_KEYS", "PRESETS", "RunSpec", "expand", "validate", "run_one", "run_sweep", "main"]
 
 # ------------------------------------------------------------------------------------------ one run
 _active_run = threading.Event()
 """Set while this process trains a sweep's run (read by the pool workers' parent watch)."""
 _orphaned = threading.Event()
 """Set by the parent watch when the sweep is gone: a run queued to this worker must not start."""
+
+
+def running_marker(root: Path, name: str) -> Path:
+    """The file that says run ``name`` left the queue and is training (a hidden file beside its folder)."""
+    return Path(root) / f".{name}.running"
 
 
 def stop_with_parent(parent_pid: int, poll_seconds: float = 1.0, grace_seconds: float = 120.0) -> None:
@@ -340,68 +201,91 @@ def run_sweep(specs: list[RunSpec], root: Path, backend: str = "local", workers:
         return again
 
     if backend == "local" and workers == 1:
-        while queue:
-            spec = queue.pop(0)
-            progress.mark(spec.name, status="running")
-            while finished(spec, run_one(spec.to_dict(), str(root))):
-                progress.mark(spec.name, status="running")
+        _run_here(queue, root, finished, progress)
     elif backend == "local":
-        context = multiprocessing.get_context("spawn")  # no forked torch or simulator state
-        with futures.ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=stop_with_parent,
-                                         initargs=(os.getpid(),)) as pool:
-            pending = {}
-
-            def submit(spec: RunSpec) -> None:
-                try:
-                    pending[pool.submit(run_one, spec.to_dict(), str(root))] = spec
-                except futures.process.BrokenProcessPool as exc:
-                    raise HarnessError(f"the process pool broke (a worker died: {exc}); run the same command "
-                                       f"again to continue (finished runs are kept)") from exc
-                progress.mark(spec.name, status="queued")
-
-            for spec in queue:
-                submit(spec)
-            while pending:
-                done, _ = futures.wait(pending, return_when=futures.FIRST_COMPLETED)
-                for future in done:
-                    spec = pending.pop(future)
-                    try:
-                        outcome = future.result()
-                    except Exception as exc:  # the worker process died
-                        outcome = {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "seconds": 0.0}
-                    if finished(spec, outcome):
-                        submit(spec)
+        _run_pool(queue, root, finished, progress, workers)
     elif backend == "ray":
-        try:
-            import ray
-        except ImportError as exc:
-            raise HarnessError("the ray backend needs Ray: pip install -e \".[sweep]\"") from exc
-        if address and not _ray_address_answers(address):
-            raise HarnessError(f"the Ray cluster at {address} does not answer")
-        ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
-                 logging_level="ERROR", log_to_driver=False)
-        try:
-            task = ray.remote(num_cpus=cpus_per_run)(run_one)
-            pending = {}
-            for spec in queue:
-                pending[task.remote(spec.to_dict(), str(root.resolve()))] = spec
-                progress.mark(spec.name, status="queued")
-            while pending:
-                ready, _ = ray.wait(list(pending), num_returns=1)
-                for ref in ready:
-                    spec = pending.pop(ref)
-                    try:
-                        outcome = ray.get(ref)
-                    except Exception as exc:  # the task's worker died
-                        outcome = {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "seconds": 0.0}
-                    if finished(spec, outcome):
-                        pending[task.remote(spec.to_dict(), str(root.resolve()))] = spec
-                        progress.mark(spec.name, status="queued")
-        finally:
-            ray.shutdown()
+        _run_ray(queue, root, finished, progress, workers, address, cpus_per_run)
     else:
         raise HarnessError(f"unknown backend {backend!r} (valid: local, ray)")
     return json.loads((root / "sweep.json").read_text())
+
+
+Finished = Callable[[RunSpec, dict[str, Any]], bool]
+"""Records a run's outcome; True if the run is to be tried again."""
+
+
+def _run_here(queue: list[RunSpec], root: Path, finished: Finished, progress: Progress) -> None:
+    """One run after another in this process."""
+    while queue:
+        spec = queue.pop(0)
+        progress.mark(spec.name, status="running")
+        while finished(spec, run_one(spec.to_dict(), str(root))):
+            progress.mark(spec.name, status="running")
+
+
+def _run_pool(queue: list[RunSpec], root: Path, finished: Finished, progress: Progress, workers: int) -> None:
+    """A pool of ``workers`` spawned processes (no forked torch or simulator state)."""
+    context = multiprocessing.get_context("spawn")
+    with futures.ProcessPoolExecutor(max_workers=workers, mp_context=context, initializer=stop_with_parent,
+                                     initargs=(os.getpid(),)) as pool:
+        pending = {}
+
+        def submit(spec: RunSpec) -> None:
+            try:
+                pending[pool.submit(run_one, spec.to_dict(), str(root))] = spec
+            except futures.process.BrokenProcessPool as exc:
+                raise HarnessError(f"the process pool broke (a worker died: {exc}); run the same command "
+                                   f"again to continue (finished runs are kept)") from exc
+            progress.mark(spec.name, status="queued")
+
+        for spec in queue:
+            submit(spec)
+        while pending:
+            done, _ = futures.wait(pending, return_when=futures.FIRST_COMPLETED)
+            for future in done:
+                spec = pending.pop(future)
+                try:
+                    outcome = future.result()
+                except Exception as exc:  # the worker process died
+                    outcome = {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "seconds": 0.0}
+                if finished(spec, outcome):
+                    submit(spec)
+
+
+def _run_ray(queue: list[RunSpec], root: Path, finished: Finished, progress: Progress, workers: int,
+             address: str | None, cpus_per_run: float) -> None:
+    """Each run a Ray task on the cluster at ``address`` (none: a local Ray instance of ``workers`` CPUs)."""
+    try:
+        import ray
+    except ImportError as exc:
+        raise HarnessError("the ray backend needs Ray: pip install -e \".[sweep]\"") from exc
+    if address and not _ray_address_answers(address):
+        raise HarnessError(f"the Ray cluster at {address} does not answer")
+    ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
+             logging_level="ERROR", log_to_driver=False)
+    try:
+        task = ray.remote(num_cpus=cpus_per_run)(run_one)
+        pending = {}
+
+        def submit(spec: RunSpec) -> None:
+            pending[task.remote(spec.to_dict(), str(root.resolve()))] = spec
+            progress.mark(spec.name, status="queued")
+
+        for spec in queue:
+            submit(spec)
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            for ref in ready:
+                spec = pending.pop(ref)
+                try:
+                    outcome = ray.get(ref)
+                except Exception as exc:  # the task's worker died
+                    outcome = {"status": "failed", "error": f"{type(exc).__name__}: {exc}", "seconds": 0.0}
+                if finished(spec, outcome):
+                    submit(spec)
+    finally:
+        ray.shutdown()
 
 
 # ------------------------------------------------------------------------------------------ command line
