@@ -50,26 +50,14 @@ KL_STDS = ("guider", "agent")
 
 @dataclass
 class HYPOConfig(PPOConfig):
-    """HYPO settings. Numbers (gamma, lambda, rollout 4096 = 8 envs x 512, minibatch, entropy, learning rates,
-    step counts, schedules, weights, nets' widths) are the authors'; the defaults that depart from their code
+    """HYPO settings on PPO's. The PPO-core numbers every sparse-reward learner shares (the authors' gamma,
+    lambda, rollout 4096 = 8 envs x 512, minibatch, entropy, clip) are set by the harness's learner-core
+    presets, not here; the rest (learning rates, step counts, schedules, weights, nets' widths) are the
+    authors'. The defaults that depart from their code
     (pre-training, agent log-std, observation normalization, no tanh mean, joint ratio, per-minibatch
     advantages, one optimizer, orthogonal init, ...) are listed in ``docs/hypo.md`` with their switches.
     """
 
-    rollout_steps: int = 512
-    """Steps per env between updates (the authors: 4096 from one env)."""
-    gamma: float = 0.995
-    """Discount factor (authors: 0.995)."""
-    gae_lambda: float = 0.97
-    """GAE lambda (authors: 0.97)."""
-    minibatch_size: int = 256
-    """PPO minibatch (authors: 256)."""
-    ent_coef: float = 0.01
-    """Entropy bonus weight (authors: 0.01, on the entropy averaged over action dimensions)."""
-    average_action_dims: bool = True
-    """Average entropy and KL over action dimensions (authors' code) instead of summing them."""
-    max_grad_norm: float = 10.0
-    """Gradient-norm clip of the agent (authors: 10)."""
     # --- discriminator
     disc_hidden: tuple[int, ...] = (64, 64)
     """Discriminator hidden widths."""

@@ -18,6 +18,7 @@ import torch
 
 from agents.hypo import HYPO, HYPOConfig
 from agents.ppo import PPO, PPOConfig
+from hypo_bench import presets
 from hypo_bench.config import TrainConfig
 from hypo_bench.datasets import load_demos_for_run
 from hypo_bench.registry import get_domain
@@ -44,7 +45,7 @@ def main() -> None:
     torch.set_num_threads(1)
     domain = get_domain("mujoco")
     demos, _, _ = load_demos_for_run(domain, domain.task("hopper"), None, None)
-    hypo_cfg = HYPOConfig()
+    hypo_cfg = HYPOConfig(**presets.learner_core_values(HYPOConfig))  # as a sparse-reward run gets it
     ppo_fields = {f.name for f in dataclasses.fields(PPOConfig)}
     ppo_cfg = PPOConfig(**{k: v for k, v in dataclasses.asdict(hypo_cfg).items() if k in ppo_fields})
     hypo_cfg = dataclasses.replace(hypo_cfg, guider_pretrain_steps=0)  # one-off cost, not throughput

@@ -43,7 +43,8 @@ ACT2 = gym.spaces.Box(-1, 1, (2,), np.float32)
 T, N = 8, 2  # rollout: 8 steps x 2 envs
 # Tiny nets, no pre-training, no observation normalization, no entropy bonus, one step of everything.
 TINY = dict(rollout_steps=T, minibatch_size=T * N, update_epochs=1, batch_size=16, disc_steps=1, guider_steps=1,
-            guider_pretrain_steps=0, hidden=(8,), disc_hidden=(8,), normalize_obs=False, ent_coef=0.0)
+            guider_pretrain_steps=0, hidden=(8,), disc_hidden=(8,), normalize_obs=False, ent_coef=0.0,
+            average_action_dims=True)  # the learner core's (the KL and entropy averaged over dimensions)
 
 
 def _demos(obs: np.ndarray, actions: np.ndarray) -> Demonstrations:
