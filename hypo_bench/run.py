@@ -68,6 +68,11 @@ def list_registered() -> str:
             lines.append(f"    {mark} {task_name:<16} {task.gym_id:<34} {task.description}")
         budgets = ", ".join(f"{a}={_budget(domain, a, expert=False):,}" for a in sorted(r.algorithms))
         budgets += f"; dense expert={_budget(domain, 'ppo', expert=True):,}"
+        for task in domain.tasks:
+            learner = _budget(domain, "ppo", expert=False, task=task)
+            expert = _budget(domain, "ppo", expert=True, task=task)
+            if (learner, expert) != (_budget(domain, "ppo", expert=False), _budget(domain, "ppo", expert=True)):
+                budgets += f"; on {task}: {learner:,} (dense expert {expert:,})"
         lines.append(f"      default budgets on {domain.default_task}: {budgets}")
     lines.append("algorithms:")
     for name, cls in sorted(r.algorithms.items()):
@@ -82,9 +87,9 @@ def list_registered() -> str:
     return "\n".join(lines)
 
 
-def _budget(domain, algo: str, *, expert: bool) -> int:
+def _budget(domain, algo: str, *, expert: bool, task: str | None = None) -> int:
     algo_class = reg.registry().algorithms[algo]
-    found = presets.budget(domain, domain.default_task, algo, learner_core=algo_class.online and not expert,
+    found = presets.budget(domain, task or domain.default_task, algo, learner_core=algo_class.online and not expert,
                            expert=expert)
     return found if found is not None else TrainConfig.total_steps
 
