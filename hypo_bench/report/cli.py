@@ -19,6 +19,12 @@ refused; ``--renormalize`` reads every run against its task's current shipped re
 ``--demo-study`` reports a demo count/quality study (the sweep's ``demo-study`` preset; the paper's
 Figure 5): runs of one task and algorithm that differ only in their demo dataset and episode count,
 by (task, algorithm, demo quality, demo episodes); ``--out`` writes demo_study.md, .csv and .png.
+
+    python -m hypo_bench.report --headline REPORT [REPORT+REPORT ...] [--note TASK=TEXT] [--out FILE]
+
+``--headline`` prints the README's headline table from report folders (made by ``--out``): per task,
+each algorithm's IQM with its interval and seeds passing, and a link to each report
+(:mod:`hypo_bench.report.headline`); ``A+B`` is one row group of two folders.
 """
 
 from __future__ import annotations
@@ -30,6 +36,7 @@ from pathlib import Path
 from hypo_bench.registry import HarnessError
 from hypo_bench.report.demo_study import study_runs, study_table, write_study
 from hypo_bench.report.figures import plot
+from hypo_bench.report.headline import headline
 from hypo_bench.report.runs import find_runs, group_runs, unfinished_runs
 from hypo_bench.report.tables import COMPACT, table, write_report
 
@@ -49,7 +56,29 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--demo-study", action="store_true",
                    help="a demo count/quality study: scores by (task, algo, demo quality, demo episodes); the runs "
                         "of one algorithm may differ only in their demos; --out writes demo_study.md/.csv/.png")
+    p.add_argument("--headline", action="store_true",
+                   help="the headline table from report folders (PATHS made by --out; A+B: one row group of two): per "
+                        "task, each algorithm's IQM [95%% CI] (seeds passed Demo + 25/seeds), the demo line, the "
+                        "report; --out FILE writes it there too (links relative to FILE)")
+    p.add_argument("--note", action="append", default=[], metavar="TASK=TEXT",
+                   help="with --headline: text after a task's name, e.g. uav/corridor=JSBSim")
     return p
+
+
+def _headline(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
+    """``--headline``: print the table (and write it to ``--out``)."""
+    if args.plot or args.compact or args.demo_study or args.allow_mixed or args.renormalize:
+        p.error("--headline reads report folders: --plot, --compact, --demo-study, --allow-mixed and "
+                "--renormalize are for run folders")
+    notes = dict(n.split("=", 1) for n in args.note if "=" in n)
+    if len(notes) != len(args.note):
+        p.error("--note takes TASK=TEXT")
+    groups = [[Path(part) for part in str(path).split("+")] for path in args.paths]
+    text = headline(groups, notes, base=args.out.parent if args.out else Path("."))
+    print(text)
+    if args.out:
+        args.out.write_text(text + "\n")
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -59,8 +88,12 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.demo_study and (args.plot or args.compact):
         p.error("--plot and --compact are for the runs table; with --demo-study, --out writes the figure")
+    if args.note and not args.headline:
+        p.error("--note is for --headline")
     command = "python -m hypo_bench.report " + " ".join(sys.argv[1:] if argv is None else argv)
     try:
+        if args.headline:
+            return _headline(p, args)
         runs = find_runs(args.paths)
         partial = unfinished_runs(args.paths)
         if not runs:
