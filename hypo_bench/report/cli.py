@@ -36,7 +36,7 @@ from pathlib import Path
 from hypo_bench.registry import HarnessError
 from hypo_bench.report.demo_study import study_runs, study_table, write_study
 from hypo_bench.report.figures import plot
-from hypo_bench.report.headline import headline
+from hypo_bench.report.headline import headline_table
 from hypo_bench.report.runs import find_runs, group_runs, unfinished_runs
 from hypo_bench.report.tables import COMPACT, table, write_report
 
@@ -74,10 +74,14 @@ def _headline(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     if len(notes) != len(args.note):
         p.error("--note takes TASK=TEXT")
     groups = [[Path(part) for part in str(path).split("+")] for path in args.paths]
-    text = headline(groups, notes, base=args.out.parent if args.out else Path("."))
+    text = headline_table(groups, notes, base=args.out.parent if args.out else Path("."))
     print(text)
     if args.out:
-        args.out.write_text(text + "\n")
+        try:
+            args.out.parent.mkdir(parents=True, exist_ok=True)
+            args.out.write_text(text + "\n")
+        except OSError as exc:
+            raise HarnessError(f"cannot write {args.out}: {exc}") from exc
     return 0
 
 

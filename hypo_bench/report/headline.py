@@ -114,7 +114,7 @@ def _link(folder: Path, root: Path, base: Path) -> str:
     return f"[{name}]({Path(os.path.relpath(folder / 'table.md', base)).as_posix()})"
 
 
-def headline(groups: list[list[Path]], notes: dict[str, str] | None = None, base: Path = Path(".")) -> str:
+def headline_table(groups: list[list[Path]], notes: dict[str, str] | None = None, base: Path = Path(".")) -> str:
     """The Markdown table: one row per task of each group of report folders; per algorithm
     ``IQM [low, high] (passed/seeds)``; the demo line; links to the folders the row came from (relative
     to ``base``, where the table is written). ``notes``: text after a task's name (its simulator, say)."""
