@@ -128,6 +128,9 @@ def test_headline_refuses_run_folders_and_run_options(tmp_path, capsys):
     _runs(tmp_path / "runs", "hopper", "hypo", [1.0])
     assert report.main(["--headline", str(tmp_path / "runs")]) == 2
     assert "cannot read the report" in capsys.readouterr().err
+    _report(tmp_path / "runs", tmp_path / "report")
+    assert report.main(["--headline", str(tmp_path / "report"), "--note", "mujoco/hoper=x"]) == 2
+    assert "--note names tasks not in the reports: mujoco/hoper" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         report.main(["--headline", str(tmp_path / "runs"), "--compact"])
     with pytest.raises(SystemExit):

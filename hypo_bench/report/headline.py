@@ -95,10 +95,11 @@ def _task_order(task: str) -> tuple[int, int]:
 def _budget(steps: set[str]) -> str:
     """Env-step budgets (the report's ``2,002,944``) to two significant figures: ``2M``, ``300k``."""
     out = []
-    for text in sorted(steps, key=lambda s: int(s.replace(",", ""))):
-        n = float(f"{int(text.replace(',', '')):.2g}")
+    numbers = {int(n.replace(",", "")) for text in steps for n in text.split("/")}  # a group of several: "a/b"
+    for step in sorted(numbers):
+        n = float(f"{step:.2g}")
         out.append(f"{n / 1e6:g}M" if n >= 1e6 else f"{n / 1e3:g}k" if n >= 1e3 else f"{n:g}")
-    return "/".join(out)
+    return "/".join(dict.fromkeys(out))
 
 
 def _score(cell: Cell) -> str:
@@ -128,6 +129,9 @@ def headline_table(groups: list[list[Path]], notes: dict[str, str] | None = None
             merged.update(read_report(folder))
         tasks = sorted({t for t, _ in merged}, key=lambda t: (_task_order(t), t))
         rows += [(task, {a: c for (t, a), c in merged.items() if t == task}) for task in tasks]
+    unknown = set(notes) - {t for t, _ in rows}
+    if unknown:
+        raise HarnessError(f"--note names tasks not in the reports: {', '.join(sorted(unknown))}")
     algos = [a for a in COLUMNS if any(a in cells for _, cells in rows)]
     algos += sorted({a for _, cells in rows for a in cells} - set(algos))
     out = ["| task (budget) | " + " | ".join(COLUMNS.get(a, a) for a in algos) + " | demos | report |",
