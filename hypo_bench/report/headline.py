@@ -142,7 +142,7 @@ def headline_table(groups: list[list[Path]], notes: dict[str, str] | None = None
         label += f" ({_budget(online or {c.steps for c in cells.values()})})"
         scores = [_score(cells[a]) if a in cells else "" for a in algos]
         demo = "/".join(sorted({c.demo for c in cells.values()}))
-        used = [f for f in dict.fromkeys(c.folder for c in cells.values())]
+        used = list(dict.fromkeys(c.folder for c in cells.values()))
         links = ", ".join(_link(f, root, base.resolve()) for f in sorted(used, key=folders.index))
         out.append("|" + "|".join(f" {c} " if c else " " for c in [label, *scores, demo, links]) + "|")
     return "\n".join(out)
