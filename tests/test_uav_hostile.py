@@ -398,8 +398,14 @@ def _acks(client: socket.socket, command: int) -> list[int]:
 
 
 def take_off(server, client: socket.socket) -> None:
-    """GUIDED, arm, take off to 2 m and climb there (2.5 s), through the server's socket (if landed)."""
-    if not server.autopilot.landed:
+    """Have the vehicle flying (armed, off the ground): if it is landed, GUIDED, arm, take off to 2 m
+    and climb there (2.5 s), through the server's socket."""
+    ap = server.autopilot
+    for _ in range(1000):  # a vehicle an earlier example left falling comes down first (a crash resets it)
+        if ap.landed or ap.armed:
+            break
+        server._tick()
+    if not ap.landed:
         return
     for command, params in ((DO_SET_MODE, (1.0, float(GUIDED))), (ARM_DISARM, (1.0,)),
                             (TAKEOFF, (0, 0, 0, 0, 0, 0, 2.0))):
