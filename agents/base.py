@@ -37,6 +37,7 @@ the on-policy core and the hooks an algorithm on it overrides in :mod:`agents.pp
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, ClassVar, NamedTuple, Protocol
 
 import gymnasium as gym
@@ -47,6 +48,25 @@ from agents.rollout import Demonstrations, Rollout
 
 class AlgorithmError(ValueError):
     """Bad input to an algorithm (e.g. demonstrations that do not fit its spaces)."""
+
+
+RANGE = "hypo_bench.range"
+"""Field-metadata key of a setting's allowed values. ``domains.base`` writes the same key in the same format
+(the two packages may not import each other): a dict of plain values, every key optional: ``low``/``high``
+(bounds, inclusive unless ``low_open``/``high_open`` is True), ``choices`` (a tuple of the only values allowed),
+``items`` (the same format for every item of a tuple setting). The harness checks every layer of settings
+against it before a run starts (``hypo_bench.ranges``); a subclass that re-declares a field keeps its range."""
+
+
+def setting(default: Any = dataclasses.MISSING, *, low: float | None = None, high: float | None = None,
+            low_open: bool = False, high_open: bool = False, choices: tuple[Any, ...] | None = None,
+            items: dict[str, Any] | None = None, default_factory: Any = dataclasses.MISSING) -> Any:
+    """A dataclass field with its allowed values under :data:`RANGE` (``hidden: tuple[int, ...] =
+    setting((64, 64), items={"low": 1})``, ``activation: str = setting("tanh", choices=("tanh", "relu"))``)."""
+    spec = {key: value for key, value in (("low", low), ("high", high), ("choices", choices), ("items", items))
+            if value is not None}
+    spec.update({key: True for key, value in (("low_open", low_open), ("high_open", high_open)) if value})
+    return dataclasses.field(default=default, default_factory=default_factory, metadata={RANGE: spec})
 
 
 class PolicyStep(NamedTuple):
@@ -80,6 +100,10 @@ class Algorithm:
     """False for offline learners (BC): the loop then calls ``update(None)`` without collecting."""
     metric_names: ClassVar[tuple[str, ...]] = ()
     """Every metric ``update`` returns, in the order they appear as ``metrics.csv`` columns."""
+    undefined_metrics: ClassVar[tuple[str, ...]] = ()
+    """Metrics that are NaN when an update cannot measure them (explained variance of constant returns, the
+    mean return of no finished episode); any other non-finite metric, or an infinite one of these, stops the
+    run as diverged."""
 
     def __init__(
         self,

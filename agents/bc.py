@@ -17,6 +17,7 @@ import gymnasium as gym
 import torch
 
 from agents.acting import ActorAlgorithm
+from agents.base import setting
 from agents.optim import FlatAdam
 from agents.rollout import Demonstrations
 
@@ -25,21 +26,21 @@ from agents.rollout import Demonstrations
 class BCConfig:
     """BC settings (the actor's net settings are the PPO core's names)."""
 
-    hidden: tuple[int, ...] = (64, 64)
+    hidden: tuple[int, ...] = setting((64, 64), items={"low": 1})
     """Actor hidden widths."""
-    activation: str = "tanh"
+    activation: str = setting("tanh", choices=("tanh", "relu"))
     """Hidden activation: tanh or relu."""
-    log_std_init: float = 0.0
+    log_std_init: float = setting(0.0, low=-20, high=20)
     """Initial log-std of the Gaussian (Box actions)."""
     tanh_mean: bool = False
     """Squash the Gaussian mean with tanh."""
     normalize_obs: bool = True
     """Normalize observations with the demos' mean and std (fixed, saved with the model)."""
-    learning_rate: float = 1e-3
+    learning_rate: float = setting(1e-3, low=0, low_open=True)
     """Adam step size."""
-    batch_size: int = 256
+    batch_size: int = setting(256, low=1)
     """Demo transitions per gradient step."""
-    steps_per_update: int = 100
+    steps_per_update: int = setting(100, low=1)
     """Gradient steps per ``update`` call (the loop's unit; the budget counts gradient steps)."""
     fit_std: bool = True
     """Fit the Gaussian's log-std too (maximum likelihood); False fits the mean only."""

@@ -20,6 +20,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from agents.base import setting
 from agents.nets import action_feature_dim, action_features, discriminator_step, mlp
 from agents.optim import FlatAdam
 from agents.ppo import PPO, PPOConfig
@@ -30,17 +31,17 @@ from agents.rollout import Demonstrations, Rollout
 class GAILConfig(PPOConfig):
     """GAIL settings: the PPO core's (shared with every learner on a domain) and the discriminator's."""
 
-    disc_hidden: tuple[int, ...] = (64, 64)
+    disc_hidden: tuple[int, ...] = setting((64, 64), items={"low": 1})
     """Discriminator hidden widths (tanh)."""
-    disc_lr: float = 3e-4
+    disc_lr: float = setting(3e-4, low=0, low_open=True)
     """Discriminator Adam step size."""
-    disc_steps: int = 10
+    disc_steps: int = setting(10, low=1)
     """Discriminator gradient steps per iteration."""
-    disc_batch_size: int = 256
+    disc_batch_size: int = setting(256, low=1)
     """Demo and agent samples per discriminator step (each)."""
-    grad_penalty: float = 0.0
+    grad_penalty: float = setting(0.0, low=0)
     """Weight of a gradient penalty on the discriminator's input at demo samples (0: off)."""
-    disc_entropy_coef: float = 0.0
+    disc_entropy_coef: float = setting(0.0, low=0)
     """Weight of the Bernoulli entropy of D subtracted from its loss (fiberleif/POfD: 1e-3; 0: off)."""
 
 

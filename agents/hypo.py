@@ -28,7 +28,7 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from agents.base import AlgorithmError
+from agents.base import AlgorithmError, setting
 from agents.nets import (
     DiagGaussian,
     Distribution,
@@ -71,61 +71,65 @@ class HYPOConfig(PPOConfig):
     max_grad_norm: float = 10.0
     """Gradient-norm clip of the agent (authors: 10)."""
     # --- discriminator
-    disc_hidden: tuple[int, ...] = (64, 64)
+    disc_hidden: tuple[int, ...] = setting((64, 64), items={"low": 1})
     """Discriminator hidden widths."""
-    disc_lr: float = 3e-4
+    disc_lr: float = setting(3e-4, low=0, low_open=True)
     """Discriminator Adam step size."""
-    disc_steps: int = 10
+    disc_steps: int = setting(10, low=1)
     """Discriminator gradient steps per iteration."""
-    batch_size: int = 256
+    batch_size: int = setting(256, low=1)
     """Demo and agent samples per discriminator / guider step (each)."""
     nnpu: bool = False
     """Non-negative PU correction (Kiryo et al. 2017) of the discriminator loss (authors: off)."""
-    eta_min: float = 0.2
+    eta_min: float = setting(0.2, low=0, high=1, high_open=True)
     """Class prior eta at the start."""
-    eta_max: float = 0.8
+    eta_max: float = setting(0.8, low=0, high=1, high_open=True)
     """Class prior eta at the end of its schedule."""
-    eta_steps: int = 500_000
+    eta_steps: int = setting(500_000, low=1)
     """eta = clip(eta_max * step / eta_steps, eta_min, eta_max)."""
-    agent_buffer_rollouts: int = 20
+    agent_buffer_rollouts: int = setting(20, low=1)
     """Rollouts the unlabeled agent buffer B keeps."""
     # --- guider
-    guider_lr: float = 1e-3
+    guider_lr: float = setting(1e-3, low=0, low_open=True)
     """Guider Adam step size."""
-    guider_steps: int = 20
+    guider_steps: int = setting(20, low=0)
     """Guider gradient steps per iteration."""
-    alpha: float = 6.0
+    alpha: float = setting(6.0, low=0)
     """alpha in F(d) = alpha - eta / (d (1 - d))."""
-    weight_mode: str = "batch_mean"
+    weight_mode: str = setting("batch_mean", choices=WEIGHT_MODES)
     """batch_mean: F, G of the batch-mean d (authors' code); per_sample: per transition (paper)."""
-    demo_weight_scale: float = 10.0
+    demo_weight_scale: float = setting(10.0, low=0, low_open=True)
     """F is divided by this and clamped at 0 (authors: 10)."""
-    agent_weight_scale: float = 3.0
+    agent_weight_scale: float = setting(3.0, low=0, low_open=True)
     """G is divided by this (authors: 3)."""
-    d_clip_low: float = 0.1
+    d_clip_low: float = setting(0.1, low=0, high=1, low_open=True, high_open=True)
     """Lower clip of d where it weights the guider."""
-    d_clip_high: float = 0.9
+    d_clip_high: float = setting(0.9, low=0, high=1, low_open=True, high_open=True)
     """Upper clip of d where it weights the guider."""
-    guider_pretrain_steps: int = 2000
+    guider_pretrain_steps: int = setting(2000, low=0)
     """BC steps on the demos before training (authors: 0); the agent then starts from the guider."""
     pretrain_fits_std: bool = False
     """Pre-training also fits the guider's log-std (it shrinks to the demo noise, and the KL term then
     collapses the agent's exploration); False fits the mean only and keeps the initial log-std."""
     agent_from_guider: bool = True
     """Start the agent's actor from the guider's weights (authors: yes)."""
-    agent_log_std: float | None = -0.5
+    agent_log_std: float | None = setting(-0.5, low=-20, high=20)
     """Log-std the agent starts with after copying the guider (None: the guider's own)."""
     # --- agent
-    kl_coef: float = 1.0
+    kl_coef: float = setting(1.0, low=0)
     """C at step 0 of C(t) = max(kl_coef * (1 - t / kl_steps), kl_min)."""
-    kl_min: float = 0.02
+    kl_min: float = setting(0.02, low=0)
     """Floor of C."""
-    kl_steps: int = 500_000
+    kl_steps: int = setting(500_000, low=1)
     """Steps over which C decays to its floor."""
-    kl_target: str = "collection"
+    kl_target: str = setting("collection", choices=KL_TARGETS)
     """Guider the KL pulls toward: as at collection (authors) or fresh after this iteration's update."""
-    kl_std: str = "guider"
+    kl_std: str = setting("guider", choices=KL_STDS)
     """Std of the KL target: the guider's (paper, authors) or the agent's own (the KL moves the mean only)."""
+
+    setting_constraints: ClassVar[tuple[tuple[str, str, str], ...]] = (
+        ("d_clip_low", "<", "d_clip_high"), ("eta_min", "<=", "eta_max"))
+    """Pairs of settings checked together before a run starts (``hypo_bench.ranges``), besides each one's range."""
 
 
 # ------------------------------------------------------------------------------------------

@@ -32,7 +32,7 @@ import numpy as np
 import torch
 
 from agents.acting import ActorAlgorithm
-from agents.base import AlgorithmError
+from agents.base import AlgorithmError, setting
 from agents.gail import SADiscriminator, discriminator_loss, gail_reward
 from agents.nets import Critic, NumpyMLP, discriminator_step
 from agents.optim import FlatAdam
@@ -44,57 +44,57 @@ from agents.trpo import trpo_step
 class LOGOConfig:
     """LOGO settings. The first block is the learner core every on-policy algorithm shares on a domain."""
 
-    rollout_steps: int = 512
+    rollout_steps: int = setting(512, low=1)
     """Steps per env between updates."""
-    gamma: float = 0.995
+    gamma: float = setting(0.995, low=0, high=1)
     """Discount factor."""
-    gae_lambda: float = 0.97
+    gae_lambda: float = setting(0.97, low=0, high=1)
     """GAE lambda."""
     norm_adv: bool = True
     """Standardize each advantage over the rollout (LOGO's estimate_advantages)."""
-    hidden: tuple[int, ...] = (64, 64)
+    hidden: tuple[int, ...] = setting((64, 64), items={"low": 1})
     """Hidden widths of the policy and both critics."""
-    activation: str = "tanh"
+    activation: str = setting("tanh", choices=("tanh", "relu"))
     """Hidden activation: tanh or relu."""
-    log_std_init: float = 0.0
+    log_std_init: float = setting(0.0, low=-20, high=20)
     """Initial log-std of the Gaussian (LOGO: 0)."""
     tanh_mean: bool = False
     """Squash the Gaussian mean with tanh."""
     normalize_obs: bool = True
     """Normalize observations by running statistics (LOGO: none)."""
     # --- TRPO
-    max_kl: float = 0.01
+    max_kl: float = setting(0.01, low=0, low_open=True)
     """Trust region of the improvement step (LOGO: 0.01)."""
-    damping: float = 0.01
+    damping: float = setting(0.01, low=0)
     """Fisher damping (LOGO: 0.01)."""
-    cg_iters: int = 10
+    cg_iters: int = setting(10, low=1)
     """Conjugate-gradient iterations."""
-    backtracks: int = 10
+    backtracks: int = setting(10, low=1)
     """Line-search halvings."""
-    accept_ratio: float = 0.1
+    accept_ratio: float = setting(0.1, low=0, high=1)
     """Line search: least actual/expected improvement."""
-    critic_iters: int = 25
+    critic_iters: int = setting(25, low=1)
     """L-BFGS iterations per critic fit (LOGO: 25)."""
-    critic_l2: float = 1e-3
+    critic_l2: float = setting(1e-3, low=0)
     """L2 penalty of the critic fit (LOGO: 1e-3)."""
     # --- guidance
-    delta_0: float = 0.01
+    delta_0: float = setting(0.01, low=0, low_open=True)
     """Initial trust region delta of the guidance step (LOGO's Hopper: 0.01)."""
-    delta_decay: float = 0.95
+    delta_decay: float = setting(0.95, low=0, high=1, low_open=True)
     """delta <- delta * delta_decay when the return improved (LOGO: 0.95)."""
-    delta_warmup: int = 50
+    delta_warmup: int = setting(50, low=0)
     """Iterations before delta may decay (LOGO's K_delta: 50)."""
-    delta_window: int = 10
+    delta_window: int = setting(10, low=1)
     """Previous iterations whose mean return the current one must beat (LOGO: 10)."""
-    delta_min: float = 5e-7
+    delta_min: float = setting(5e-7, low=0)
     """Floor of delta (LOGO: 5e-7)."""
-    delta_off: float = 6e-7
+    delta_off: float = setting(6e-7, low=0)
     """The guidance step is skipped once delta is at or below this (LOGO: 6e-7)."""
-    disc_hidden: tuple[int, ...] = (64, 64)
+    disc_hidden: tuple[int, ...] = setting((64, 64), items={"low": 1})
     """Discriminator hidden widths (tanh)."""
-    disc_lr: float = 3e-4
+    disc_lr: float = setting(3e-4, low=0, low_open=True)
     """Discriminator Adam step size (LOGO: 3e-4)."""
-    disc_steps: int = 1
+    disc_steps: int = setting(1, low=1)
     """Discriminator steps per iteration, each on the whole rollout and the whole demo set (LOGO: 1)."""
 
 
@@ -120,6 +120,7 @@ class LOGO(ActorAlgorithm):
         "logo/improve_accepted", "logo/guide_accepted", "logo/demo_reward_mean", "logo/train_return",
         "disc/loss", "disc/acc_demo", "disc/acc_agent",
     )
+    undefined_metrics: ClassVar[tuple[str, ...]] = ("logo/train_return",)
 
     def __init__(self, observation_space: gym.Space, action_space: gym.Space, config: LOGOConfig | None = None,
                  demos: Demonstrations | None = None, total_steps: int = 1, seed: int = 0) -> None:

@@ -20,7 +20,7 @@ from typing import ClassVar
 import gymnasium as gym
 import torch
 
-from agents.base import AlgorithmError
+from agents.base import AlgorithmError, setting
 from agents.gail import GAIL, GAILConfig
 from agents.rollout import Demonstrations, Rollout
 
@@ -31,13 +31,13 @@ MIXES = ("add", "convex")
 class POfDConfig(GAILConfig):
     """POfD settings: GAIL's, and how the discriminator reward is mixed with the environment's."""
 
-    pofd_lambda: float = 0.1
+    pofd_lambda: float = setting(0.1, low=0)
     """Weight lambda of the discriminator reward (fiberleif/POfD's reward_coeff default: 0.1)."""
-    mix: str = "add"
+    mix: str = setting("add", choices=MIXES)
     """``add``: r + lambda r_D (the paper); ``convex``: lambda r_D + (1 - lambda) r (the re-implementation)."""
-    lambda_decay_steps: int = 0
+    lambda_decay_steps: int = setting(0, low=0)
     """Env steps over which lambda decays linearly to ``lambda_min`` (0: constant)."""
-    lambda_min: float = 0.0
+    lambda_min: float = setting(0.0, low=0)
     """Floor of lambda's decay."""
 
 

@@ -28,6 +28,7 @@ import gymnasium as gym
 import torch
 
 from agents.acting import ActorAlgorithm
+from agents.base import setting
 from agents.nets import Distribution
 from agents.optim import FlatAdam
 from agents.ppo_loss import GaussianPPOLoss
@@ -38,45 +39,45 @@ from agents.rollout import Demonstrations, Rollout, compute_gae
 class PPOConfig:
     """PPO settings (defaults: SB3/CleanRL's MuJoCo PPO, with 8 envs x 256 steps = 2048)."""
 
-    rollout_steps: int = 256
+    rollout_steps: int = setting(256, low=1)
     """Steps per env between updates (batch = rollout_steps x num_envs)."""
-    learning_rate: float = 3e-4
+    learning_rate: float = setting(3e-4, low=0, low_open=True)
     """Adam step size for actor and critic."""
     anneal_lr: bool = False
     """Decay the learning rate linearly to 0 over the run's budget."""
-    adam_eps: float = 1e-5
+    adam_eps: float = setting(1e-5, low=0, low_open=True)
     """Adam epsilon."""
-    gamma: float = 0.99
+    gamma: float = setting(0.99, low=0, high=1)
     """Discount factor."""
-    gae_lambda: float = 0.95
+    gae_lambda: float = setting(0.95, low=0, high=1)
     """GAE lambda."""
-    update_epochs: int = 10
+    update_epochs: int = setting(10, low=1)
     """Passes over the batch per update."""
-    minibatch_size: int = 64
+    minibatch_size: int = setting(64, low=1)
     """Transitions per gradient step."""
-    clip_coef: float = 0.2
+    clip_coef: float = setting(0.2, low=0, low_open=True)
     """Surrogate clipping range epsilon."""
     clip_vloss: bool = False
     """Clip the value loss around the old values (CleanRL's default; SB3's is off)."""
     norm_adv: bool = True
     """Standardize advantages per minibatch."""
-    ent_coef: float = 0.0
+    ent_coef: float = setting(0.0, low=0)
     """Entropy bonus weight."""
-    vf_coef: float = 0.5
+    vf_coef: float = setting(0.5, low=0)
     """Value loss weight."""
-    max_grad_norm: float = 0.5
+    max_grad_norm: float = setting(0.5, low=0, low_open=True)
     """Global gradient-norm clip."""
-    target_kl: float | None = None
+    target_kl: float | None = setting(None, low=0, low_open=True)
     """Stop the epochs early when the approximate KL exceeds this (None: never)."""
     per_dim_ratio: bool = False
     """Clip the ratio per action dimension (HYPO's official code) instead of the joint ratio."""
     average_action_dims: bool = False
     """Average the entropy (and HYPO's KL) over action dimensions instead of summing (HYPO's code)."""
-    hidden: tuple[int, ...] = (64, 64)
+    hidden: tuple[int, ...] = setting((64, 64), items={"low": 1})
     """Hidden layer widths of actor and critic."""
-    activation: str = "tanh"
+    activation: str = setting("tanh", choices=("tanh", "relu"))
     """Hidden activation: tanh or relu."""
-    log_std_init: float = 0.0
+    log_std_init: float = setting(0.0, low=-20, high=20)
     """Initial log standard deviation of the Gaussian policy."""
     tanh_mean: bool = False
     """Squash the Gaussian mean with tanh (HYPO's official policy)."""
@@ -122,6 +123,7 @@ class PPO(PPOHooks, ActorAlgorithm):
         "losses/explained_variance",
         "charts/learning_rate",
     )
+    undefined_metrics: ClassVar[tuple[str, ...]] = ("losses/explained_variance",)
 
     def __init__(
         self,

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field, fields, is_dataclass
+from dataclasses import MISSING, dataclass, field, fields, is_dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -42,11 +42,32 @@ DATA_NEUTRAL = "hypo_bench.data_neutral"
 """Field-metadata key of an environment setting that does not change what the shipped data measures."""
 
 
-def sparse_setting(default: Any) -> Any:
+RANGE = "hypo_bench.range"
+"""Field-metadata key of a setting's allowed values, the same key and format as ``agents.base.RANGE`` (the two
+packages may not import each other): a dict of plain values, every key optional: ``low``/``high`` (bounds,
+inclusive unless ``low_open``/``high_open`` is True), ``choices`` (a tuple of the only values allowed),
+``items`` (the same format for every item of a tuple setting). The harness checks every layer against it."""
+
+
+def setting(default: Any = MISSING, *, low: float | None = None, high: float | None = None, low_open: bool = False,
+            high_open: bool = False, choices: tuple[Any, ...] | None = None, items: dict[str, Any] | None = None,
+            default_factory: Any = MISSING, data_neutral: bool = False) -> Any:
+    """A dataclass field with its allowed values under :data:`RANGE` (``data_neutral``: also a
+    :func:`sparse_setting`)."""
+    spec = {key: value for key, value in (("low", low), ("high", high), ("choices", choices), ("items", items))
+            if value is not None}
+    spec.update({key: True for key, value in (("low_open", low_open), ("high_open", high_open)) if value})
+    metadata: dict[str, Any] = {RANGE: spec}
+    if data_neutral:
+        metadata[DATA_NEUTRAL] = True
+    return field(default=default, default_factory=default_factory, metadata=metadata)
+
+
+def sparse_setting(default: Any, **allowed: Any) -> Any:
     """A dataclass field for an environment setting that changes only the sparse reward (or what
     ``info`` reports), not the dense return: references and demos measure the dense return, so runs
-    with any value of it share the task's shipped data."""
-    return field(default=default, metadata={DATA_NEUTRAL: True})
+    with any value of it share the task's shipped data. ``allowed``: its range, as :func:`setting` takes it."""
+    return setting(default, data_neutral=True, **allowed)
 
 
 PRESET_WHEN = ("learner", "expert")

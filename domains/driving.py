@@ -33,7 +33,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from domains.base import Domain, DomainError, Task, check_reward_setting, sparse_setting
+from domains.base import Domain, DomainError, Task, check_reward_setting, setting, sparse_setting
 
 # Order in which a Dict observation's parts are concatenated (highway-env's goal observations);
 # any other Dict observation is concatenated in sorted key order.
@@ -49,13 +49,13 @@ class ParkingConfig:
     continuous-control task: steer and accelerate into a goal spot). The sparse-reward ones leave the
     dense return unchanged, so runs with any value of them share the task's shipped data."""
 
-    simulation_frequency: int = 15
+    simulation_frequency: int = setting(15, low=1, high=1000)
     """Simulation steps per second (highway-env's parking: 15); a multiple of ``policy_frequency``."""
-    policy_frequency: int = 5
+    policy_frequency: int = setting(5, low=1, high=1000)
     """Agent decisions per second (highway-env's parking: 5)."""
-    duration: float = 20.0
+    duration: float = setting(20.0, low=0, low_open=True)
     """Time limit in simulated seconds, a truncation (highway-env's parking: 100): 20 s are 100 steps at 5 Hz."""
-    vehicles_count: int = 0
+    vehicles_count: int = setting(0, low=0, high=200)
     """Parked vehicles in random spots (highway-env's parking: 0; its parking-parked-v0: 10)."""
     add_walls: bool = False
     """Walls around the lot (highway-env's parking: on). Off: with them a dense PPO expert learned to crash
@@ -77,15 +77,15 @@ class HighwayConfig:
     meta-actions: lane left, idle, lane right, faster, slower) with an arrival reward. The sparse-reward
     ones leave the dense return unchanged, so runs with any value of them share the task's shipped data."""
 
-    simulation_frequency: int = 5
+    simulation_frequency: int = setting(5, low=1, high=1000)
     """Simulation steps per second (highway-fast: 5; highway-v0: 15); a multiple of ``policy_frequency``."""
-    policy_frequency: int = 1
+    policy_frequency: int = setting(1, low=1, high=1000)
     """Agent decisions per second (highway-fast: 1)."""
-    duration: float = 30.0
+    duration: float = setting(30.0, low=0, low_open=True)
     """Time limit in simulated seconds, a truncation (highway-fast: 30): 30 steps at 1 Hz."""
-    vehicles_count: int = 20
+    vehicles_count: int = setting(20, low=0, high=200)
     """Other vehicles on the road (highway-fast: 20; highway-v0: 50)."""
-    arrival_distance: float = sparse_setting(750.0)
+    arrival_distance: float = sparse_setting(750.0, low=0, low_open=True)
     """Metres along the road from the start that count as arrival (the sparse +1, paid once; success)."""
     success_reward: float = sparse_setting(1.0)
     """Sparse reward on the step the car first gets ``arrival_distance`` past its start."""

@@ -25,7 +25,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
-from domains.base import Domain, DomainError, Task, check_reward_setting, sparse_setting
+from domains.base import Domain, DomainError, Task, check_reward_setting, setting, sparse_setting
 
 SPARSE_MODES = ("levels", "indicator")
 
@@ -43,15 +43,15 @@ class SparseLocomotionConfig:
     """The settings of a sparse locomotion env (``--set env.KEY=VALUE``). The sparse-reward ones leave
     the dense return unchanged, so runs with any value of them share the task's shipped data."""
 
-    sparse_mode: str = sparse_setting("levels")
+    sparse_mode: str = sparse_setting("levels", choices=SPARSE_MODES)
     """``levels`` (HYPO's: +1 per newly reached level) or ``indicator`` (LOGO's: +1 per step past a threshold)."""
-    level_size: float = sparse_setting(2.0)
+    level_size: float = sparse_setting(2.0, low=0, low_open=True)
     """Metres of forward progress per level (``levels`` mode)."""
     indicator_threshold: float = sparse_setting(2.0)
     """Metres past the start beyond which every step pays +1 (``indicator`` mode; HalfCheetah: 20)."""
-    success_distance: float = sparse_setting(10.0)
+    success_distance: float = sparse_setting(10.0, low=0)
     """Forward progress (m) an episode must reach to count as a success (HalfCheetah: 40)."""
-    max_episode_steps: int = 1000
+    max_episode_steps: int = setting(1000, low=1, high=10**6)
     """Time limit (steps); the env truncates itself there."""
     full_info: bool = sparse_setting(False)
     """Pass the v5 env's own info keys on (they cost about 13% of 8-env training speed)."""

@@ -19,16 +19,22 @@ from typing import Any
 
 import numpy as np
 
+from agents.base import setting
+from domains.base import REWARD_SETTINGS
+from hypo_bench.ranges import RANGE, check_setting
 from hypo_bench.registry import HarnessError
+from hypo_bench.seeding import SEED_MAX
 
 NEUTRAL = "hypo_bench.neutral"
 """Field-metadata key of a loop setting that does not make a run another configuration: how it is shown,
 logged or kept, and its seed (the seeds of one configuration are compared together)."""
 
 
-def neutral_setting(default: Any) -> Any:
-    """A dataclass field for a loop setting that does not make a run another configuration."""
-    return dataclasses.field(default=default, metadata={NEUTRAL: True})
+def neutral_setting(default: Any, **allowed: Any) -> Any:
+    """A dataclass field for a loop setting that does not make a run another configuration (``allowed``: its
+    range, as ``agents.base.setting`` takes it)."""
+    ranged = setting(default, **allowed)
+    return dataclasses.field(default=default, metadata={NEUTRAL: True, RANGE: ranged.metadata[RANGE]})
 
 
 def neutral_fields(cls: type) -> set[str]:
@@ -36,31 +42,38 @@ def neutral_fields(cls: type) -> set[str]:
     return {f.name for f in dataclasses.fields(cls) if f.metadata.get(NEUTRAL)}
 
 
+RECIPES = ("auto", "learner", "expert")
+MAX_ENVS = 1024
+"""Most environments one run steps side by side (and evaluates on): they are built in one process."""
+MAX_STEPS = 10**12
+"""Largest budget a run takes (far beyond any preset; a typo's extra zeros are refused)."""
+
+
 @dataclasses.dataclass
 class TrainConfig:
     """Settings of the loop itself (the algorithm's live in its own config)."""
 
-    total_steps: int = 1_000_000
+    total_steps: int = setting(1_000_000, low=1, high=MAX_STEPS)
     """Env steps to train for, summed over the vector envs (offline algorithms: gradient steps)."""
-    num_envs: int = 8
+    num_envs: int = setting(8, low=1, high=MAX_ENVS)
     """Environments stepped side by side (Gymnasium SyncVectorEnv, same-step autoreset)."""
-    seed: int = neutral_setting(0)
+    seed: int = neutral_setting(0, low=0, high=SEED_MAX)
     """The run seed: every random stream derives from it (hypo_bench.seeding)."""
-    reward: str = "sparse"
+    reward: str = setting("sparse", choices=REWARD_SETTINGS)
     """Reward the learner trains on: sparse (learners) or dense (the expert)."""
-    recipe: str = "auto"
+    recipe: str = setting("auto", choices=RECIPES)
     """On-policy settings: learner (the core sparse learners share), expert (the algorithm's own), auto (by reward)."""
-    eval_every: int = 0
+    eval_every: int = setting(0, low=0)
     """Env steps between evaluations (0: budget / 50, at least one rollout)."""
-    eval_episodes: int = 5
+    eval_episodes: int = setting(5, low=1, high=MAX_ENVS)
     """Deterministic dense-reward episodes per evaluation."""
-    eval_every_early: int = 0
+    eval_every_early: int = setting(0, low=0)
     """Env steps between evaluations before ``eval_early_until`` (0: same as eval_every)."""
-    eval_early_until: int = 0
+    eval_early_until: int = setting(0, low=0)
     """Until this step, evaluate every ``eval_every_early`` steps (learning curves jump early)."""
     snapshot_policies: bool = neutral_setting(False)
     """Keep a checkpoint of every evaluation under checkpoints/ (the demo pipeline uses them)."""
-    torch_threads: int = neutral_setting(1)
+    torch_threads: int = neutral_setting(1, low=0, high=MAX_ENVS)
     """Torch intra-op threads (small MLPs are fastest on one)."""
     progress: bool = neutral_setting(True)
     """Show a progress bar with steps/s and the latest normalized score."""
@@ -71,8 +84,6 @@ class TrainConfig:
     env_config: dict[str, Any] = dataclasses.field(default_factory=dict)
     """Config passed to the task's environment (both training and evaluation)."""
 
-
-RECIPES = ("auto", "learner", "expert")
 
 
 def uses_learner_core(train: TrainConfig) -> bool:
@@ -282,10 +293,11 @@ def setting_changes(cls: type, values: Mapping[str, Any], layer: str) -> dict[st
             raise HarnessError(f"unknown {layer} setting {key!r} (valid: {', '.join(sorted(names))})")
         try:
             changes[key] = coerce(value, hints[key])
-        except (ValueError, SyntaxError, TypeError) as exc:
+        except (ValueError, SyntaxError, TypeError, OverflowError) as exc:
             raise HarnessError(
                 f"bad value for {layer} setting {key!r} (expected {_type_name(hints[key])}): {exc}"
             ) from exc
+        check_setting(cls, key, changes[key], layer)
     return changes
 
 

@@ -24,6 +24,10 @@ DEMO_ROUNDS = {"random": 0, "expert_selection": 1000, "expert": 5000, "partial_s
                "partial": 15_000, "noise": 20_000, "demos": 30_000}
 """Offsets of the demo pipeline's rounds: no score is measured on the episodes that selected its policy."""
 
+SEED_MAX = 2**32 - 1
+"""Largest run seed: every seed derived from it (at most ``1_000_003 * SEED_MAX`` plus a step or an episode) stays
+a non-negative int64, which Gymnasium, numpy and torch all take."""
+
 
 @dataclass(frozen=True)
 class RunSeeds:

@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any
 
-from domains.base import DomainError
+from domains.base import DomainError, setting
 
 TASKS = ("breakthrough", "3v1")
 MAX_PLAYERS = 11
@@ -41,78 +41,78 @@ def _line(n: int, x: float, half_width: float) -> Positions:
 class FootballConfig:
     """Everything that defines a football task: the scenario and its difficulty knobs."""
 
-    task: str = "breakthrough"
+    task: str = setting("breakthrough", choices=TASKS)
     """Scenario: ``breakthrough`` (3 attackers vs a defensive line + keeper) or ``3v1`` (GRF academy)."""
-    max_steps: int = 400
+    max_steps: int = setting(400, low=1, high=10**6)
     """Episode length in 0.1 s steps (GRF academy: 400); the env truncates itself there."""
     sticky_actions_obs: bool = False
     """Append the 10 sticky-action bits (8 directions, sprint, dribble) to the 115 simple115v2 values."""
-    line_defenders: int = 4
+    line_defenders: int = setting(4, low=1, high=MAX_PLAYERS - 1)
     """``breakthrough`` only: defenders in the line in front of the keeper (1 to 10)."""
-    line_x: float = 0.5
+    line_x: float = setting(0.5, low=-1, high=1)
     """``breakthrough`` only: x (GRF units) of the defensive line at kick-off."""
-    attack_x: float = -0.1
+    attack_x: float = setting(-0.1, low=-1, high=0.95)
     """``breakthrough`` only: x (GRF units) of the ball carrier at kick-off; the two wingers start 0.05
     ahead of it at y = +-0.22. From -0.1 the goal is 60 m away (a 27 m/s shot rolls about 54 m with the
     default friction) and the first checkpoint is 6 m ahead; a random policy scores in about 0.5% of
     episodes."""
-    left_positions: Positions | None = None
+    left_positions: Positions | None = setting(None, items={"items": {"low": -1, "high": 1}})
     """Override the left team's start positions (GRF units, keeper first); None keeps the task's."""
-    right_positions: Positions | None = None
+    right_positions: Positions | None = setting(None, items={"items": {"low": -1, "high": 1}})
     """Override the right team's start positions (GRF units, keeper first); None keeps the task's."""
-    dribble_speed: float = 3.5
+    dribble_speed: float = setting(3.5, low=0, low_open=True)
     """Top speed (m/s) of a ball carrier with sticky dribble on (GRF: 3.5)."""
-    run_speed: float = 5.0
+    run_speed: float = setting(5.0, low=0, low_open=True)
     """Top running speed (m/s) of left players (GRF: 5.0)."""
-    sprint_speed: float = 8.0
+    sprint_speed: float = setting(8.0, low=0, low_open=True)
     """Top sprinting speed (m/s) of left players (GRF: 8.0)."""
-    carrier_speed_factor: float = 0.9
+    carrier_speed_factor: float = setting(0.9, low=0, low_open=True)
     """Top speed of a ball carrier (not dribbling) as a fraction of its run or sprint speed."""
-    accel_time: float = 0.25
+    accel_time: float = setting(0.25, low=0, low_open=True)
     """Time constant (s) of every player's first-order velocity response (turning, accelerating)."""
-    defender_speed: float = 5.5
+    defender_speed: float = setting(5.5, low=0)
     """Top speed (m/s) of the scripted defenders (pressing, holding the line, marking)."""
-    keeper_speed: float = 5.5
+    keeper_speed: float = setting(5.5, low=0)
     """Top speed (m/s) of the scripted keeper."""
-    tackle_radius: float = 1.2
+    tackle_radius: float = setting(1.2, low=0)
     """Distance (m) from the carrier within which a defender or the keeper can tackle."""
-    tackle_prob: float = 0.15
+    tackle_prob: float = setting(0.15, low=0, high=1)
     """Probability per step that a defender within ``tackle_radius`` takes the ball."""
-    dribble_tackle_factor: float = 0.5
+    dribble_tackle_factor: float = setting(0.5, low=0)
     """Multiplier on ``tackle_prob`` while the carrier has sticky dribble on."""
-    control_radius: float = 1.0
+    control_radius: float = setting(1.0, low=0)
     """Distance (m) from a loose ball's path within which a player gains possession."""
-    mark_radius: float = 12.0
+    mark_radius: float = setting(12.0, low=0)
     """Distance (m) from its line slot within which a defender marks an attacker without the ball."""
-    line_gap: float = 4.0
+    line_gap: float = setting(4.0, low=0)
     """The line retreats to stay this far (m) goal-side of the ball once the ball reaches it."""
-    line_shift: float = 0.3
+    line_shift: float = setting(0.3, low=0, high=1)
     """Fraction of the way toward the ball's y that the line's slots shift (0: fixed, 1: all on the ball)."""
-    keeper_line: float = 3.0
+    keeper_line: float = setting(3.0, low=0)
     """Distance (m) off its goal line at which the keeper holds the ball-goal line."""
-    keeper_rush_radius: float = 14.0
+    keeper_rush_radius: float = setting(14.0, low=0)
     """The keeper rushes the carrier once the ball is within this distance (m) of the goal centre."""
-    keeper_reach: float = 1.8
+    keeper_reach: float = setting(1.8, low=0)
     """Distance (m) from a shot's path within which the keeper can save it."""
-    keeper_save_prob: float = 0.9
+    keeper_save_prob: float = setting(0.9, low=0, high=1)
     """Save probability for balls at or below ``keeper_save_full_speed`` (within reach)."""
-    keeper_save_full_speed: float = 8.0
+    keeper_save_full_speed: float = setting(8.0, low=0)
     """Ball speed (m/s) up to which the keeper saves with ``keeper_save_prob``."""
-    keeper_save_zero_speed: float = 26.0
+    keeper_save_zero_speed: float = setting(26.0, low=0)
     """Ball speed (m/s) at and above which the keeper cannot save (linear in between)."""
-    ball_friction: float = 0.5
+    ball_friction: float = setting(0.5, low=0)
     """Exponential decay rate (1/s) of a rolling ball's speed."""
-    shot_speed: float = 27.0
+    shot_speed: float = setting(27.0, low=0, low_open=True)
     """Speed (m/s) of a shot off the foot."""
-    shot_noise: float = 0.02
+    shot_noise: float = setting(0.02, low=0)
     """Standard deviation (rad) of a shot's direction error at zero distance."""
-    shot_noise_per_m: float = 0.003
+    shot_noise_per_m: float = setting(0.003, low=0)
     """Added shot direction error (rad) per metre of distance to the goal beyond ``shot_clean_distance``."""
-    shot_clean_distance: float = 0.0
+    shot_clean_distance: float = setting(0.0, low=0)
     """Distance (m) to the goal within which a shot carries only ``shot_noise`` (no distance term)."""
-    sprint_shot_noise_factor: float = 2.0
+    sprint_shot_noise_factor: float = setting(2.0, low=0)
     """Multiplier on the shot error when shooting while sprinting (worse ball handling)."""
-    pass_noise: float = 0.04
+    pass_noise: float = setting(0.04, low=0)
     """Standard deviation (rad) of a short pass's direction error (long x1.5, high x2)."""
 
     def __post_init__(self) -> None:

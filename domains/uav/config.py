@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass, fields
 from typing import Any
 
-from domains.base import DomainError
+from domains.base import DomainError, setting
 from domains.uav.course import (
     CORRIDOR_WIDTH,
     CURVED_WALL_GAP,
@@ -25,46 +25,47 @@ BACKENDS = ("jsbsim", "kinematic")
 class UAVConfig:
     """Everything that defines a UAV corridor env (AirsimDRL's values where it has one)."""
 
-    task: str = "corridor"
+    task: str = setting("corridor", choices=TASKS)
     """``corridor`` (the fixed course) or ``corridor-random`` (obstacles drawn per episode)."""
-    backend: str = "jsbsim"
+    backend: str = setting("jsbsim", choices=BACKENDS)
     """Dynamics: ``jsbsim`` (the F450 with a velocity cascade) or ``kinematic`` (point mass)."""
-    layout: str = DEFAULT_LAYOUT
+    layout: str = setting(DEFAULT_LAYOUT, choices=LAYOUTS)
     """``corridor`` obstacle order: ``window-column`` (window, column, bar, curved wall: the benchmark's),
     ``original`` (AirsimDRL's: column, bar, window, curved wall) or ``window-first`` (AirsimDRL's
     variant order: window, bar, curved wall, column)."""
-    curved_wall_gap: float = CURVED_WALL_GAP
+    curved_wall_gap: float = setting(CURVED_WALL_GAP, low=0, high=CORRIDOR_WIDTH - 1.0, low_open=True, high_open=True)
     """``corridor``: width (m) of the gap the curved wall leaves between its open end and the side wall."""
-    curved_wall_radius: float = CURVED_WALL_RADIUS
+    curved_wall_radius: float = setting(CURVED_WALL_RADIUS, low=0, low_open=True)
     """``corridor``: radius (m) of the curved wall's arc (how deep the cup it forms is)."""
-    agent_dt: float = 0.5
+    agent_dt: float = setting(0.5, low=0, low_open=True)
     """Seconds each velocity setpoint is held (AirsimDRL: 0.5 s)."""
-    max_steps: int = 200
+    max_steps: int = setting(200, low=1, high=10**6)
     """Time limit in agent steps; the env truncates itself there (AirsimDRL: 600; here 100 s, about
     twice what the course takes at full speed, so that hovering after a gate or two is not a
     600-step still penalty in the dense score)."""
-    v_lateral_max: float = 1.5
+    v_lateral_max: float = setting(1.5, low=0, low_open=True)
     """North (lateral) speed at action +-1 (m/s)."""
     v_forward_bias: float = 0.0
     """East (forward) speed at action 0 (m/s). AirsimDRL adds +0.5; here 0, so that a policy that
     merely avoids crashing (which the -2 crash penalty teaches on the sparse reward) hovers in
     place instead of drifting through the first gates for free (with +0.5, sparse PPO learned to
     pass two gates and hover: about 35 normalized)."""
-    v_forward_scale: float = 1.5
+    v_forward_scale: float = setting(1.5, low=0, low_open=True)
     """East speed change per unit action (m/s): forward speed spans bias +- scale."""
-    v_vertical_max: float = 1.5
+    v_vertical_max: float = setting(1.5, low=0, low_open=True)
     """Down speed at action +1 (m/s; NED, so -1 climbs)."""
-    drone_radius: float = 0.3
+    drone_radius: float = setting(0.3, low=0, low_open=True)
     """Radius (m) of the collision sphere around the drone."""
-    collision_samples: int = 5
+    collision_samples: int = setting(5, low=1, high=1000)
     """Positions checked for collision per agent step (evenly spaced in time)."""
-    ray_azimuths_deg: tuple[float, ...] = (-60.0, -40.0, -20.0, 0.0, 20.0, 40.0, 60.0)
+    ray_azimuths_deg: tuple[float, ...] = setting((-60.0, -40.0, -20.0, 0.0, 20.0, 40.0, 60.0),
+                                                  items={"low": -180, "high": 180})
     """Range-fan azimuths (deg; 0 forward, + toward +x, the drone's left)."""
-    ray_elevations_deg: tuple[float, ...] = (-30.0, 0.0, 30.0)
+    ray_elevations_deg: tuple[float, ...] = setting((-30.0, 0.0, 30.0), items={"low": -90, "high": 90})
     """Range-fan elevations (deg; + up); one row of azimuths per elevation."""
-    ray_max_range: float = 10.0
+    ray_max_range: float = setting(10.0, low=0, low_open=True)
     """Range sensor limit (m); ranges are reported divided by it."""
-    start_jitter: float = 0.2
+    start_jitter: float = setting(0.2, low=0, high=1)
     """Start position noise (m, uniform +-) on the lateral and vertical axes."""
     gate_reward: float = 2.0
     """Gate k (1-based) pays gate_reward * (1 + k / 5) (AirsimDRL: 2.4 ... 4.0)."""
@@ -78,9 +79,9 @@ class UAVConfig:
     """Speed (m/s) below which the drone counts as nearly still."""
     mavlink: bool = True
     """Route every setpoint through pymavlink (encode + decode); False calls the autopilot directly."""
-    kinematic_tau: float = 0.45
+    kinematic_tau: float = setting(0.45, low=0, low_open=True)
     """Kinematic backend: velocity time constant (s)."""
-    jsbsim_dt: float = 0.01
+    jsbsim_dt: float = setting(0.01, low=0, high=0.02, low_open=True)
     """JSBSim backend: physics step (s); the F450's rate loop wants <= 0.01."""
 
     def fixed_course(self) -> Course:
