@@ -19,7 +19,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from domains.base import Domain, Preset, ReferenceScores, Task
+from domains.base import Domain, DomainError, Preset, ReferenceScores, Task
 from hypo_bench import presets as preset_table
 from hypo_bench import provenance
 from hypo_bench import registry as reg
@@ -39,6 +39,8 @@ from hypo_bench.config import (
 )
 from hypo_bench.curve import plot_curve
 from hypo_bench.datasets import load_demos_for_run
+from hypo_bench.limits import check_fits
+from hypo_bench.ranges import check_constraints
 from hypo_bench.registry import HarnessError
 from hypo_bench.rundir import RunFolder, folder_name, load_checkpoint, run_id, summary_record
 from hypo_bench.training import RunContext, Trainer
@@ -147,11 +149,16 @@ def make_plan(domain: str, task: str | None = None, algo: str | None = None, *,
 
 def build_context(domain: Domain, task: Task, algo_name: str, algo_class: type, algo_config: Any,
                   train: TrainConfig, demos: str | None, demo_episodes: int | None) -> tuple[RunContext, str | None]:
-    """The environment checked, the references and (if the algorithm uses them) the demos loaded."""
+    """The environment checked, the settings checked together and against the machine's memory, the
+    references and (if the algorithm uses them) the demos loaded."""
     try:  # building one env validates the environment settings (ranges, combinations) up front
-        task.make(reward=train.reward, **train.env_config).close()
-    except TypeError as exc:
+        env = task.make(reward=train.reward, **train.env_config)
+    except (TypeError, DomainError) as exc:
         raise HarnessError(f"bad environment setting for {domain.name}/{task.name}: {exc}") from exc
+    spaces = env.observation_space, env.action_space
+    env.close()
+    check_constraints(algo_config, algo_name)
+    check_fits(algo_config, train, *spaces, online=algo_class.online)
     refs = reg.references(domain.name, task, train.env_config)
     loaded, demo_info, demos_path = None, {}, None
     if algo_class.uses_demos or demos:
