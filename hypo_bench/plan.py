@@ -43,7 +43,7 @@ from hypo_bench.limits import check_fits
 from hypo_bench.ranges import check_constraints
 from hypo_bench.registry import HarnessError
 from hypo_bench.rundir import RunFolder, folder_name, load_checkpoint, run_id, summary_record
-from hypo_bench.training import RunContext, Trainer
+from hypo_bench.training import Diverged, RunContext, Trainer
 
 DEFAULT_ALGO = "hypo"
 NAMELESS_SETTINGS = ("train.seed", "train.progress")
@@ -294,13 +294,31 @@ def execute(plan: Plan, folder: RunFolder, *, resume_state: dict[str, Any] | Non
         if resume_state is not None:
             rows = folder.keep_metrics(trainer.columns, int(resume_state["rows"]))
             trainer.load_state_dict(resume_state, rows)
-        result = trainer.train()
+        try:
+            result = trainer.train()
+        except Diverged as exc:
+            # The run is a result (these settings diverge), not a crash: summary.json says so, without scores.
+            summary = summary_record(about(plan), trainer.rows, total_steps=trainer.global_step,
+                                     rollout_size=trainer.update_size, wall_time_s=trainer.wall_time(),
+                                     resumed_at=trainer.resumed_at, reseeded_at=trainer.reseeded_at)
+            folder.write_summary(mark_diverged(summary, exc))
+            raise
         summary = summary_record(about(plan), result.rows, total_steps=result.total_steps,
                                  rollout_size=result.update_size, wall_time_s=result.wall_time_s,
                                  resumed_at=result.resumed_at, reseeded_at=result.reseeded_at)
         folder.write_summary(summary)
         folder.write_file("curve.png", plot_curve(result.rows, summary))
     return summary
+
+
+SCORE_KEYS = ("final_dense_return", "final_normalized_score", "final_success_rate", "last_dense_return",
+              "last_normalized_score", "last_success_rate")
+
+
+def mark_diverged(summary: dict[str, Any], exc: Diverged) -> dict[str, Any]:
+    """A diverged run's summary: ``"diverged": {"step", "what"}`` and no scores (its evaluations before the
+    divergence stay in metrics.csv)."""
+    return {**summary, **dict.fromkeys(SCORE_KEYS), "diverged": {"step": exc.step, "what": exc.what}}
 
 
 def about(plan: Plan) -> dict[str, Any]:

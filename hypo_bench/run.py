@@ -6,9 +6,11 @@
     python -m hypo_bench.run --resume runs/mujoco-hopper-hypo-s0-b4848660
     python -m hypo_bench.run --list
 
-Bad input (unknown names, a non-positive budget, an unwritable folder, a run folder or
-checkpoint that is not one) gets one error line and exit code 2; nothing already written is
-touched.
+Exit codes: 0 a finished run; 2 bad input (unknown names, a setting out of its range, a run that
+cannot fit in memory, an unwritable folder, a run folder or checkpoint that is not one: one error
+line, nothing already written is touched); 3 a run that diverged (a non-finite loss, parameter or
+action: one line with the step and what went non-finite; the run folder keeps its last finite
+checkpoint and summary.json says ``"diverged"``); 130 interrupted (resume it with ``--resume``).
 """
 
 from __future__ import annotations
@@ -27,8 +29,11 @@ from hypo_bench.config import FLAGS, TrainConfig, describe, flag_dest, flag_sett
 from hypo_bench.plan import DEFAULT_ALGO, Plan, create_folder, execute, make_plan, resume_plan
 from hypo_bench.registry import HarnessError
 from hypo_bench.rundir import RunFolder
+from hypo_bench.training import Diverged
 
 EXIT_BAD_INPUT = 2
+EXIT_DIVERGED = 3
+EXIT_INTERRUPTED = 130
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -161,10 +166,14 @@ def main(argv: list[str] | None = None) -> int:
     except (HarnessError, DomainError, AlgorithmError) as exc:
         print(f"hypo_bench.run: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except Diverged as exc:
+        print(f"hypo_bench.run: {exc} (run folder {folder.path if folder else '?'}, its last finite "
+              f"checkpoint kept)", file=sys.stderr)
+        return EXIT_DIVERGED
     except KeyboardInterrupt:
         where = f"; resume with: python -m hypo_bench.run --resume {folder.path}" if folder else ""
         print(f"\nhypo_bench.run: interrupted{where}", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     print_result(summary, folder.path)
     return 0
 

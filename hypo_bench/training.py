@@ -38,6 +38,40 @@ from hypo_bench.registry import HarnessError
 from hypo_bench.rundir import BASE_COLUMNS
 from hypo_bench.seeding import RunSeeds
 
+DIVERGED_HINT = "lower learning_rate (or max_grad_norm), or check the reward's scale"
+
+
+class Diverged(Exception):
+    """The learner went non-finite (a metric of its update, its parameters or optimizer state after it, or the
+    actions it chose): the run stops there, before any callback sees that update, so the last checkpoint
+    holds finite state (:func:`hypo_bench.plan.execute` records the run as diverged)."""
+
+    def __init__(self, step: int, what: str, hint: str = DIVERGED_HINT):
+        super().__init__(f"the run diverged at step {step:,}: {what} is not finite; {hint}")
+        self.step, self.what, self.hint = step, what, hint
+
+
+def first_non_finite(state: Any, path: str = "") -> str | None:
+    """The dotted key of the first floating tensor or array in ``state`` (nested dicts, lists) holding a NaN or
+    an infinity, else None."""
+    if isinstance(state, torch.Tensor):
+        return path if state.is_floating_point() and not bool(torch.isfinite(state).all()) else None
+    if isinstance(state, np.ndarray):
+        return path if state.dtype.kind == "f" and not bool(np.isfinite(state).all()) else None
+    if isinstance(state, float):
+        return None if math.isfinite(state) else path
+    if isinstance(state, dict):
+        items = state.items()
+    elif isinstance(state, list | tuple):
+        items = enumerate(state)
+    else:
+        return None
+    for key, value in items:
+        found = first_non_finite(value, f"{path}.{key}" if path else str(key))
+        if found is not None:
+            return found
+    return None
+
 
 @dataclass
 class RunContext:
@@ -264,6 +298,8 @@ class Trainer:
         obs = self.obs
         for _ in range(algo.rollout_steps):
             actions, log_probs, values, extras = algo.act(obs)
+            if not np.all(np.isfinite(actions)):
+                raise Diverged(self.global_step, "the policy's actions")
             env_actions = clip_actions(actions, space)
             next_obs, rewards, terminated, truncated, infos = self.envs.step(env_actions)
             self._check_obs(next_obs, f"step {self.global_step}")
@@ -291,6 +327,18 @@ class Trainer:
         self.obs = obs
         rollout.finish(algo.value(obs), obs)
 
+    def check_finite(self, metrics: dict[str, float]) -> None:
+        """Raise :class:`Diverged` if an update's metric (but an undefined one's NaN) or the algorithm's state
+        after it is not finite (non-finite gradients show there: the step writes them into the weights)."""
+        undefined = set(self.ctx.algo_class.undefined_metrics)
+        for key, value in metrics.items():
+            number = float(value)
+            if math.isinf(number) or (math.isnan(number) and key not in undefined):
+                raise Diverged(self.global_step, f"{key} ({number})")
+        found = first_non_finite(self.algo.state_dict())
+        if found is not None:
+            raise Diverged(self.global_step, f"the algorithm's state {found}")
+
     def learn(self, rollout: Rollout | None) -> dict[str, float]:
         """One update and the normalizer's statistics after it; returns the update's metrics."""
         metrics = self.algo.update(rollout)
@@ -299,6 +347,7 @@ class Trainer:
             raise AlgorithmError(
                 f"{self.ctx.algo_name}.update returned metrics not in its metric_names: {', '.join(undeclared)}"
             )
+        self.check_finite(metrics)
         if rollout is not None:
             self.algo.update_obs_normalizer(rollout.flat("obs").numpy())
         self.latest_metrics = metrics
