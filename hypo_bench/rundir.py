@@ -249,6 +249,14 @@ def _process_alive(pid: int) -> bool:
     return True
 
 
+def summary_status(path: Path) -> str:
+    """What a run folder's summary.json says of the run: ``diverged`` (its ``"diverged"`` record) or ``done``."""
+    try:
+        return "diverged" if json.loads((Path(path) / SUMMARY).read_text()).get("diverged") else "done"
+    except (OSError, ValueError, AttributeError):
+        return "done"
+
+
 def summary_record(about: Mapping[str, Any], rows: Sequence[Mapping[str, Any]], *, total_steps: int,
                    rollout_size: int, wall_time_s: float, resumed_at: Sequence[int],
                    reseeded_at: Sequence[int]) -> dict[str, Any]:

@@ -11,7 +11,8 @@ command line: the grid is validated before anything runs) and trained by
 :func:`hypo_bench.plan.train` into ``<out>/<domain>-<task>-<algo>-s<seed>-<digest>``, the digest
 being that of its settings and demos. Started again, a sweep skips finished runs (``summary.json``),
 resumes interrupted ones from their checkpoint, and retries a failed run ``--retries`` times before
-reporting it; ``<out>/sweep.json`` records every run's status. Backends: ``local`` (default: a
+reporting it (a diverged run is a result: recorded, never retried; exit 1 if a run failed, else 3 if one
+diverged); ``<out>/sweep.json`` records every run's status. Backends: ``local`` (default: a
 process pool of ``--workers`` processes, one torch thread per run; ``--workers 1`` runs in this
 process) and ``ray`` (each run a Ray task asking ``--cpus-per-run`` CPUs; ``--address`` joins an
 existing cluster, else a local Ray instance is started).
@@ -41,7 +42,7 @@ from hypo_bench import registry as reg
 from hypo_bench.config import parse_pairs
 from hypo_bench.files import atomic_write_text
 from hypo_bench.registry import HarnessError
-from hypo_bench.rundir import RunFolder, folder_name, run_id
+from hypo_bench.rundir import RunFolder, folder_name, run_id, summary_status
 
 if TYPE_CHECKING:  # plan imports the training stack; a sweep's parent process does not need it
     from hypo_bench.plan import Plan
@@ -223,6 +224,7 @@ def run_one(spec_data: dict[str, Any], root: str) -> dict[str, Any]:
     """Train one run of a sweep into ``root``: skipped if finished, resumed if interrupted. Never raises:
     the outcome is returned (this runs in pool workers and Ray tasks)."""
     from hypo_bench.plan import create_folder, execute, resume_plan
+    from hypo_bench.training import Diverged
 
     spec = RunSpec.from_dict(spec_data)
     run_dir = Path(root) / spec.name
@@ -233,7 +235,7 @@ def run_one(spec_data: dict[str, Any], root: str) -> dict[str, Any]:
     _active_run.set()
     try:
         if (run_dir / "summary.json").is_file():
-            return {"name": spec.name, "status": "done", "skipped": True, "seconds": 0.0}
+            return {"name": spec.name, "status": summary_status(run_dir), "skipped": True, "seconds": 0.0}
         marker.touch()
         folder = RunFolder(run_dir)
         if folder.last_checkpoint.is_file():
@@ -246,6 +248,8 @@ def run_one(spec_data: dict[str, Any], root: str) -> dict[str, Any]:
             if plan.folder_name() != spec.name:
                 raise HarnessError(f"run {spec.name} plans as {plan.folder_name()}")
             execute(plan, create_folder(plan, root, exact=True))
+    except Diverged as exc:  # a result of its settings, not a crash: recorded, never retried
+        return {"name": spec.name, "status": "diverged", "error": str(exc), "seconds": time.perf_counter() - start}
     except (HarnessError, DomainError, AlgorithmError, Exception) as exc:
         # A failed or crashed run must not take the sweep down: it is reported (and retried). Ctrl-C is
         # not caught: it stops the sweep (the run resumes from its checkpoint next time).
@@ -258,6 +262,7 @@ def run_one(spec_data: dict[str, Any], root: str) -> dict[str, Any]:
 
 
 # ------------------------------------------------------------------------------------------ the sweep
+ENDED = ("done", "failed", "diverged")  # diverged: its learner went non-finite (a result, not retried)
 class Progress:
     """One status line for the whole sweep, and ``sweep.json`` with every run's state."""
 
@@ -284,19 +289,19 @@ class Progress:
     def write(self) -> None:
         self.refresh()
         atomic_write_text(self.root / "sweep.json", json.dumps(
-            {"runs": self.status, "done": self.count("done"), "failed": self.count("failed"),
-             "total": len(self.status)}, indent=2, default=str) + "\n")
+            {"runs": self.status, **{state: self.count(state) for state in ENDED}, "total": len(self.status)},
+            indent=2, default=str) + "\n")
 
     def line(self) -> None:
         if self.quiet:
             return
-        left = len(self.status) - self.count("done") - self.count("failed")
+        left = len(self.status) - sum(self.count(state) for state in ENDED)
         eta = ""
         if self.durations and left:
             eta = f", ETA {sum(self.durations) / len(self.durations) * left / max(1, self.workers) / 60:.0f} min"
         self.refresh()
-        print(f"sweep: {self.count('done')}/{len(self.status)} done, {self.count('running')} running, "
-              f"{self.count('queued')} queued, {self.count('failed')} failed{eta}", file=sys.stderr, flush=True)
+        counts = ", ".join(f"{self.count(state)} {state}" for state in ("running", "queued", "failed", "diverged"))
+        print(f"sweep: {self.count('done')}/{len(self.status)} done, {counts}{eta}", file=sys.stderr, flush=True)
 
 
 def _ray_address_answers(address: str, timeout: float = 3.0) -> bool:
@@ -324,10 +329,11 @@ def run_sweep(specs: list[RunSpec], root: Path, backend: str = "local", workers:
     def finished(spec: RunSpec, outcome: dict[str, Any]) -> bool:
         """Record an outcome; True if the run is to be tried again."""
         attempts[spec.name] += 1
-        if outcome["status"] == "done":
+        if outcome["status"] in ("done", "diverged"):
             progress.durations += [outcome["seconds"]] if not outcome.get("skipped") else []
-            progress.mark(spec.name, status="done", attempts=attempts[spec.name], seconds=outcome["seconds"],
-                          skipped=outcome.get("skipped", False))
+            progress.mark(spec.name, status=outcome["status"], attempts=attempts[spec.name],
+                          seconds=outcome["seconds"], skipped=outcome.get("skipped", False),
+                          **({"error": outcome["error"]} if "error" in outcome else {}))
             progress.line()
             return False
         again = attempts[spec.name] <= retries
@@ -483,10 +489,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("\nhypo_bench.sweep: interrupted; run the same command again to continue", file=sys.stderr)
         return 130
-    failed = [name for name, v in status["runs"].items() if v["status"] == "failed"]
+    ended = {state: [name for name, v in status["runs"].items() if v["status"] == state] for state in ENDED}
     print(f"sweep: {status['done']} of {status['total']} runs done in {root}"
-          + (f"; failed: {', '.join(failed)}" if failed else ""))
-    return 1 if failed else 0
+          + "".join(f"; {state}: {', '.join(names)}" for state, names in ended.items() if names and state != "done"))
+    return 1 if ended["failed"] else 3 if ended["diverged"] else 0
 
 
 if __name__ == "__main__":
