@@ -12,7 +12,9 @@ draws the mean normalized-score curve of each group with its 95% stratified-boot
 (rliable), plus the demo and expert lines, as in the paper's figures; ``--out`` writes a report
 folder with rliable's aggregates, probabilities of improvement and performance profiles. Runs
 normalized against other references than their group's (made before the task's data was remade) are
-refused; ``--renormalize`` reads every run against its task's current shipped references.
+refused; ``--renormalize`` reads every run against its task's current shipped references. A run whose
+summary.json marks it diverged has no score: it is listed (with the step and what went non-finite),
+never averaged.
 
     python -m hypo_bench.report runs/demo-study --demo-study [--out DIR]
 
@@ -30,7 +32,7 @@ from pathlib import Path
 from hypo_bench.registry import HarnessError
 from hypo_bench.report.demo_study import study_runs, study_table, write_study
 from hypo_bench.report.figures import plot
-from hypo_bench.report.runs import find_runs, group_runs, unfinished_runs
+from hypo_bench.report.runs import diverged_lines, find_runs, group_runs, split_diverged, unfinished_runs
 from hypo_bench.report.tables import COMPACT, table, write_report
 
 
@@ -61,8 +63,12 @@ def main(argv: list[str] | None = None) -> int:
         p.error("--plot and --compact are for the runs table; with --demo-study, --out writes the figure")
     command = "python -m hypo_bench.report " + " ".join(sys.argv[1:] if argv is None else argv)
     try:
-        runs = find_runs(args.paths)
+        runs, diverged = split_diverged(find_runs(args.paths))
         partial = unfinished_runs(args.paths)
+        if diverged:  # a diverged run has no score: listed, never averaged
+            print("\n".join(diverged_lines(diverged)).strip())
+        if not runs and diverged:
+            return 0
         if not runs:
             raise HarnessError("no finished run folders found (folders with summary.json and metrics.csv)"
                                + (f"; {len(partial)} unfinished" if partial else ""))
@@ -82,7 +88,7 @@ def main(argv: list[str] | None = None) -> int:
             plot(groups, args.plot)
             print(f"curves: {args.plot}")
         if args.out:
-            write_report(groups, args.out, partial, command)
+            write_report(groups, args.out, partial, command, diverged)
             print(f"report: {args.out / 'table.md'}")
     except HarnessError as exc:
         print(f"hypo_bench.report: error: {exc}", file=sys.stderr)

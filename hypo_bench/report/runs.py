@@ -43,6 +43,30 @@ def find_runs(paths: list[Path]) -> list[Path]:
     return runs
 
 
+def split_diverged(runs: list[Path]) -> tuple[list[Path], list[tuple[Path, dict[str, Any]]]]:
+    """``runs`` without the diverged ones (summary.json's ``"diverged"``: no score to average), and those apart
+    with their record (``{"step", "what"}``)."""
+    kept, diverged = [], []
+    for run in runs:
+        try:
+            record = json.loads((run / "summary.json").read_text()).get("diverged")
+        except (OSError, json.JSONDecodeError, AttributeError):
+            record = None
+        if record:
+            diverged.append((run, record))
+        else:
+            kept.append(run)
+    return kept, diverged
+
+
+def diverged_lines(diverged: list[tuple[Path, dict[str, Any]]]) -> list[str]:
+    """A report's list of the diverged runs it did not average (none: no lines)."""
+    if not diverged:
+        return []
+    listed = ", ".join(f"{run.name} (step {record.get('step')}: {record.get('what')})" for run, record in diverged)
+    return [f"**Diverged**: {len(diverged)} run(s), listed and not averaged: {listed}", ""]
+
+
 def unfinished_runs(paths: list[Path]) -> list[Path]:
     """Run folders below ``paths`` that have a config but no summary yet (running, or stopped)."""
     out = []

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from hypo_bench.report.figures import plot, plot_profiles
-from hypo_bench.report.runs import Groups, as_float, partial_lines, provenance_lines
+from hypo_bench.report.runs import Groups, as_float, diverged_lines, partial_lines, provenance_lines
 from hypo_bench.report.stats import IMPROVEMENT_COLUMNS, aggregate_rows, improvement_rows, iqm_interval
 
 HEADER = ["domain/task", "algo", "seeds", "steps", "last-10 mean per seed", "IQM [95% CI]",
@@ -139,9 +139,10 @@ def _statistics_lines(aggregates: list[dict[str, Any]], improvements: list[dict[
     return lines
 
 
-def write_report(groups: Groups, out: Path, partial: list[Path], command: str) -> None:
+def write_report(groups: Groups, out: Path, partial: list[Path], command: str,
+                 diverged: list[tuple[Path, dict[str, Any]]] = ()) -> None:
     """The report folder: table.md (everything, ready to paste), scores.csv, aggregates.csv,
-    improvement.csv, curves.png, profiles.png."""
+    improvement.csv, curves.png, profiles.png; ``diverged`` runs are listed, not averaged."""
     out.mkdir(parents=True, exist_ok=True)
     aggregates = aggregate_rows(groups)
     improvements = improvement_rows(groups)
@@ -149,7 +150,7 @@ def write_report(groups: Groups, out: Path, partial: list[Path], command: str) -
     plot(groups, out / "curves.png")
     has_profiles = plot_profiles(groups, out / "profiles.png")
     lines = [f"Made by `{command}`.", ""] + provenance_lines([r["path"] for rs in groups.values() for r in rs])
-    lines += _renormalized_lines(groups) + partial_lines(partial)
+    lines += _renormalized_lines(groups) + partial_lines(partial) + diverged_lines(list(diverged))
     lines += ["## Runs", "", table(groups, markdown=True), ""]
     lines += _statistics_lines(aggregates, improvements)
     lines += ["", "![learning curves](curves.png)"]
