@@ -297,7 +297,8 @@ def setting_changes(cls: type, values: Mapping[str, Any], layer: str) -> dict[st
             raise HarnessError(
                 f"bad value for {layer} setting {key!r} (expected {_type_name(hints[key])}): {exc}"
             ) from exc
-        check_setting(cls, key, changes[key], layer)
+        flag = next((f for f in FLAGS if cls is TrainConfig and f.key == f"train.{key}"), None)
+        check_setting(cls, key, changes[key], layer, f"{flag.flag}: {flag.help.split(' (')[0]}" if flag else "")
     return changes
 
 

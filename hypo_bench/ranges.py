@@ -86,16 +86,18 @@ def non_finite(value: Any) -> bool:
     return False
 
 
-def check_setting(cls: type, key: str, value: Any, layer: str) -> None:
-    """Refuse a typed ``value`` of setting ``key`` of ``cls`` that is not finite or not in its declared range."""
+def check_setting(cls: type, key: str, value: Any, layer: str, also: str = "") -> None:
+    """Refuse a typed ``value`` of setting ``key`` of ``cls`` that is not finite or not in its declared range
+    (``also``: what else names the setting, e.g. its flag)."""
     spec = field_range(cls, key) or {}
+    name = f"{key!r}{f' ({also})' if also else ''}"
     if non_finite(value):
-        raise HarnessError(f"bad value for {layer} setting {key!r}: {value!r} (allowed: finite numbers"
+        raise HarnessError(f"bad value for {layer} setting {name}: {value!r} (allowed: finite numbers"
                            + (f", {allowed_text(spec)}" if spec else "") + ")")
     if value is None or not spec:
         return
     if not _within(value, spec):
-        raise HarnessError(f"bad value for {layer} setting {key!r}: {value!r} (allowed: {allowed_text(spec)})")
+        raise HarnessError(f"bad value for {layer} setting {name}: {value!r} (allowed: {allowed_text(spec)})")
 
 
 def check_constraints(config: Any, layer: str) -> None:
