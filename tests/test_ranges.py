@@ -179,7 +179,8 @@ def test_ranges_are_declared_under_one_key_by_both_packages():
     from agents.hypo import HYPOConfig
 
     assert agents.base.RANGE == domains.base.RANGE == RANGE == "hypo_bench.range"
-    assert agents.base.setting(1, low=0, low_open=True).metadata == domains.base.setting(1, low=0, low_open=True).metadata
+    both = agents.base.setting(1, low=0, low_open=True), domains.base.setting(1, low=0, low_open=True)
+    assert both[0].metadata == both[1].metadata == {RANGE: {"low": 0, "low_open": True}}
     assert field_range(HYPOConfig, "rollout_steps") == {"low": 1}  # re-declared for its default, range kept
     assert domains.base.sparse_setting(2.0, low=0).metadata[domains.base.DATA_NEUTRAL] is True
 
