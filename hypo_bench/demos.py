@@ -50,6 +50,7 @@ from hypo_bench.policies import export_policy, greedy, load_policy, noisy
 from hypo_bench.registry import HarnessError
 from hypo_bench.rundir import RunFolder, load_checkpoint
 from hypo_bench.seeding import RunSeeds
+from hypo_bench.training import Diverged
 
 
 # ------------------------------------------------------------------------------------------
@@ -420,6 +421,9 @@ def main(argv: list[str] | None = None) -> int:
     except (HarnessError, DomainError, AlgorithmError) as exc:
         print(f"hypo_bench.demos: error: {exc}", file=sys.stderr)
         return 2
+    except Diverged as exc:  # the expert's training went non-finite: its folder says so (summary.json)
+        print(f"hypo_bench.demos: {exc}", file=sys.stderr)
+        return 3
     except KeyboardInterrupt:
         print("\nhypo_bench.demos: interrupted", file=sys.stderr)
         return 130
