@@ -153,12 +153,12 @@ def renormalize_run(run: Path, summary: dict[str, Any], scores: np.ndarray) -> n
 
 
 def _rebuilt(config_class: type, recorded: dict[str, Any] | None) -> dict[str, Any]:
-    """A run's recorded config, rebuilt as a resume would (class defaults for fields it lacks); the record
-    as it stands if a field it names no longer exists."""
+    """A run's recorded config, rebuilt as a resume would (class defaults for fields it lacks); if a field it
+    names no longer exists or a value is outside today's ranges, the record over the class defaults."""
     try:
         return config_dict(from_dict(config_class, recorded or {}, "recorded config"))
     except HarnessError:
-        return dict(recorded or {})
+        return {**config_dict(config_class()), **(recorded or {})}
 
 
 def config_identity(run: Path) -> dict[str, Any]:
