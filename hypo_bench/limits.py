@@ -81,7 +81,9 @@ def available_memory() -> int | None:
         return None
 
 
-def _gb(n: float) -> str:
+def _gb(n: int) -> str:
+    if n >= 10**18:  # widths beyond float range make estimates no float holds
+        return "over a billion GB"
     return f"{n / 1e9:,.1f} GB" if n >= 1e8 else f"{n / 1e6:,.0f} MB"
 
 
