@@ -35,7 +35,7 @@ class GAILConfig(PPOConfig):
     """Discriminator hidden widths (tanh)."""
     disc_lr: float = setting(3e-4, low=0, low_open=True)
     """Discriminator Adam step size."""
-    disc_steps: int = setting(10, low=1)
+    disc_steps: int = setting(10, low=0)
     """Discriminator gradient steps per iteration."""
     disc_batch_size: int = setting(256, low=1)
     """Demo and agent samples per discriminator step (each)."""

@@ -94,7 +94,7 @@ class LOGOConfig:
     """Discriminator hidden widths (tanh)."""
     disc_lr: float = setting(3e-4, low=0, low_open=True)
     """Discriminator Adam step size (LOGO: 3e-4)."""
-    disc_steps: int = setting(1, low=1)
+    disc_steps: int = setting(1, low=0)
     """Discriminator steps per iteration, each on the whole rollout and the whole demo set (LOGO: 1)."""
 
 
