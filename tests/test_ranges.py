@@ -197,3 +197,22 @@ def test_the_memory_estimate_refuses_what_cannot_fit_and_keeps_the_presets():
     with pytest.raises(HarnessError, match=r"about .* GB of memory \(a batch: .*\), more than the 8.0 GB available"):
         check_fits(huge, TrainConfig(), obs, act, online=True, available=8 * 10**9)
     assert RANGE in dataclasses.fields(TrainConfig)[0].metadata
+
+
+def test_the_largest_seed_derives_seeds_gymnasium_numpy_and_torch_take():
+    from gymnasium.utils import seeding
+
+    from hypo_bench.config import MAX_ENVS, MAX_STEPS
+    from hypo_bench.seeding import SEED_MAX, RunSeeds
+
+    seeds = RunSeeds(SEED_MAX)
+    derived = [seeds.train_envs(MAX_STEPS) + MAX_ENVS, seeds.evaluation + MAX_ENVS, *seeds.demo_rounds().values()]
+    assert max(derived) < 2**63 and min(derived) >= 0
+    for seed in derived:
+        seeding.np_random(seed)
+    seeds.seed_globals()
+    env = reg.get_task(reg.get_domain("mujoco"), "hopper").make(reward="dense")
+    env.reset(seed=seeds.train_envs(MAX_STEPS))
+    env.close()
+    with pytest.raises(HarnessError, match="seed"):
+        make_plan("mujoco", "hopper", "ppo", settings={"train.seed": SEED_MAX + 1})
