@@ -43,6 +43,30 @@ def find_runs(paths: list[Path]) -> list[Path]:
     return runs
 
 
+def split_diverged(runs: list[Path]) -> tuple[list[Path], list[tuple[Path, dict[str, Any]]]]:
+    """``runs`` without the diverged ones (summary.json's ``"diverged"``: no score to average), and those apart
+    with their record (``{"step", "what"}``)."""
+    kept, diverged = [], []
+    for run in runs:
+        try:
+            record = json.loads((run / "summary.json").read_text()).get("diverged")
+        except (OSError, json.JSONDecodeError, AttributeError):
+            record = None
+        if record:
+            diverged.append((run, record))
+        else:
+            kept.append(run)
+    return kept, diverged
+
+
+def diverged_lines(diverged: list[tuple[Path, dict[str, Any]]]) -> list[str]:
+    """A report's list of the diverged runs it did not average (none: no lines)."""
+    if not diverged:
+        return []
+    listed = ", ".join(f"{run.name} (step {record.get('step')}: {record.get('what')})" for run, record in diverged)
+    return [f"**Diverged**: {len(diverged)} run(s), listed and not averaged: {listed}", ""]
+
+
 def unfinished_runs(paths: list[Path]) -> list[Path]:
     """Run folders below ``paths`` that have a config but no summary yet (running, or stopped)."""
     out = []
@@ -129,12 +153,12 @@ def renormalize_run(run: Path, summary: dict[str, Any], scores: np.ndarray) -> n
 
 
 def _rebuilt(config_class: type, recorded: dict[str, Any] | None) -> dict[str, Any]:
-    """A run's recorded config, rebuilt as a resume would (class defaults for fields it lacks); the record
-    as it stands if a field it names no longer exists."""
+    """A run's recorded config, rebuilt as a resume would (class defaults for fields it lacks); if a field it
+    names no longer exists or a value is outside today's ranges, the record over the class defaults."""
     try:
         return config_dict(from_dict(config_class, recorded or {}, "recorded config"))
     except HarnessError:
-        return dict(recorded or {})
+        return {**config_dict(config_class()), **(recorded or {})}
 
 
 def config_identity(run: Path) -> dict[str, Any]:
