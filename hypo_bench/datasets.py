@@ -148,6 +148,10 @@ def load_demos(
             a = np.asarray(ep.actions)
             if len(o) != len(a) or len(a) == 0:
                 raise HarnessError(f"demo dataset {path}: episode {ep.id} is malformed")
+            if o.shape[1:] != observation_space.shape or a.shape[1:] != action_space.shape:
+                raise HarnessError(f"demo dataset {path}: episode {ep.id} has observations of shape {o.shape[1:]} "
+                                   f"and actions of shape {a.shape[1:]}, the task {observation_space.shape} and "
+                                   f"{action_space.shape}")
             obs.append(o)
             acts.append(a.astype(np.float32 if isinstance(action_space, gym.spaces.Box) else np.int64))
             s = np.zeros(len(a), dtype=bool)

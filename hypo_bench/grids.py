@@ -124,6 +124,11 @@ def expand(grid: dict[str, Any]) -> list[RunSpec]:
     vary = {k: _as_list(v) for k, v in (grid.get("vary") or {}).items()}
     demos = _as_list(grid.get("demos")) if grid.get("demos") is not None else [None]
     episodes = _as_list(grid.get("demo_episodes")) if grid.get("demo_episodes") is not None else [None]
+    if not all(isinstance(d, str) for d in demos if d is not None):
+        raise HarnessError(f"grid key 'demos' must be a dataset path or a list of them, got {grid.get('demos')!r}")
+    if not all(isinstance(n, int) and not isinstance(n, bool) for n in episodes if n is not None):
+        raise HarnessError("grid key 'demo_episodes' must be a count or a list of counts, "
+                           f"got {grid.get('demo_episodes')!r}")
     specs = []
     per_task = grid.get("task_settings") or {}
     if not isinstance(per_task, dict) or not all(isinstance(v, dict) for v in per_task.values()):
@@ -135,6 +140,10 @@ def expand(grid: dict[str, Any]) -> list[RunSpec]:
         own = {**per_task.get(domain.name, {}), **per_task.get(f"{domain.name}/{task}", {})}
         for algo, combo, demo, n in itertools.product(algos, itertools.product(*vary.values()), demos, episodes):
             settings = {**shared, **own, **dict(zip(vary, combo, strict=True))}
+            for key, value in settings.items():
+                if not isinstance(value, str | int | float | bool):  # a run's settings are one value each
+                    raise HarnessError(f"grid setting {key!r} must be a number, string or boolean, got {value!r} "
+                                       "(several values to sweep over go in vary)")
             for seed in seeds:
                 specs.append(RunSpec(domain.name, task, str(algo), int(seed), tuple(sorted(settings.items())),
                                      demo, n))

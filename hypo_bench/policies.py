@@ -50,6 +50,11 @@ def load_policy(path: Path | str) -> ActingPolicy:
         state = load_checkpoint(path)
         if "policy" not in state:
             raise HarnessError(f"{path} holds no policy export (a checkpoint made before the algorithm contract)")
+    # Plain data of the right shape is not yet a policy: the fields read below, checked first.
+    if not isinstance(state.get("algo_name"), str) or not isinstance(state.get("policy"), dict) or not all(
+            isinstance(state.get(k), gym.Space) for k in ("observation_space", "action_space")):
+        raise HarnessError(f"corrupt policy file {path}: not a hypo-bench policy (algorithm name, export and spaces "
+                           "expected)")
     cls = reg.get_algorithm(state["algo_name"])
     try:
         return cls.load_policy(state["policy"], state["observation_space"], state["action_space"])

@@ -127,13 +127,15 @@ class RunFolder:
 
     # ------------------------------------------------------------------ records
     def config(self) -> dict[str, Any]:
+        """config.json, checked to have the shape a resume reads (one error line if not)."""
         path = self.path / CONFIG
         try:
             record = json.loads(path.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
-            raise HarnessError(f"{path} is not a valid run config ({type(exc).__name__}: {exc})") from exc
-        if not isinstance(record, dict):
-            raise HarnessError(f"{path} is not a valid run config (not an object)")
+        except (OSError, ValueError) as exc:  # ValueError: bad JSON, or bytes that are not UTF-8
+            raise HarnessError(f"{path} is not a valid run config ({type(exc).__name__}: {_one_line(exc)})") from None
+        problem = config_problem(record)
+        if problem:
+            raise HarnessError(f"{path} is not a valid run config ({problem})")
         return record
 
     @property
@@ -161,13 +163,30 @@ class RunFolder:
             csv.DictWriter(fh, list(columns), extrasaction="ignore").writerow(row)
 
     def keep_metrics(self, columns: Sequence[str], keep: int) -> list[dict[str, Any]]:
-        """Cut metrics.csv back to its first ``keep`` rows (those a checkpoint had seen) and return them."""
+        """Cut metrics.csv back to its first ``keep`` rows (those a checkpoint had seen) and return them.
+        The rows are checked first (numbers; empty cells only in an algorithm's own columns), so a bad file is
+        refused untouched."""
         path = self.path / METRICS
-        with open(path, newline="") as fh:
-            rows = list(csv.DictReader(fh))
+        try:
+            with open(path, newline="") as fh:
+                reader = csv.DictReader(fh)
+                rows = list(reader)
+                header = list(reader.fieldnames or [])
+        except (OSError, ValueError, csv.Error) as exc:  # ValueError: bytes that are not UTF-8
+            raise HarnessError(f"{path} is not a readable metrics file ({type(exc).__name__}: "
+                               f"{_one_line(exc)})") from None
         if len(rows) < keep:
             raise HarnessError(f"{path} has {len(rows)} rows but the checkpoint expects {keep}")
         rows = rows[:keep]
+        missing = [c for c in BASE_COLUMNS if c not in header]
+        if missing:
+            raise HarnessError(f"{path} lacks the column(s) {', '.join(missing[:3])}")
+        for number, row in enumerate(rows, 2):
+            bad = [c for c in header if row.get(c) is None or (row[c] == "" and c in BASE_COLUMNS)
+                   or (row[c] != "" and isinstance(_to_number(row[c]), str))]
+            if bad or None in row:
+                raise HarnessError(f"{path} line {number} is malformed (" + (f"column {bad[0]}: {row.get(bad[0])!r}"
+                                   if bad else "more cells than columns") + ")")
         out = io.StringIO()
         writer = csv.DictWriter(out, list(columns), extrasaction="ignore")
         writer.writeheader()
@@ -203,6 +222,32 @@ class RunFolder:
             yield path
         finally:
             path.unlink(missing_ok=True)
+
+
+CONFIG_SHAPE: dict[str, tuple[type, ...]] = {
+    "domain": (str,), "task": (str,), "algo": (str,), "train": (dict,), "algo_config": (dict,)}
+"""config.json's keys a resume cannot do without, and their JSON types."""
+CONFIG_OPTIONAL: dict[str, tuple[type, ...]] = {
+    "demos": (dict, type(None)), "settings": (dict, type(None)), "command": (list, type(None))}
+
+
+def config_problem(record: Any) -> str | None:
+    """What is wrong with the shape of a config.json record (None if nothing): the values a resume reads."""
+    if not isinstance(record, dict):
+        return f"a JSON {type(record).__name__}, not an object"
+    for key, types in CONFIG_SHAPE.items():
+        if key not in record:
+            return f"no {key!r}"
+        if not isinstance(record[key], types):
+            return f"{key!r} is a JSON {type(record[key]).__name__}"
+    for key, types in CONFIG_OPTIONAL.items():
+        if not isinstance(record.get(key), types):
+            return f"{key!r} is a JSON {type(record[key]).__name__}"
+    return None
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
 
 
 def load_checkpoint(path: Path | str) -> dict[str, Any]:

@@ -319,8 +319,8 @@ def grid_from_args(args: argparse.Namespace) -> dict[str, Any]:
     if args.grid:
         try:
             grid.update(tomllib.loads(args.grid.read_text()))
-        except (OSError, tomllib.TOMLDecodeError) as exc:
-            raise HarnessError(f"cannot read grid file {args.grid}: {exc}") from exc
+        except (OSError, ValueError) as exc:  # ValueError: bad TOML (TOMLDecodeError), or bytes that are not UTF-8
+            raise HarnessError(f"cannot read grid file {args.grid}: {' '.join(str(exc).split())}") from exc
     if args.tasks:
         grid["tasks"] = [t.strip() for t in args.tasks.split(",") if t.strip()]
     if args.algos:

@@ -54,11 +54,52 @@ def unfinished_runs(paths: list[Path]) -> list[Path]:
 
 
 def config_record(run: Path) -> dict[str, Any]:
-    """A run's ``config.json`` ({} if it is missing or unreadable)."""
+    """A run's ``config.json`` ({} if it is missing, unreadable or not a JSON object); its ``train``,
+    ``demos`` and ``algo_config`` are tables or absent."""
     try:
-        return json.loads((run / "config.json").read_text())
-    except (OSError, json.JSONDecodeError):
+        record = json.loads((run / "config.json").read_text())
+    except (OSError, ValueError):  # ValueError: bad JSON, or bytes that are not UTF-8
         return {}
+    if not isinstance(record, dict):
+        return {}
+    return {k: v for k, v in record.items() if k not in ("train", "demos", "algo_config") or isinstance(v, dict)}
+
+
+NUMBER_OR_NONE = ("final_normalized_score", "final_success_rate", "steps_per_second", "final_dense_return",
+                  "last_normalized_score", "last_dense_return", "last_success_rate")
+"""summary.json's figures a report reads: each a number or null."""
+
+
+def summary_problem(summary: Any) -> str | None:
+    """What is wrong with the shape of a summary.json record (None if nothing): the values a report reads."""
+    if not isinstance(summary, dict):
+        return f"a JSON {type(summary).__name__}, not an object"
+    for key in ("domain", "task", "algo"):
+        if not isinstance(summary.get(key), str):
+            return f"{key!r} is not a string"
+    if not _is_number(summary.get("total_steps"), whole=True) or summary["total_steps"] < 0:
+        return "'total_steps' is not a non-negative whole number"
+    for key in NUMBER_OR_NONE:
+        if key in ("final_normalized_score", "final_success_rate", "steps_per_second") and key not in summary:
+            return f"no {key!r}"
+        if summary.get(key) is not None and not _is_number(summary[key]):
+            return f"{key!r} is not a number"
+    for key in ("references", "demos", "renormalized_from"):
+        if not isinstance(summary.get(key), dict | None):
+            return f"{key!r} is not an object"
+    for key in ("random", "expert", "demo_normalized"):
+        value = (summary.get("references") or {}).get(key)
+        if value is not None and not _is_number(value):
+            return f"'references.{key}' is not a number"
+    for key in ("resumed_at", "reseeded_at"):
+        value = summary.get(key, [])
+        if not (isinstance(value, list) and all(_is_number(s, whole=True) for s in value)):
+            return f"{key!r} is not a list of steps"
+    return None
+
+
+def _is_number(x: Any, whole: bool = False) -> bool:
+    return (isinstance(x, int) and not isinstance(x, bool)) or (not whole and isinstance(x, float))
 
 
 def load_run(run: Path, renormalize: bool = False) -> dict[str, Any]:
@@ -68,10 +109,17 @@ def load_run(run: Path, renormalize: bool = False) -> dict[str, Any]:
         summary = json.loads((run / "summary.json").read_text())
         with open(run / "metrics.csv", newline="") as fh:
             rows = list(csv.DictReader(fh))
-    except (OSError, json.JSONDecodeError) as exc:
-        raise HarnessError(f"cannot read run folder {run}: {exc}") from exc
-    steps = np.array([float(r["step"]) for r in rows])
-    scores = np.array([float(r["eval/normalized_score"] or "nan") for r in rows])
+    except (OSError, ValueError, csv.Error) as exc:  # ValueError: bad JSON, or bytes that are not UTF-8
+        detail = " ".join(str(exc).split())
+        raise HarnessError(f"cannot read run folder {run}: {type(exc).__name__}: {detail}") from None
+    problem = summary_problem(summary)
+    if problem:
+        raise HarnessError(f"{run / 'summary.json'} is not a run summary ({problem})")
+    try:
+        steps = np.array([float(r["step"]) for r in rows])
+        scores = np.array([float(r["eval/normalized_score"] or "nan") for r in rows])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise HarnessError(f"{run / 'metrics.csv'} is malformed ({type(exc).__name__}: {exc})") from None
     if len(rows) == 0:
         raise HarnessError(f"run folder {run} has no evaluations")
     if renormalize:
@@ -96,6 +144,8 @@ def renormalize_run(run: Path, summary: dict[str, Any], scores: np.ndarray) -> n
     if recorded.get("random") is None or recorded.get("expert") is None:
         raise HarnessError(f"{run.name}: no references recorded in summary.json, so it cannot be renormalized")
     env_config = (config_record(run).get("train") or {}).get("env_config") or {}
+    if not isinstance(env_config, dict):
+        raise HarnessError(f"{run.name}: config.json's train.env_config is not an object, so it cannot be renormalized")
     domain = reg.get_domain(summary["domain"])
     task = reg.get_task(domain, summary["task"])
     current = reg.references(domain.name, task, env_config)
@@ -140,9 +190,8 @@ def _rebuilt(config_class: type, recorded: dict[str, Any] | None) -> dict[str, A
 def config_identity(run: Path) -> dict[str, Any]:
     """What must agree between the seeds of one aggregate: the algorithm's config, the loop's (but its
     neutral settings: the seed and display settings), the environment's and the demos (path and episodes)."""
-    try:
-        record = json.loads((run / "config.json").read_text())
-    except (OSError, json.JSONDecodeError):
+    record = config_record(run)
+    if not record:
         return {}
     demos = record.get("demos") or {}
     # Compared as a resume would rebuild them (from_dict): a setting added after a run was made is missing
@@ -150,7 +199,7 @@ def config_identity(run: Path) -> dict[str, Any]:
     train = _rebuilt(TrainConfig, record.get("train"))
     algo_config = record.get("algo_config")
     try:
-        algo_config = _rebuilt(reg.get_algorithm(record["algo"]).config_class, algo_config)
+        algo_config = _rebuilt(reg.get_algorithm(str(record["algo"])).config_class, algo_config)
     except (KeyError, HarnessError):  # an algorithm no longer registered: its record as it stands
         pass
     neutral = neutral_fields(TrainConfig)
@@ -225,8 +274,10 @@ def provenance_lines(run_dirs: list[Path]) -> list[str]:
     for run in run_dirs:
         try:
             summary = json.loads((run / "summary.json").read_text())
-            config = json.loads((run / "config.json").read_text())
-        except (OSError, json.JSONDecodeError):
+        except (OSError, ValueError):
+            continue
+        config = config_record(run)
+        if summary_problem(summary):
             continue
         if summary.get("total_steps") is not None:
             budgets[int(summary["total_steps"])] = budgets.get(int(summary["total_steps"]), 0) + 1
@@ -237,7 +288,7 @@ def provenance_lines(run_dirs: list[Path]) -> list[str]:
                 steps = [int(s) for s in summary["resumed_at"] if (s not in reseeded) == exact]
                 if steps:
                     resumed[exact].append(f"{run.name} (at {', '.join(f'{s:,}' for s in steps)})")
-        recorded = dict(config.get("versions") or {})
+        recorded = dict(config["versions"]) if isinstance(config.get("versions"), dict) else {}
         dirty = recorded.pop("project_dirty", None)
         if recorded.get("project_commit"):
             # A run made from an edited tree did not run its commit's code: say so beside the commit.
