@@ -22,6 +22,9 @@ if TYPE_CHECKING:  # plan imports the training stack; a sweep's parent process d
 GRID_KEYS = {"tasks", "algos", "seeds", "steps", "settings", "task_settings", "vary", "demos", "demo_episodes", "out",
              "retries"}
 
+MAX_SEEDS = 10_000
+"""The largest seed count a grid may give (a larger one is a typo, and would be built as a list first)."""
+
 PRESETS: dict[str, dict[str, Any]] = {
     # HYPO against its sparse-PPO control on the fast domains at short budgets (sized for a two-core machine).
     "quick": {"tasks": ["uav/corridor", "mujoco/hopper"], "algos": ["hypo", "ppo"], "seeds": [0, 1, 2],
@@ -109,6 +112,8 @@ def expand(grid: dict[str, Any]) -> list[RunSpec]:
     if not tasks:
         raise HarnessError("the grid names no tasks (tasks = [\"mujoco/hopper\", ...])")
     seeds = grid.get("seeds", [0])
+    if isinstance(seeds, int) and not isinstance(seeds, bool) and seeds > MAX_SEEDS:
+        raise HarnessError(f"grid key 'seeds' asks for {seeds:,} seeds: at most {MAX_SEEDS:,} (a list names seeds)")
     seeds = list(range(seeds)) if isinstance(seeds, int) and not isinstance(seeds, bool) else _as_list(seeds)
     if not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds):
         raise HarnessError(f"grid key 'seeds' must be a count or a list of integers, got {grid.get('seeds')!r}")

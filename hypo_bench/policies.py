@@ -59,7 +59,8 @@ def load_policy(path: Path | str) -> ActingPolicy:
     try:
         return cls.load_policy(state["policy"], state["observation_space"], state["action_space"])
     except (KeyError, RuntimeError, TypeError, ValueError) as exc:
-        raise HarnessError(f"corrupt policy file {path}: {type(exc).__name__}: {exc}") from exc
+        # One line: torch's state-dict errors span several.
+        raise HarnessError(f"corrupt policy file {path}: {type(exc).__name__}: {' '.join(str(exc).split())}") from exc
 
 
 def greedy(policy: ActingPolicy):

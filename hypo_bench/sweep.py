@@ -334,6 +334,8 @@ def grid_from_args(args: argparse.Namespace) -> dict[str, Any]:
         grid["steps"] = int(args.steps)
     if args.demo_episodes:
         grid["demo_episodes"] = [int(n) for n in args.demo_episodes.split(",")]
+    if not isinstance(grid.get("settings", {}), dict) or not isinstance(grid.get("vary", {}), dict):
+        raise HarnessError("grid keys 'settings' and 'vary' must be tables (key = value)")
     grid.setdefault("settings", {}).update(parse_pairs(args.overrides))
     for pair in args.vary:
         if "=" not in pair:

@@ -19,6 +19,7 @@ figures of docs/reliability.md were made.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import hashlib
 import io
 import json
@@ -109,6 +110,36 @@ def refused_or(fn: Callable[[], object]) -> object | None:
         return None
     except Exception as exc:  # noqa: BLE001
         raise AssertionError(f"traceback: {type(exc).__name__}: {exc}") from exc
+
+
+@dataclasses.dataclass(frozen=True)
+class Found:
+    """A case a property found, kept as an explicit example: ``make(original)`` is the file's content
+    (None: a directory in its place)."""
+
+    make: Callable[[bytes], bytes | None]
+
+
+DIRECTORY = Found(lambda original: None)
+NOT_UTF8 = Found(lambda original: b"\xff" + original[1:])
+
+
+def drawn(content, original: bytes, strategy: st.SearchStrategy):
+    """The example's content: a kept case's, or one drawn from ``strategy``."""
+    return content.make(original) if isinstance(content, Found) else content.draw(strategy)
+
+
+def json_case(edit: Callable[[dict], object]) -> Found:
+    """A kept case: the original JSON record changed by ``edit`` (which returns the new value)."""
+    return Found(lambda original: dump_json(edit(json.loads(original))).encode())
+
+
+def scaled(divisor: int):
+    """The profile's example count over ``divisor`` (at least 5): for tests whose examples each run a command
+    that builds environments and a learner (a resume) or bootstraps intervals (a report)."""
+    from hypothesis import settings
+
+    return settings(max_examples=max(5, settings.default.max_examples // divisor))
 
 
 # ------------------------------------------------------------------------------------------ strategies
@@ -246,12 +277,13 @@ def resume_is_safe(run: Path, surface: str, own: set[str] = frozenset()) -> None
 
 
 # ------------------------------------------------------------------------------------------ checkpoints
+@scaled(10)
 @given(content=st.data())
-@example(content=None)
+@example(content=DIRECTORY)
 def test_hostile_checkpoint_resume(tiny_run, scratch, content):
     """checkpoints/last.pt, read by ``run --resume``."""
     original = (tiny_run / "checkpoints" / "last.pt").read_bytes()
-    value = None if content is None else content.draw(st.one_of(hostile_bytes(original), st.none()))
+    value = drawn(content, original, st.one_of(hostile_bytes(original), st.none()))
     run = copy_run(tiny_run, scratch())
     (run / "summary.json").unlink()  # an interrupted run: what a resume is for
     place(run / "checkpoints" / "last.pt", value)
@@ -260,15 +292,44 @@ def test_hostile_checkpoint_resume(tiny_run, scratch, content):
 
 
 # ------------------------------------------------------------------------------------------ policy files
+def _without_algo_name(original: bytes) -> bytes:
+    from hypo_bench.files import load_state, save_state
+
+    path = Path(os.environ.get("TMPDIR", "/tmp")) / f".policy-case-{os.getpid()}.pt"
+    path.write_bytes(original)
+    state = load_state(path, "policy file")
+    state.pop("algo_name")
+    save_state(state, path)
+    data = path.read_bytes()
+    path.unlink()
+    return data
+
+
+def _renamed_weight(original: bytes) -> bytes:
+    from hypo_bench.files import load_state, save_state
+
+    path = Path(os.environ.get("TMPDIR", "/tmp")) / f".policy-case-{os.getpid()}.pt"
+    path.write_bytes(original)
+    state = load_state(path, "policy file")
+    actor = state["policy"]["actor"]
+    actor["oet" + next(iter(actor))] = actor.pop(next(iter(actor)))
+    save_state(state, path)
+    data = path.read_bytes()
+    path.unlink()
+    return data
+
+
 @given(content=st.data())
-@example(content=None)
+@example(content=DIRECTORY)
+@example(content=Found(_without_algo_name))  # found: a flipped byte renamed the key (KeyError: 'algo_name')
+@example(content=Found(_renamed_weight))  # found: torch's error, several lines, for a renamed weight
 def test_hostile_policy_file(scratch, content):
     """expert.pt, read by ``demos --policies`` and ``fly --checkpoint`` (both through load_policy)."""
     from hypo_bench.fly import FlyError, load_run_policy
     from hypo_bench.policies import load_policy
 
     original = POLICY.read_bytes()
-    value = None if content is None else content.draw(st.one_of(hostile_bytes(original), st.none()))
+    value = drawn(content, original, st.one_of(hostile_bytes(original), st.none()))
     where = scratch()
     path = where / "expert.pt"
     place(path, value)
@@ -295,13 +356,18 @@ def _config_variants(tiny_run: Path) -> st.SearchStrategy:
                      mutated_record(json.loads(original)).map(lambda v: dump_json(v).encode()), st.none())
 
 
+@scaled(10)
 @given(content=st.data())
-@example(content=None)
+@example(content=DIRECTORY)
+@example(content=NOT_UTF8)  # found: UnicodeDecodeError (report and resume)
+@example(content=json_case(lambda r: [r]))  # found: AttributeError, a list where the record is (report)
+@example(content=json_case(lambda r: {**r, "algo": [r["algo"]]}))  # found: unhashable type (resume)
+@example(content=json_case(lambda r: {**r, "train": {**r["train"], "env_config": [1]}}))  # renormalize reads it
 def test_hostile_config_json(tiny_run, scratch, content):
     """config.json, read by ``run --resume`` and ``report``."""
     from hypo_bench.report.cli import main as report_main
 
-    value = None if content is None else content.draw(_config_variants(tiny_run))
+    value = drawn(content, (tiny_run / "config.json").read_bytes(), _config_variants(tiny_run))
     where = scratch()
     run = copy_run(tiny_run, where)
     place(run / "config.json", value)
@@ -339,13 +405,18 @@ def _metrics_variants(tiny_run: Path) -> st.SearchStrategy:
                      structural, st.none())
 
 
+@scaled(10)
 @given(content=st.data())
-@example(content=None)
+@example(content=DIRECTORY)
+@example(content=NOT_UTF8)  # found: UnicodeDecodeError (report and resume)
+@example(content=Found(lambda o: o.replace(b"step", b"stp", 1)))  # found: KeyError 'step' (report and resume)
+@example(content=Found(lambda o: o.replace(b"\n512,", b"\nX,", 1)))  # found: ValueError (report), TypeError (resume)
+@example(content=Found(lambda o: o.replace(b"\n512,", b"\n0x10,", 1)))  # a number to Python, not to float()
 def test_hostile_metrics_csv(tiny_run, scratch, content):
     """metrics.csv, read by ``report`` and ``run --resume``."""
     from hypo_bench.report.cli import main as report_main
 
-    value = None if content is None else content.draw(_metrics_variants(tiny_run))
+    value = drawn(content, (tiny_run / "metrics.csv").read_bytes(), _metrics_variants(tiny_run))
     where = scratch()
     run = copy_run(tiny_run, where)
     place(run / "metrics.csv", value)
@@ -358,8 +429,15 @@ def test_hostile_metrics_csv(tiny_run, scratch, content):
         resume_is_safe(run, "metrics.csv")
 
 
+@scaled(10)
 @given(content=st.data())
-@example(content=None)
+@example(content=DIRECTORY)
+@example(content=NOT_UTF8)  # found: UnicodeDecodeError
+@example(content=json_case(lambda r: [r]))  # found: AttributeError, a list where the record is
+@example(content=json_case(lambda r: {k: v for k, v in r.items() if k != "final_normalized_score"}))  # KeyError
+@example(content=json_case(lambda r: {**r, "final_success_rate": {}}))  # found: TypeError in float()
+@example(content=json_case(lambda r: {**r, "total_steps": "x"}))  # found: TypeError in int()
+@example(content=json_case(lambda r: {**r, "resumed_at": [[1]]}))  # found: unhashable type
 def test_hostile_summary_json(tiny_run, scratch, content):
     """summary.json, read by ``report`` (a sweep only asks whether it exists)."""
     from hypo_bench.report.cli import main as report_main
@@ -367,7 +445,7 @@ def test_hostile_summary_json(tiny_run, scratch, content):
     original = (tiny_run / "summary.json").read_bytes()
     strategy = st.one_of(hostile_bytes(original),
                          mutated_record(json.loads(original)).map(lambda v: dump_json(v).encode()), st.none())
-    value = None if content is None else content.draw(strategy)
+    value = drawn(content, original, strategy)
     where = scratch()
     run = copy_run(tiny_run, where)
     place(run / "summary.json", value)
@@ -440,6 +518,12 @@ def _grid_variants() -> st.SearchStrategy[bytes]:
 
 @given(content=_grid_variants())
 @example(content=None)
+@example(content=b"\xff" + toml_grid(VALID_GRID).encode())  # found: UnicodeDecodeError
+@example(content=toml_grid({**VALID_GRID, "demos": [{"a": 1}]}).encode())  # found: unhashable type (validate)
+@example(content=toml_grid({**VALID_GRID, "demo_episodes": [{"a": 1}]}).encode())  # found: unhashable type
+@example(content=toml_grid({**VALID_GRID, "settings": {"x": {"a": 1}}}).encode())  # found: unhashable type
+@example(content=toml_grid({**VALID_GRID, "settings": [1]}).encode())  # found: AttributeError (list.update)
+@example(content=toml_grid({**VALID_GRID, "seeds": 10**18}).encode())  # found: MemoryError (range of 10^18)
 def test_hostile_grid_file(scratch, content):
     """``sweep --grid grid.toml``: the listing (``--dry-run``) and the checks made before anything runs."""
     from hypo_bench import grids
@@ -532,6 +616,7 @@ def _demo_variants() -> st.SearchStrategy:
 
 @given(variant=_demo_variants())
 @example(variant=("metadata", None))
+@example(variant=("edit", ("wide_obs", 0)))  # found: ValueError from concatenating episodes of two widths
 def test_hostile_demo_dataset(scratch, variant):
     """A demo dataset (Minari folder), read by ``run --demos`` for an algorithm that learns from demos."""
     kind, value = variant
