@@ -178,7 +178,7 @@ def load_state(path: Path | str, what: str) -> Any:
     except _NotPlain as exc:
         raise HarnessError(_refusal(path, what, str(exc))) from None
     except (AssertionError, KeyError, TypeError, ValueError) as exc:  # plain data, but malformed tagged values
-        raise HarnessError(f"corrupt {what} {path}: {type(exc).__name__}: {' '.join(str(exc).split())}") from None
+        raise HarnessError(f"corrupt {what} {path}: {type(exc).__name__}: {exc}") from None
 
 
 def _unsafe_names(data: bytes) -> str:
