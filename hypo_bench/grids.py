@@ -22,6 +22,9 @@ if TYPE_CHECKING:  # plan imports the training stack; a sweep's parent process d
 GRID_KEYS = {"tasks", "algos", "seeds", "steps", "settings", "task_settings", "vary", "demos", "demo_episodes", "out",
              "retries"}
 
+MAX_SEEDS = 10_000
+"""The largest seed count a grid may give (a larger one is a typo, and would be built as a list first)."""
+
 PRESETS: dict[str, dict[str, Any]] = {
     # HYPO against its sparse-PPO control on the fast domains at short budgets (sized for a two-core machine).
     "quick": {"tasks": ["uav/corridor", "mujoco/hopper"], "algos": ["hypo", "ppo"], "seeds": [0, 1, 2],
@@ -109,6 +112,8 @@ def expand(grid: dict[str, Any]) -> list[RunSpec]:
     if not tasks:
         raise HarnessError("the grid names no tasks (tasks = [\"mujoco/hopper\", ...])")
     seeds = grid.get("seeds", [0])
+    if isinstance(seeds, int) and not isinstance(seeds, bool) and seeds > MAX_SEEDS:
+        raise HarnessError(f"grid key 'seeds' asks for {seeds:,} seeds: at most {MAX_SEEDS:,} (a list names seeds)")
     seeds = list(range(seeds)) if isinstance(seeds, int) and not isinstance(seeds, bool) else _as_list(seeds)
     if not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds):
         raise HarnessError(f"grid key 'seeds' must be a count or a list of integers, got {grid.get('seeds')!r}")
@@ -124,6 +129,11 @@ def expand(grid: dict[str, Any]) -> list[RunSpec]:
     vary = {k: _as_list(v) for k, v in (grid.get("vary") or {}).items()}
     demos = _as_list(grid.get("demos")) if grid.get("demos") is not None else [None]
     episodes = _as_list(grid.get("demo_episodes")) if grid.get("demo_episodes") is not None else [None]
+    if not all(isinstance(d, str) for d in demos if d is not None):
+        raise HarnessError(f"grid key 'demos' must be a dataset path or a list of them, got {grid.get('demos')!r}")
+    if not all(isinstance(n, int) and not isinstance(n, bool) for n in episodes if n is not None):
+        raise HarnessError("grid key 'demo_episodes' must be a count or a list of counts, "
+                           f"got {grid.get('demo_episodes')!r}")
     specs = []
     per_task = grid.get("task_settings") or {}
     if not isinstance(per_task, dict) or not all(isinstance(v, dict) for v in per_task.values()):
@@ -135,6 +145,10 @@ def expand(grid: dict[str, Any]) -> list[RunSpec]:
         own = {**per_task.get(domain.name, {}), **per_task.get(f"{domain.name}/{task}", {})}
         for algo, combo, demo, n in itertools.product(algos, itertools.product(*vary.values()), demos, episodes):
             settings = {**shared, **own, **dict(zip(vary, combo, strict=True))}
+            for key, value in settings.items():
+                if not isinstance(value, str | int | float | bool):  # a run's settings are one value each
+                    raise HarnessError(f"grid setting {key!r} must be a number, string or boolean, got {value!r} "
+                                       "(several values to sweep over go in vary)")
             for seed in seeds:
                 specs.append(RunSpec(domain.name, task, str(algo), int(seed), tuple(sorted(settings.items())),
                                      demo, n))

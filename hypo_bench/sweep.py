@@ -328,8 +328,8 @@ def grid_from_args(args: argparse.Namespace) -> dict[str, Any]:
     if args.grid:
         try:
             grid.update(tomllib.loads(args.grid.read_text()))
-        except (OSError, tomllib.TOMLDecodeError) as exc:
-            raise HarnessError(f"cannot read grid file {args.grid}: {exc}") from exc
+        except (OSError, ValueError) as exc:  # ValueError: bad TOML (TOMLDecodeError), or bytes that are not UTF-8
+            raise HarnessError(f"cannot read grid file {args.grid}: {' '.join(str(exc).split())}") from exc
     if args.tasks:
         grid["tasks"] = [t.strip() for t in args.tasks.split(",") if t.strip()]
     if args.algos:
@@ -343,6 +343,8 @@ def grid_from_args(args: argparse.Namespace) -> dict[str, Any]:
         grid["steps"] = int(args.steps)
     if args.demo_episodes:
         grid["demo_episodes"] = [int(n) for n in args.demo_episodes.split(",")]
+    if not isinstance(grid.get("settings", {}), dict) or not isinstance(grid.get("vary", {}), dict):
+        raise HarnessError("grid keys 'settings' and 'vary' must be tables (key = value)")
     grid.setdefault("settings", {}).update(parse_pairs(args.overrides))
     for pair in args.vary:
         if "=" not in pair:
