@@ -50,9 +50,10 @@ def split_diverged(runs: list[Path]) -> tuple[list[Path], list[tuple[Path, dict[
     for run in runs:
         try:
             record = json.loads((run / "summary.json").read_text()).get("diverged")
-        except (OSError, json.JSONDecodeError, AttributeError):
+        except (OSError, ValueError, AttributeError):  # ValueError: JSON and UTF-8 errors both
             record = None
         if record:
+            record = record if isinstance(record, dict) else {"what": str(record)}
             diverged.append((run, record))
         else:
             kept.append(run)
