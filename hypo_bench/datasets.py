@@ -7,6 +7,7 @@ return of the episodes is computed here, for the run record, not by a learner).
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import tempfile
@@ -166,6 +167,14 @@ def load_demos(
     if not (np.all(np.isfinite(observations)) and np.all(np.isfinite(actions))):
         raise HarnessError(f"demo dataset {path} contains NaN or infinite values")
     meta = dataset_metadata(path)
+    extra = meta.get("hypo_bench") or {}
+    if not isinstance(extra, dict):
+        raise HarnessError(f"corrupt demo dataset {path}: its hypo_bench metadata is not a table")
+    for key in ("ref_min_score", "ref_max_score"):
+        value = meta.get(key)
+        if value is not None and (isinstance(value, bool) or not isinstance(value, int | float)
+                                  or not math.isfinite(value)):
+            raise HarnessError(f"corrupt demo dataset {path}: its {key} is not a finite number ({value!r})")
     info = {
         "path": str(path),
         "episodes_used": n,
@@ -174,8 +183,8 @@ def load_demos(
         "dense_return": float(np.mean(returns)),
         "ref_min_score": meta.get("ref_min_score"),
         "ref_max_score": meta.get("ref_max_score"),
-        "source": (meta.get("hypo_bench") or {}).get("source_checkpoint"),
-        "versions": (meta.get("hypo_bench") or {}).get("versions"),
+        "source": extra.get("source_checkpoint"),
+        "versions": extra.get("versions"),
     }
     return Demonstrations(observations, actions, np.concatenate(starts)), info
 

@@ -292,8 +292,16 @@ def execute(plan: Plan, folder: RunFolder, *, resume_state: dict[str, Any] | Non
     with folder.lock():
         trainer = Trainer(plan.ctx, plan.train, chosen)
         if resume_state is not None:
-            rows = folder.keep_metrics(trainer.columns, int(resume_state["rows"]))
-            trainer.load_state_dict(resume_state, rows)
+            # The checkpoint is put back before metrics.csv is cut to its rows: a checkpoint the algorithm
+            # cannot load is refused with the run folder as it was.
+            try:
+                keep = int(resume_state["rows"])
+                trainer.load_state_dict(resume_state, [])
+            except (KeyError, IndexError, RuntimeError, TypeError, ValueError) as exc:
+                detail = " ".join(str(exc).split())
+                raise HarnessError(f"corrupt checkpoint {folder.last_checkpoint}: {type(exc).__name__}: "
+                                   f"{detail}") from None
+            trainer.rows = folder.keep_metrics(trainer.columns, keep)
         try:
             result = trainer.train()
         except Diverged as exc:
