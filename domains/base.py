@@ -24,6 +24,7 @@ from dataclasses import dataclass, field, fields, is_dataclass
 from typing import Any
 
 import gymnasium as gym
+import numpy as np
 
 REWARD_SETTINGS = ("sparse", "dense")
 GYM_NAMESPACE = "hypo_bench"
@@ -205,3 +206,90 @@ def check_reward_setting(reward: str) -> None:
     """Raise :class:`DomainError` unless ``reward`` is ``sparse`` or ``dense``."""
     if reward not in REWARD_SETTINGS:
         raise DomainError(f"unknown reward setting {reward!r} (valid: {', '.join(REWARD_SETTINGS)})")
+
+
+ACTION_CLIP_COUNT = "action_clip_count"
+"""The ``info`` key (every step) counting this episode's steps whose Box action :func:`check_action` clipped."""
+
+
+def _shown(value: Any) -> str:
+    """``repr(value)`` on one line, at most 80 characters (an error message names what was given)."""
+    text = " ".join(repr(value).split())
+    text = text if len(text) <= 80 else text[:77] + "..."
+    return f"{text} ({type(value).__name__})"
+
+
+def action_error(task: str, action: Any, space: gym.Space, reason: str) -> DomainError:
+    """The one-line :class:`DomainError` for an action ``space`` cannot take: the task, what was given, the space."""
+    return DomainError(f"{task}: action {_shown(action)} {reason}; the action space is {space}")
+
+
+def _box_numbers(action: Any) -> np.ndarray | None:
+    """``action`` as a float64 array if it holds only real numbers (no bools, strings or None), else None.
+    A Python int beyond float range is no number here (float() would raise OverflowError)."""
+    if isinstance(action, np.ndarray):
+        array = action
+    else:
+        try:
+            array = np.asarray(action)
+        except (ValueError, TypeError, OverflowError):  # ragged nesting
+            return None
+    kind = array.dtype.kind
+    if kind in "fiu":
+        return array.astype(np.float64, copy=False)
+    if kind != "O" or array.ndim == 0:
+        return None
+    # object dtype: Python ints past int64 (or a mix with other objects)
+    values = []
+    for v in array.ravel().tolist():
+        if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
+            return None
+        try:
+            values.append(float(v))
+        except OverflowError:
+            return None
+    return np.asarray(values, dtype=np.float64).reshape(array.shape)
+
+
+def check_action(task: str, space: gym.Space, action: Any) -> tuple[Any, bool]:
+    """What an env steps with for ``action``, and whether it was clipped (the policy: docs/reliability.md).
+
+    * Box: an array (or nested sequence) of real numbers of exactly the space's shape. NaN components
+      become the middle of their bounds, the rest (infinities included) are clipped into the bounds, and
+      the second value is True. A float array already inside the bounds is returned as it is (the same
+      object: valid actions step exactly as without this check).
+    * Discrete: what Gymnasium's ``Discrete.contains`` accepts (a Python int or a numpy integer, or a 0-d
+      integer array, in ``[start, start + n)`` and castable to the space's dtype), except a Python bool;
+      a float, even a whole one, is refused (as ``contains`` refuses it).
+    * Anything else (wrong shape, a non-number, an int beyond float range, a Discrete action out of range)
+      raises one :class:`DomainError` naming ``task``, the action and the space.
+
+    Spaces of other types pass ``action`` through unchecked.
+    """
+    if isinstance(space, gym.spaces.Box):
+        if type(action) is np.ndarray and action.shape == space.shape and action.dtype.kind == "f":
+            if np.all(action >= space.low) and np.all(action <= space.high):  # False for any NaN
+                return action, False
+            numbers = action.astype(np.float64)
+        else:
+            numbers = _box_numbers(action)
+            if numbers is None:
+                raise action_error(task, action, space, "is not an array of real numbers")
+            if numbers.shape != space.shape:
+                raise action_error(task, action, space, f"has shape {numbers.shape}, not {space.shape}")
+        low, high = space.low.astype(np.float64), space.high.astype(np.float64)
+        if np.all(numbers >= low) and np.all(numbers <= high):
+            return numbers, False
+        nan = np.isnan(numbers)
+        if nan.any():
+            middle = np.where(np.isfinite(low) & np.isfinite(high), (low + high) / 2, np.clip(0.0, low, high))
+            numbers = np.where(nan, middle, numbers)
+        clipped = np.clip(numbers, low, high)
+        if isinstance(action, np.ndarray) and action.dtype == space.dtype:
+            clipped = clipped.astype(space.dtype)  # exact: the bounds are of this dtype
+        return clipped, True
+    if isinstance(space, gym.spaces.Discrete):
+        if isinstance(action, bool) or not space.contains(action):
+            raise action_error(task, action, space, "is not an integer in range")
+        return action, False
+    return action, False

@@ -33,6 +33,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from domains import base
 from domains.base import Domain, DomainError, Task, check_reward_setting, sparse_setting
 
 # Order in which a Dict observation's parts are concatenated (highway-env's goal observations);
@@ -279,6 +280,7 @@ class DrivingEnv(gym.Env):
         self._elapsed = 0
         self._x0 = 0.0
         self._arrived = False
+        self._clip_count = 0
 
     # ---------------------------------------------------------------------------------- the contract
     def flatten(self, obs: Any) -> np.ndarray:
@@ -295,6 +297,7 @@ class DrivingEnv(gym.Env):
         _install_fast_goal_observation(self._base)
         self._elapsed = 0
         self._arrived = False
+        self._clip_count = 0
         self._x0 = float(self._base.vehicle.position[0])
         return self.flatten(obs), self._progress(obs)
 
@@ -307,6 +310,9 @@ class DrivingEnv(gym.Env):
         return {"distance": float(self._base.vehicle.position[0]) - self._x0}
 
     def step(self, action):
+        # highway-env raises ValueError on a NaN, KeyError on a meta-action out of range: checked here instead
+        action, clipped = base.check_action(f"driving/{self.task}", self.action_space, action)
+        self._clip_count += clipped
         obs, dense, terminated, truncated, base_info = self._base.step(action)
         self._elapsed += 1
         crashed = bool(base_info["crashed"])
@@ -330,7 +336,7 @@ class DrivingEnv(gym.Env):
         # The time limit lives here (highway-env sums 1/policy_frequency in floats, which can overshoot by a step).
         truncated = (bool(truncated) or self._elapsed >= self.max_episode_steps) and not terminated
         info.update(sparse_reward=float(sparse), dense_reward=float(dense), crashed=crashed,
-                    speed=float(base_info["speed"]))
+                    speed=float(base_info["speed"]), **{base.ACTION_CLIP_COUNT: self._clip_count})
         if terminated or truncated:
             info["is_success"] = bool(success)
         reward = info["sparse_reward"] if self.reward_setting == "sparse" else info["dense_reward"]

@@ -25,6 +25,7 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
+from domains import base
 from domains.base import Domain, DomainError, Task, check_reward_setting, sparse_setting
 
 SPARSE_MODES = ("levels", "indicator")
@@ -111,6 +112,9 @@ class SparseLocomotionEnv(gym.Env):
         self.metadata = {**self.metadata, "render_fps": self._base.metadata.get("render_fps", 125)}
         self._x0 = 0.0
         self._max_level = 0
+        self.task_name = base_env_id
+        """What a refused action's DomainError names (``mujoco/<task>`` when built by :func:`make_sparse_env`)."""
+        self._clip_count = 0
 
     def _x_position(self) -> float:
         # Ant's x is its torso's; the planar robots' is the root slide joint qpos[0].
@@ -124,6 +128,7 @@ class SparseLocomotionEnv(gym.Env):
         self._x0 = self._x_position()
         self._max_level = 0
         self._elapsed = 0
+        self._clip_count = 0
         info = dict(info) if self.full_info else {}
         info["x_progress"] = 0.0
         return obs, info
@@ -141,6 +146,10 @@ class SparseLocomotionEnv(gym.Env):
         return 0.0
 
     def step(self, action):
+        # A NaN control would make MuJoCo reset the simulation mid-episode (its bad-control warning):
+        # non-finite and out-of-range components are clipped here, a malformed action is one DomainError.
+        action, clipped = base.check_action(self.task_name, self.action_space, action)
+        self._clip_count += clipped
         obs, dense, terminated, truncated, info = self._base.step(action)
         self._elapsed += 1
         # The time limit lives here (not in a TimeLimit wrapper) so the last step's info is ours.
@@ -152,6 +161,7 @@ class SparseLocomotionEnv(gym.Env):
         info["sparse_reward"] = sparse
         info["dense_reward"] = float(dense)
         info["max_level"] = self._max_level
+        info[base.ACTION_CLIP_COUNT] = self._clip_count
         if terminated or truncated:
             info["is_success"] = bool(progress >= self.success_distance)
         reward = sparse if self.reward_setting == "sparse" else float(dense)
@@ -174,7 +184,7 @@ class SparseLocomotionEnv(gym.Env):
         # Ant-v5 reads its torso's xpos (derived, from the last step's forward pass) before it steps.
         return {"physics": physics, "xpos": data.xpos.copy(), "base_rng": self._base.np_random.bit_generator.state,
                 "rng": self.np_random.bit_generator.state, "x0": self._x0, "max_level": self._max_level,
-                "elapsed": self._elapsed}
+                "elapsed": self._elapsed, "clip_count": self._clip_count}
 
     def set_sim_state(self, state: dict[str, Any]) -> None:
         """Put back what :meth:`get_sim_state` returned."""
@@ -189,6 +199,7 @@ class SparseLocomotionEnv(gym.Env):
         self._base.np_random.bit_generator.state = state["base_rng"]
         self.np_random.bit_generator.state = state["rng"]
         self._x0, self._max_level, self._elapsed = float(state["x0"]), int(state["max_level"]), int(state["elapsed"])
+        self._clip_count = int(state.get("clip_count", 0))  # a checkpoint from before the count: 0
 
     # Convenience for tests and tools: put the robot somewhere.
     def set_state(self, qpos: np.ndarray, qvel: np.ndarray) -> None:
@@ -217,7 +228,9 @@ def make_sparse_env(task: str, reward: str = "sparse", **config: Any) -> SparseL
     config.setdefault("indicator_threshold", threshold)
     config.setdefault("success_distance", success)
     base_kwargs = dict(config.pop("v5_kwargs", None) or {})
-    return SparseLocomotionEnv(base_id, reward=reward, **config, **base_kwargs)
+    env = SparseLocomotionEnv(base_id, reward=reward, **config, **base_kwargs)
+    env.task_name = f"mujoco/{task}"
+    return env
 
 
 def _task(name: str, env_name: str, description: str, **defaults: Any) -> Task:

@@ -15,6 +15,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from domains import base
 from domains.base import DomainError, check_reward_setting
 from domains.football.config import make_config
 from domains.football.core import FootballParallelEnv, build_obs
@@ -43,6 +44,8 @@ class FootballEnv(gym.Env):
         self._actions: list[int | None] = [None] * self.sim.n_left
         self.active = self.sim.layout.carrier
         self._collected = 0
+        self.task_name = f"football/{self.config.task}"
+        """What a refused action's DomainError names."""
 
     def _pick_active(self) -> int:
         sim = self.sim
@@ -69,6 +72,7 @@ class FootballEnv(gym.Env):
     def step(self, action):
         sim = self.sim
         acts = self._actions
+        action, _ = base.check_action(self.task_name, self.action_space, action)  # Discrete: never clipped
         acts[self.active] = int(action)
         sim.step(acts)
         acts[self.active] = None
@@ -79,7 +83,7 @@ class FootballEnv(gym.Env):
         obs = build_obs(sim, sim.observation_base(), self.active, self._sticky, self._low, self._high)
         terminated, truncated = sim.terminated, sim.truncated
         info: dict[str, Any] = {"sparse_reward": sparse, "dense_reward": dense, "score_reward": sparse,
-                                "active": self.active}
+                                "active": self.active, base.ACTION_CLIP_COUNT: 0}
         if terminated or truncated:
             info["is_success"] = bool(sim.scored == 1)
             info["end_reason"] = sim.end_reason

@@ -6,7 +6,8 @@ pymavlink as a SET_POSITION_TARGET_LOCAL_NED frame (velocity-only mask, LOCAL_NE
 the in-process :class:`~domains.uav.mavlink.MiniAutopilot`, which flies the backend for
 ``agent_dt`` seconds; the env then reads the state back from the autopilot's LOCAL_POSITION_NED
 and ATTITUDE telemetry. A NaN action component becomes 0 and out-of-range components are
-clipped; each such step is counted in ``info["setpoint_clip_count"]`` (per episode).
+clipped; each such step is counted in ``info["setpoint_clip_count"]`` (per episode; also under
+``action_clip_count``, the key of every domain's env).
 
 Rewards (AirsimDRL's constants):
 
@@ -28,7 +29,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from domains.base import DomainError, check_reward_setting
+from domains.base import ACTION_CLIP_COUNT, DomainError, action_error, check_reward_setting
 from domains.uav.backends import make_backend
 from domains.uav.config import UAVConfig, make_config
 from domains.uav.course import Course, random_course
@@ -83,9 +84,8 @@ class UAVCorridorEnv(gym.Env):
             try:
                 a0, a1, a2 = (float(v) for v in np.asarray(action, dtype=np.float64).reshape(3).tolist())
             except (ValueError, TypeError, OverflowError):  # OverflowError: a Python int beyond float range
-                shown = " ".join(repr(action).split())  # one line, however large or nested
-                shown = shown if len(shown) <= 80 else shown[:77] + "..."
-                raise DomainError(f"uav action must have 3 numeric components, got {shown}") from None
+                raise action_error(f"uav/{self.config.task}", action, self.action_space,
+                                   "does not have 3 numeric components") from None
         clipped = False
         if not (-1.0 <= a0 <= 1.0 and -1.0 <= a1 <= 1.0 and -1.0 <= a2 <= 1.0):
             clipped = True
@@ -122,7 +122,7 @@ class UAVCorridorEnv(gym.Env):
         self._position = (tel.x, tel.y, tel.h)
         self.flight_path = [self._position]
         obs = self._obs.build(self._position, (tel.vx, tel.vy, tel.vh))
-        return obs, {"gates_passed": 0, "setpoint_clip_count": 0}
+        return obs, {"gates_passed": 0, "setpoint_clip_count": 0, ACTION_CLIP_COUNT: 0}
 
     def step(self, action):
         cfg = self.config
@@ -184,6 +184,7 @@ class UAVCorridorEnv(gym.Env):
             "dense_reward": dense,
             "gates_passed": self._gates,
             "setpoint_clip_count": self._clip_count,
+            ACTION_CLIP_COUNT: self._clip_count,  # the key every domain's env reports
         }
         if terminated or truncated:
             self._done = True
