@@ -2,6 +2,10 @@
 
     python benchmarks/hostile_inputs.py              # as many examples as the thorough profile
 
+``--all-tasks-actions``: only actions, to every registered task (tests/test_env_hostile.py's strategy; the
+UAV on its kinematic backend), counting also actions stepped although invalid, valid ones refused, clips
+not counted in ``info["action_clip_count"]`` and MuJoCo simulations reset mid-episode.
+
 Draws inputs from the strategies of tests/test_uav_hostile.py (MAVLink messages of every common-dialect
 type with any field values, raw and corrupted datagrams to the served vehicle, any action to the env)
 and counts, per surface, the inputs tried, the ones that raised (for the served vehicle: what would end
@@ -25,6 +29,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
 import numpy as np  # noqa: E402
+import test_env_hostile as e  # noqa: E402
 import test_uav_hostile as t  # noqa: E402
 from conftest import free_port  # noqa: E402
 from hypothesis import HealthCheck, Phase, given, seed, settings  # noqa: E402
@@ -168,13 +173,72 @@ def actions(examples: int, task: str, backend: str) -> Counter:
     return c
 
 
+def task_actions(examples: int, domain: str, task: str) -> Counter:
+    """Any action to one registered task (tests/test_env_hostile.py's strategy and rules)."""
+    c: Counter = Counter()
+    env = e.make(domain, task)
+    space = env.action_space
+    data = getattr(env.unwrapped, "data", None)  # MuJoCo's: a reset mid-episode sets its time back
+
+    def body(values):
+        env.reset(seed=0)
+        clips = 0
+        for action in values:
+            c["actions"] += 1
+            time = data.time if data is not None else None
+            try:
+                obs, reward, terminated, truncated, info = env.step(action)
+            except DomainError:
+                c["refused (DomainError, one line)"] += 1
+                if e.accepted(space, action):
+                    c["refused although valid"] += 1
+                continue
+            except Exception as exc:
+                c[f"raised {type(exc).__name__}"] += 1
+                env.reset(seed=0)
+                clips = 0
+                continue
+            if not e.accepted(space, action):
+                c["stepped with an invalid action"] += 1  # the UAV reads any 3 numbers (tests/test_env_hostile.py)
+            try:
+                clipped = e.clipped(space, action)
+            except (TypeError, ValueError):  # not numbers at all
+                clipped = False
+            clips += clipped
+            c["clipped"] += clipped
+            if not (np.all(np.isfinite(obs)) and math.isfinite(reward)):
+                c["non-finite observation or reward"] += 1
+            if info.get(e.ACTION_CLIP_COUNT) != clips:
+                c["clip count missing or wrong"] += 1
+            if time is not None and data.time < time:
+                c["simulation reset mid-episode"] += 1
+            if terminated or truncated:
+                env.reset(seed=0)
+                clips = 0
+
+    try:
+        _run(st.data(), examples,
+             lambda d: body(d.draw(st.lists(e.hostile_actions(space), min_size=1, max_size=6))))
+    finally:
+        env.close()
+    return c
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     thorough = settings.get_profile("thorough").max_examples  # the tests' long profile (tests/conftest.py)
     parser.add_argument("--examples", type=int, default=thorough,
                         help=f"examples per surface, a few inputs each (default {thorough}: the thorough profile)")
     parser.add_argument("--jsbsim-examples", type=int, default=None, help="examples on JSBSim (default: --examples)")
+    parser.add_argument("--all-tasks-actions", action="store_true",
+                        help="only the env-action surface, on every registered task (tests/test_env_hostile.py)")
     args = parser.parse_args()
+    if args.all_tasks_actions:
+        warnings.simplefilter("ignore")
+        for d, k in e.TASKS:  # one line per task as it finishes
+            print(json.dumps({f"env actions, {d}/{k}": dict(sorted(task_actions(args.examples, d, k).items()))}),
+                  flush=True)
+        return 0
     slow = args.jsbsim_examples if args.jsbsim_examples is not None else args.examples
     warnings.simplefilter("ignore")
     out = {"MAVLink messages (autopilot)": mavlink(args.examples),

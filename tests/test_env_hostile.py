@@ -186,18 +186,25 @@ def unchecked():
 
 @pytest.mark.parametrize("domain, task", [(d, t) for d, t in TASKS if d != "uav"])
 def test_valid_actions_step_exactly_as_without_the_check(domain, task):
-    """The training loop's actions (clipped float32 for a Box, int64 for a Discrete) give bit-identical
-    observations, rewards and flags with and without the check (the UAV's own reading is unchanged)."""
+    """Valid actions (the training loop's clipped float32 for a Box and int64 for a Discrete, and other valid
+    forms) give bit-identical observations, rewards and flags with and without the check (the UAV's reading
+    of its actions is its own and unchanged: tests/test_uav.py)."""
     checked, reference = make(domain, task), make(domain, task)
     space = checked.action_space
     space.seed(3)
+    rng = np.random.default_rng(3)
     try:
         a, _ = checked.reset(seed=7)
         b, _ = reference.reset(seed=7)
         for i in range(60):
-            action = space.sample()
+            action = space.sample()  # what the training loop passes (float32, int64), and other valid forms
             if isinstance(space, gym.spaces.Discrete):
-                action = np.int64(action) if i % 2 else int(action)
+                action = (action, int(action), np.int32(action))[i % 3]
+            elif i % 3 == 1:  # float64 values float32 cannot hold
+                noise = rng.uniform(-1e-3, 1e-3, space.shape)
+                action = np.clip(action.astype(np.float64) + noise, space.low, space.high)
+            elif i % 3 == 2:
+                action = [float(v) for v in rng.uniform(space.low, space.high)]
             got = checked.step(action)
             with unchecked():
                 want = reference.step(action)
