@@ -232,10 +232,14 @@ def main() -> int:
     parser.add_argument("--jsbsim-examples", type=int, default=None, help="examples on JSBSim (default: --examples)")
     parser.add_argument("--all-tasks-actions", action="store_true",
                         help="only the env-action surface, on every registered task (tests/test_env_hostile.py)")
+    parser.add_argument("--tasks", default=None, help="with --all-tasks-actions: only these (domain/task,...)")
     args = parser.parse_args()
     if args.all_tasks_actions:
         warnings.simplefilter("ignore")
+        chosen = None if args.tasks is None else set(args.tasks.split(","))
         for d, k in e.TASKS:  # one line per task as it finishes
+            if chosen is not None and f"{d}/{k}" not in chosen:
+                continue
             print(json.dumps({f"env actions, {d}/{k}": dict(sorted(task_actions(args.examples, d, k).items()))}),
                   flush=True)
         return 0
