@@ -146,7 +146,7 @@ class SparseLocomotionEnv(gym.Env):
         return 0.0
 
     def step(self, action):
-        # A NaN control would make MuJoCo reset the simulation mid-episode (its bad-control warning):
+        # MuJoCo drops a non-finite control with a warning and the v5 reward's control cost becomes NaN:
         # non-finite and out-of-range components are clipped here, a malformed action is one DomainError.
         action, clipped = base.check_action(self.task_name, self.action_space, action)
         self._clip_count += clipped
