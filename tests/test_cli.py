@@ -107,6 +107,12 @@ def test_kill_and_resume_gives_the_uninterrupted_row_count(tmp_path):
     assert not any("Resumed" in line for line in provenance_lines([only_run_dir(full)]))
 
 
+def _ctrl_c_stops_it() -> None:
+    """In the child: SIGINT as a terminal's Ctrl-C, whatever this process inherited (a shell starts background
+    jobs with SIGINT ignored, and Python then leaves it ignored: the SIGINT below would not stop the run)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_a_run_still_training_is_not_resumed_beside_itself(tmp_path):
     """A second process on a run folder that is still training (a resume given too early, two sweeps
     over one folder) is refused with one error line before it touches anything; the lock goes with
@@ -114,7 +120,8 @@ def test_a_run_still_training_is_not_resumed_beside_itself(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen([sys.executable, "-m", "hypo_bench.run", "--domain", "mujoco", "--algo", "ppo",
                              "--steps", "400000", *TINY, "--set", "train.eval_every=512", "--out", str(out)],
-                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                            cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            preexec_fn=_ctrl_c_stops_it)
     try:
         deadline = time.time() + 120
         while time.time() < deadline and not (out.exists() and any(out.glob("*/checkpoints/last.pt"))):
