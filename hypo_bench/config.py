@@ -112,18 +112,19 @@ def check_train(train: TrainConfig) -> None:
 
 def config_dict(obj: Any) -> Any:
     """A dataclass config as JSON-ready data."""
-    return _jsonable(dataclasses.asdict(obj))
+    return jsonable(dataclasses.asdict(obj))
 
 
-def _jsonable(obj: Any) -> Any:
+def jsonable(obj: Any) -> Any:
+    """``obj`` as JSON-ready data: tuples as lists, numpy scalars as Python's, non-finite floats as None."""
     if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
+        return {k: jsonable(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
+        return [jsonable(v) for v in obj]
     if isinstance(obj, float) and not np.isfinite(obj):
         return None
     if isinstance(obj, np.generic):
-        return _jsonable(obj.item())
+        return jsonable(obj.item())
     return obj
 
 

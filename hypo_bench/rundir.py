@@ -30,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from hypo_bench.config import jsonable
 from hypo_bench.files import atomic_write_bytes, atomic_write_text, load_state, save_state
 from hypo_bench.registry import HarnessError
 
@@ -146,7 +147,7 @@ class RunFolder:
         return json.loads((self.path / SUMMARY).read_text())
 
     def write_summary(self, summary: Mapping[str, Any]) -> None:
-        atomic_write_text(self.path / SUMMARY, json.dumps(_jsonable(summary), indent=2) + "\n")
+        atomic_write_text(self.path / SUMMARY, json.dumps(jsonable(summary), indent=2) + "\n")
 
     def write_file(self, name: str, data: bytes) -> Path:
         """Any other artifact (a figure, an animation), atomically."""
@@ -342,15 +343,3 @@ def _to_number(value: str) -> float | int | str:
     except (TypeError, ValueError):
         return value
     return int(f) if f.is_integer() and "." not in value and "e" not in value.lower() else f
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, np.generic):
-        return _jsonable(obj.item())
-    return obj
