@@ -14,6 +14,9 @@ from typing import Any
 from domains.base import DomainError, setting
 
 TASKS = ("breakthrough", "3v1")
+BACKENDS = ("standin", "grf")
+GRF_SCENARIOS = {"breakthrough": "breakthrough", "3v1": "academy_3_vs_1_with_keeper"}
+"""The GRF scenario each task runs on the grf backend (``breakthrough`` ships in domains/football/grf_scenarios)."""
 MAX_PLAYERS = 11
 
 Positions = tuple[tuple[float, float], ...]
@@ -43,6 +46,10 @@ class FootballConfig:
 
     task: str = setting("breakthrough", choices=TASKS)
     """Scenario: ``breakthrough`` (3 attackers vs a defensive line + keeper) or ``3v1`` (GRF academy)."""
+    backend: str = setting("standin", choices=BACKENDS)
+    """Simulator: ``standin`` (this package's fast 2D one) or ``grf`` (the real GRF engine: docker/install-grf.sh)."""
+    scenario: str | None = None
+    """``grf`` backend only: a GRF academy scenario (``academy_...``) to run instead of the task's own (None)."""
     max_steps: int = setting(400, low=1, high=10**6)
     """Episode length in 0.1 s steps (GRF academy: 400); the env truncates itself there."""
     sticky_actions_obs: bool = False
@@ -118,6 +125,13 @@ class FootballConfig:
     def __post_init__(self) -> None:
         if self.task not in TASKS:
             raise DomainError(f"unknown football task {self.task!r} (valid: {', '.join(TASKS)})")
+        if self.backend not in BACKENDS:
+            raise DomainError(f"unknown football backend {self.backend!r} (valid: {', '.join(BACKENDS)})")
+        if self.scenario is not None:
+            if self.backend != "grf":
+                raise DomainError(f"scenario={self.scenario!r} needs backend=grf (the stand-in runs its tasks only)")
+            if not isinstance(self.scenario, str) or not self.scenario.startswith("academy_"):
+                raise DomainError(f"scenario must name a GRF academy scenario (academy_...), got {self.scenario!r}")
         if not isinstance(self.max_steps, int) or self.max_steps <= 0:
             raise DomainError(f"max_steps must be a positive integer, got {self.max_steps!r}")
         if not isinstance(self.line_defenders, int) or not 1 <= self.line_defenders <= MAX_PLAYERS - 1:
@@ -170,6 +184,10 @@ class FootballConfig:
         if self.right_positions is not None:
             right = tuple((float(x), float(y)) for x, y in self.right_positions)
         return Layout(left=left, right=right, carrier=1 if len(left) > 1 else 0)
+
+    def grf_scenario(self) -> str:
+        """The GRF scenario the grf backend runs: ``scenario`` if set, else the task's own."""
+        return self.scenario if self.scenario is not None else GRF_SCENARIOS[self.task]
 
     def replace(self, **changes: Any) -> FootballConfig:
         """A copy with some fields changed (validated again)."""

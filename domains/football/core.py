@@ -16,7 +16,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
-from domains.base import check_reward_setting
+from domains.base import DomainError, check_reward_setting
 from domains.football.config import FootballConfig, make_config
 from domains.football.render import render_frame
 from domains.football.sim import N_ACTIONS, OBS_ACTIVE, OBS_SIZE, STICKY_SIZE, FootballSim, checkpoint_reward
@@ -55,9 +55,9 @@ class FootballParallelEnv(ParallelEnv):
         elif kwargs:
             config = config.replace(**kwargs)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            from domains.base import DomainError
-
             raise DomainError(f"unknown render_mode {render_mode!r} (valid: rgb_array)")
+        if config.backend != "standin":
+            raise DomainError(f"FootballParallelEnv is the stand-in; parallel_env builds backend={config.backend!r}")
         self.config = config
         self.reward_setting = reward
         self.render_mode = render_mode
@@ -134,6 +134,11 @@ class FootballParallelEnv(ParallelEnv):
 
 
 def parallel_env(task: str = "breakthrough", reward: str = "sparse", render_mode: str | None = None,
-                 **config: Any) -> FootballParallelEnv:
-    """PettingZoo-style constructor of the football core."""
-    return FootballParallelEnv(reward=reward, render_mode=render_mode, config=make_config(task=task, **config))
+                 **config: Any) -> ParallelEnv:
+    """PettingZoo-style constructor of the football core (``backend="grf"``: on the real GRF engine)."""
+    cfg = make_config(task=task, **config)
+    if cfg.backend == "grf":
+        from domains.football.grf import GRFParallelEnv  # only this backend needs gfootball
+
+        return GRFParallelEnv(reward=reward, render_mode=render_mode, config=cfg)
+    return FootballParallelEnv(reward=reward, render_mode=render_mode, config=cfg)

@@ -6,6 +6,7 @@ belongs to the controller and carries over when the active player changes. The o
 follow the scripted teammate policy. Observation: simple115v2 (+ sticky bits); action:
 ``Discrete(19)`` in GRF's order; reward: ``scoring`` (sparse) or ``scoring,checkpoints`` (dense).
 The env ends episodes itself (GRF academy rules) and truncates at ``max_steps``.
+:func:`make_env` builds the real GRF engine's env instead with ``backend="grf"`` (:mod:`domains.football.grf`).
 """
 
 from __future__ import annotations
@@ -33,6 +34,8 @@ class FootballEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise DomainError(f"unknown render_mode {render_mode!r} (valid: rgb_array)")
         self.config = make_config(**config)
+        if self.config.backend != "standin":
+            raise DomainError(f"FootballEnv is the stand-in; make_env builds backend={self.config.backend!r}")
         self.reward_setting = reward
         self.render_mode = render_mode
         self.core = FootballParallelEnv(reward=reward, config=self.config)
@@ -112,6 +115,10 @@ class FootballEnv(gym.Env):
 
 
 def make_env(task: str = "breakthrough", reward: str = "sparse", render_mode: str | None = None,
-             **config: Any) -> FootballEnv:
-    """Entry point Gymnasium calls for ``hypo_bench/Football<Task>-v0``."""
+             **config: Any) -> gym.Env:
+    """Entry point Gymnasium calls for ``hypo_bench/Football<Task>-v0`` (either backend)."""
+    if config.get("backend") == "grf":
+        from domains.football.grf import GRFFootballEnv  # only this backend needs gfootball
+
+        return GRFFootballEnv(reward=reward, render_mode=render_mode, task=task, **config)
     return FootballEnv(reward=reward, render_mode=render_mode, task=task, **config)
