@@ -16,6 +16,11 @@ from pathlib import Path
 from conftest import ROOT
 
 FIRST_PARTY = {"hypo_bench", "domains", "agents", "conftest"}
+OUTSIDE_TEST_EXTRA = {"gfootball": "grf"}
+"""Modules the tests import only with ``importorskip`` although the test extra does not install them, and
+the extra that does: the real GRF engine builds from its source against system packages
+(docker/install-grf.sh), which ``pip install -e ".[test]"`` cannot do on a fresh machine; its skip is
+allow-listed in tests/allowed_skips.txt."""
 
 
 def _norm(name: str) -> str:
@@ -84,10 +89,44 @@ def test_the_test_extra_covers_every_import_of_the_tests():
     providers = metadata.packages_distributions()
     missing = {}
     for module, where in _imported_modules().items():
+        if module in OUTSIDE_TEST_EXTRA:
+            continue
         dists = {_norm(d) for d in providers.get(module, [])}
         if not dists & declared:
             missing[module] = (where, sorted(dists) or "not installed")
     assert not missing, f"tests import modules that neither the dependencies nor the test extra provide: {missing}"
+
+
+def _extra_closure(optional: dict[str, list[str]], extra: str, project: str = "hypo-bench") -> set[str]:
+    """The distributions an extra installs, through the project's own extras it names."""
+    names, todo, seen = set(), list(optional[extra]), {extra}
+    while todo:
+        name, extras = _name_and_extras(todo.pop())
+        if name == project:
+            for sub in set(extras) - seen:
+                seen.add(sub)
+                todo += optional[sub]
+        else:
+            names.add(name)
+    return names
+
+
+def test_the_grf_extra_stays_out_of_all_and_test():
+    # The README's two commands must work on a fresh machine, and the GRF engine needs system packages and
+    # a source build: its extra is installed by docker/install-grf.sh only.
+    import tomllib
+
+    optional = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]
+    grf = _extra_closure(optional, "grf")
+    assert {"gfootball", "gym"} <= grf
+    assert any(r.startswith("gfootball==2.10.2") for r in optional["grf"])
+    assert any(r.startswith("gym==0.25.2") for r in optional["grf"])
+    for extra in ("all", "test"):
+        assert not {"gfootball", "gym"} & _extra_closure(optional, extra), extra
+        assert all("grf" not in _name_and_extras(r)[1] for r in optional[extra]), extra
+    assert set(OUTSIDE_TEST_EXTRA.values()) <= set(optional)
+    script = (ROOT / "docker" / "install-grf.sh").read_text()
+    assert "[grf]" in script and "--no-build-isolation" in script and "gfootball==$GRF_VERSION" in script
 
 
 def test_the_scan_sees_the_optional_imports():

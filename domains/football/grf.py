@@ -202,8 +202,9 @@ class GRFFootballEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        self.match.reset(int(self.np_random.integers(0, ENGINE_SEEDS)))
-        return self._obs(), {"active": int(self.match.raw[0]["active"])}
+        engine_seed = int(self.np_random.integers(0, ENGINE_SEEDS))
+        self.match.reset(engine_seed)
+        return self._obs(), {"active": int(self.match.raw[0]["active"]), "engine_seed": engine_seed}
 
     def step(self, action):
         action, _ = base.check_action(self.task_name, self.action_space, action)  # Discrete: never clipped
@@ -269,13 +270,14 @@ class GRFParallelEnv(ParallelEnv):
     def reset(self, seed: int | None = None, options: dict | None = None):
         if seed is not None or self._np_random is None:
             self._np_random, _ = seeding.np_random(seed)
-        raw = self.match.reset(int(self._np_random.integers(0, ENGINE_SEEDS)))
+        engine_seed = int(self._np_random.integers(0, ENGINE_SEEDS))
+        raw = self.match.reset(engine_seed)
         controlled = [int(o["active"]) for o in raw]
         if controlled != list(range(len(self.possible_agents))):  # GRF's identity mapping (docs/football.md)
             raise DomainError(f"GRF bound its controllers to left players {controlled}, not one each in order")
         self.agents = list(self.possible_agents)
         obs = {a: self._obs(i) for i, a in enumerate(self.agents)}
-        return obs, {a: {} for a in self.agents}
+        return obs, {a: {"engine_seed": engine_seed} for a in self.agents}
 
     def _obs(self, i: int) -> np.ndarray:
         return self.match.observation(self.match.raw[i], self.config.sticky_actions_obs, self._low, self._high)
