@@ -21,8 +21,10 @@ What GRF does and how it was checked: docs/football.md, "The real GRF backend".
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import hashlib
+import io
 import shutil
 import sys
 import tempfile
@@ -55,8 +57,9 @@ GRF_DURATION = 400
 def _gfootball() -> types.SimpleNamespace:
     """gfootball's modules the adapter uses, or one DomainError saying what to install."""
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # gym 0.25 warns about numpy 2 on import; it works
+        # gym 0.25 prints a notice (unmaintained, no numpy 2) on import and warns; with gfootball it works
+        with warnings.catch_warnings(), contextlib.redirect_stderr(io.StringIO()):
+            warnings.simplefilter("ignore")
             import gfootball_engine  # noqa: F401  (a build without its engine would fail later, less clearly)
             from gfootball import env as football
             from gfootball.env import scenario_builder, wrappers
@@ -102,10 +105,13 @@ class _Match:
         level = register_scenario(config)
         self.logdir = tempfile.mkdtemp(prefix="hypo_bench_grf_")  # dumps and videos are off; GRF wants a folder
         try:
-            self.env = grf.football.create_environment(
-                env_name=level, representation="raw", rewards="scoring,checkpoints", write_goal_dumps=False,
-                write_full_episode_dumps=False, write_video=False, render=False, logdir=self.logdir,
-                number_of_left_players_agent_controls=controllers, other_config_options={"action_set": action_set})
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # gym 0.25's wrappers warn of their old step API, which gfootball uses
+                self.env = grf.football.create_environment(
+                    env_name=level, representation="raw", rewards="scoring,checkpoints", write_goal_dumps=False,
+                    write_full_episode_dumps=False, write_video=False, render=False, logdir=self.logdir,
+                    number_of_left_players_agent_controls=controllers,
+                    other_config_options={"action_set": action_set})
         except BaseException:
             shutil.rmtree(self.logdir, ignore_errors=True)
             raise
