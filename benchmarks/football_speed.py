@@ -6,6 +6,10 @@ left players acting), and raw Gymnasium Hopper-v5. Actions are pre-drawn so that
 not timed. Median of ``--repeats`` runs of ``--steps`` steps each.
 
     python benchmarks/football_speed.py --steps 50000 --repeats 3
+    python benchmarks/football_speed.py --backend grf --steps 2000 --repeats 1   # the real GRF engine
+
+With ``--backend grf`` (gfootball installed: docker/install-grf.sh) the rows are the grf backend's
+single-agent env and the stand-in's, unwrapped, on the same task in the same run.
 """
 
 from __future__ import annotations
@@ -83,12 +87,30 @@ def parallel_rate(task: str, steps: int, repeats: int) -> float:
     return _rate(run, steps, repeats)
 
 
+def _print(rows: list[tuple[str, float]]) -> None:
+    width = max(len(name) for name, _ in rows)
+    print(f"{'env':<{width}}  {'steps/s':>10}")
+    print(f"{'-' * width}  {'-' * 10}")
+    for name, rate in rows:
+        print(f"{name:<{width}}  {rate:>10,.0f}")
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=50_000)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--task", default="breakthrough")
+    parser.add_argument("--backend", choices=("standin", "grf"), default="standin")
     args = parser.parse_args(argv)
+    if args.backend == "grf":
+        kwargs = DOMAIN.task(args.task).kwargs
+        rows = [(f"football {args.task}: grf backend (unwrapped)",
+                 gym_rate(make_env(**kwargs, backend="grf"), 19, args.steps, args.repeats)),
+                (f"football {args.task}: stand-in FootballEnv (unwrapped)",
+                 gym_rate(make_env(**kwargs), 19, args.steps, args.repeats))]
+        _print(rows)
+        print(f"\nstand-in / grf: {rows[1][1] / rows[0][1]:,.0f}x")
+        return
     rows = [
         (f"football {args.task}: simulator step only", sim_rate(args.task, args.steps, args.repeats)),
         (f"football {args.task}: FootballEnv (unwrapped)",
@@ -110,11 +132,7 @@ def main(argv: list[str] | None = None) -> None:
                 hopper.reset()
 
     rows.append(("Hopper-v5 raw (gymnasium.make, random actions)", _rate(hop, args.steps, args.repeats)))
-    width = max(len(name) for name, _ in rows)
-    print(f"{'env':<{width}}  {'steps/s':>10}")
-    print(f"{'-' * width}  {'-' * 10}")
-    for name, rate in rows:
-        print(f"{name:<{width}}  {rate:>10,.0f}")
+    _print(rows)
     target = rows[1][1]
     print(f"\ntarget >= 20,000 steps/s (FootballEnv): {'met' if target >= 20_000 else 'NOT met'}")
 
