@@ -204,7 +204,8 @@ def test_parallel_view_binds_player_i_and_missing_agents_play_grfs_ai(grf, task)
         if not env.agents:
             break
     assert obs["player_1"][115 + S.RIGHT - 1] == 1.0  # its own sticky direction
-    assert np.abs(env.state()[2:8] - start[2:8]).max() > 0  # teammates moved under GRF's AI
+    others = [0, 1, 4, 5, 6, 7]  # the keeper's and the two other attackers' xy: GRF's AI moved them
+    assert np.abs(env.state()[others] - start[others]).max() > 0.01  # (given idle, they stand: 0 exactly)
     for agent in env.possible_agents:
         assert set(infos[agent]) >= {"sparse_reward", "dense_reward", "score_reward"}
     env.close()
