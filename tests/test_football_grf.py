@@ -213,9 +213,11 @@ def test_parallel_view_binds_player_i_and_missing_agents_play_grfs_ai(grf, task)
 
 def _reference(grf, level: str, engine_seed: int, rewards: str):
     """gfootball's own env, its simple115v2 representation, on the adapter's engine seed."""
-    env = grf.create_environment(env_name=level, representation="simple115v2", rewards=rewards, logdir="",
-                                 write_goal_dumps=False, write_full_episode_dumps=False,
-                                 other_config_options={"game_engine_random_seed": engine_seed})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # gym 0.25's wrappers warn of the old step API gfootball uses
+        env = grf.create_environment(env_name=level, representation="simple115v2", rewards=rewards, logdir="",
+                                     write_goal_dumps=False, write_full_episode_dumps=False,
+                                     other_config_options={"game_engine_random_seed": engine_seed})
     return env, env.reset()
 
 
