@@ -8,6 +8,7 @@ of what happens without gfootball always run: they hide it from a subprocess.
 from __future__ import annotations
 
 import ast
+import os
 import subprocess
 import sys
 import warnings
@@ -44,7 +45,7 @@ def grf():
 
 def _hidden(code: str, tmp_path) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-c", HIDE_GFOOTBALL + code], capture_output=True, text=True,
-                          cwd=str(tmp_path), timeout=300, env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+                          cwd=str(tmp_path), timeout=300, env={**os.environ, "PYTHONPATH": str(ROOT)})
 
 
 # ------------------------------------------------------------------------ without gfootball (always run)
