@@ -154,13 +154,21 @@ class Task:
 
     def data_variant(self, env_config: Mapping[str, Any] | None) -> dict[str, Any]:
         """The part of ``env_config`` that changes what the shipped data measures (it selects a data
-        variant folder); settings made with :func:`sparse_setting` are left out."""
+        variant folder); settings made with :func:`sparse_setting` are left out, and so are settings
+        given their task's own value (``--set env.backend=standin`` is the task itself)."""
         if not env_config:
             return {}
         neutral: set[str] = set()
+        defaults: dict[str, Any] = {}
         if self.config_class is not None and is_dataclass(self.config_class):
-            neutral = {f.name for f in fields(self.config_class) if f.metadata.get(DATA_NEUTRAL)}
-        return {k: v for k, v in env_config.items() if k not in neutral}
+            for f in fields(self.config_class):
+                if f.metadata.get(DATA_NEUTRAL):
+                    neutral.add(f.name)
+                elif f.default is not MISSING:
+                    defaults[f.name] = f.default
+        defaults.update(self.kwargs)
+        return {k: v for k, v in env_config.items()
+                if k not in neutral and not (k in defaults and _same_setting(v, defaults[k]))}
 
     def register(self) -> None:
         """Register with Gymnasium (idempotent)."""
@@ -221,6 +229,18 @@ class Domain:
         """Register every task with Gymnasium."""
         for task in self.tasks.values():
             task.register()
+
+
+def _same_setting(value: Any, default: Any) -> bool:
+    """Whether a given setting equals its default, a list read from JSON equal to a tuple default."""
+
+    def plain(v: Any) -> Any:
+        return tuple(plain(x) for x in v) if isinstance(v, (list, tuple)) else v
+
+    try:
+        return bool(plain(value) == plain(default))
+    except (TypeError, ValueError):  # e.g. an array, whose == is not one truth value
+        return False
 
 
 def check_reward_setting(reward: str) -> None:

@@ -19,7 +19,7 @@ from hypo_bench.kernels import cpu_model, openblas_core
 # Distributions whose versions shape the numbers (simulators, the learning stack, the data format).
 RECORDED_PACKAGES = (
     "torch", "numpy", "gymnasium", "mujoco", "jsbsim", "pymavlink", "numba", "pettingzoo",
-    "highway-env", "minari",
+    "highway-env", "minari", "gfootball",
 )
 # The ones that change trajectories: a mismatch on these is reported at run time.
 SIMULATOR_PACKAGES = ("mujoco", "gymnasium", "jsbsim", "pymavlink", "numba", "pettingzoo", "highway-env")

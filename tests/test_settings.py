@@ -111,6 +111,20 @@ def test_a_sparse_reward_setting_keeps_the_shipped_data(capsys):
         make_plan("mujoco", "hopper", "hypo", settings={"env.max_episode_steps": 500})
 
 
+
+@pytest.mark.parametrize("domain,task,setting,other", [
+    ("football", "3v1", "env.backend=standin", "env.max_steps=200"),
+    ("uav", "corridor", "env.backend=jsbsim", "env.max_steps=50"),
+    ("football", "3v1", "env.keeper_save_prob=1.0", "env.keeper_save_prob=0.5"),  # the task's own kwarg
+])
+def test_a_setting_given_its_default_value_keeps_the_shipped_data(domain, task, setting, other):
+    key, value = setting.split("=")
+    plan = make_plan(domain, task, "hypo", settings={key: value})
+    assert plan.demos_path == str(DATA_DIR / domain / task / "demos") and plan.demos_shipped
+    key, value = other.split("=")
+    with pytest.raises(HarnessError, match=f"no demos are shipped for {domain}/{task}"):
+        make_plan(domain, task, "hypo", settings={key: value})
+
 def test_show_config_lists_environment_settings_with_their_docs(capsys):
     assert run_cli.main(["--domain", "mujoco", "--algo", "ppo", "--set", "env.level_size=3", "--show-config"]) == 0
     out = capsys.readouterr().out
