@@ -1,0 +1,44 @@
+"""benchmarks/football_fidelity.py: its statistics by hand, and its measurements on the stand-in."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parent.parent / "benchmarks" / "football_fidelity.py"
+
+
+@pytest.fixture(scope="module")
+def fidelity():
+    spec = importlib.util.spec_from_file_location("football_fidelity", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_wilson_interval_by_hand(fidelity):
+    # 5 of 10, z 1.96: centre (0.5 + 1.96^2/20) / (1 + 1.96^2/10) = 0.5, half 1.96 sqrt(0.025 + 0.009604) / 1.38416
+    assert fidelity.wilson(5, 10) == pytest.approx((0.236589, 0.763411), abs=1e-6)
+    # 0 of 10: the interval starts at 0 and reaches 2 * 0.19208 / 1.38416
+    assert fidelity.wilson(0, 10) == pytest.approx((0.0, 0.277540), abs=1e-6)
+    assert fidelity.mean_interval([1.0, 3.0])["mean"] == 2.0
+
+
+def test_the_stand_in_measurements_are_the_known_layout_and_repeat(fidelity):
+    first = fidelity.measure("3v1", "standin", random_episodes=20, policy_episodes=3, probe_episodes=3,
+                             data=SCRIPT.parent.parent / "hypo_bench" / "data" / "football" / "3v1")
+    # GRF's academy_3_vs_1_with_keeper layout, as the stand-in places it
+    assert first["layout"]["left"] == [[-1.0, 0.0], [0.6, 0.0], [0.7, 0.2], [0.7, -0.2]]
+    assert first["layout"]["right"] == [[1.0, 0.0], [0.75, 0.0]]
+    assert first["random"]["episodes"] == 20 and 0 <= first["random"]["goals"] <= 20
+    assert sum(first["random"]["end_reasons"].values()) == 20
+    # the stand-in passes on the step the button is pressed
+    assert first["probes"]["short_pass"]["left_the_foot"] == 3
+    second = fidelity.measure("3v1", "standin", random_episodes=20, policy_episodes=3, probe_episodes=3,
+                              data=SCRIPT.parent.parent / "hypo_bench" / "data" / "football" / "3v1")
+    for part in ("layout", "random", "expert", "partial_expert", "probes"):  # same seeds, same numbers
+        a, b = dict(first[part]), dict(second[part])
+        a.pop("steps_per_s", None), b.pop("steps_per_s", None)
+        assert a == b, part
