@@ -69,12 +69,19 @@ def counts(task: str) -> tuple[int, int, int]:
     return len(layout.left), len(layout.right), layout.carrier
 
 
+def task_settings(task: str, backend: str) -> dict[str, Any]:
+    """The task's own settings (its difficulty knobs, as ``hypo_bench.run`` builds it) and the backend."""
+    from domains.football import DOMAIN
+
+    return {**DOMAIN.task(task).kwargs, "backend": backend}
+
+
 def layout(task: str, backend: str, resets: int) -> dict[str, Any]:
     """Mean reset positions of every player and the ball."""
     from domains.football import make_env
 
     n_left, n_right, _ = counts(task)
-    env = make_env(task=task, backend=backend)
+    env = make_env(**task_settings(task, backend))
     rows = []
     for i in range(resets):
         obs, _ = env.reset(seed=SEED_BASES["layout"] + i)
@@ -92,7 +99,7 @@ def episodes(task: str, backend: str, act: Callable[[np.ndarray, np.random.Gener
     """Goal rate, length and end reasons of ``n`` episodes of ``act`` (seeds ``seed_base``..)."""
     from domains.football import make_env
 
-    env = make_env(task=task, backend=backend)
+    env = make_env(**task_settings(task, backend))
     rng = np.random.default_rng(seed_base)
     goals, lengths, ends = 0, [], Counter()
     start = time.perf_counter()
@@ -128,7 +135,7 @@ def probes(task: str, backend: str, n: int) -> dict[str, Any]:
     from domains.football import parallel_env
 
     _, _, carrier = counts(task)
-    env = parallel_env(task=task, backend=backend)
+    env = parallel_env(**task_settings(task, backend))
     me = f"player_{carrier}"
     others = [i for i in range(1, len(env.possible_agents)) if i != carrier]  # the other outfield players
     taken, moved, passed, outcomes = [], [], [], Counter()
@@ -191,7 +198,7 @@ def measure(task: str, backend: str, random_episodes: int, policy_episodes: int,
 
 def markdown(task: str, results: dict[str, dict[str, Any]]) -> str:
     """The summary table (one column per backend)."""
-    backends = list(results)
+    backends = sorted(results, key=lambda b: b != "standin")  # the stand-in first
     lines = [f"| {task} | " + " | ".join(backends) + " |", "|---|" + "---|" * len(backends)]
 
     def row(label: str, cell: Callable[[dict[str, Any]], str]) -> None:
@@ -228,15 +235,20 @@ def main() -> None:
     p.add_argument("--out", type=Path)
     args = p.parse_args()
     data = Path(__file__).resolve().parent.parent / "hypo_bench" / "data" / "football" / args.task
-    results = {b: measure(args.task, b, args.random_episodes, args.policy_episodes, args.probe_episodes, data)
-               for b in args.backends.split(",")}
-    record = {"task": args.task, "command": "python benchmarks/football_fidelity.py " + " ".join(
-        f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items() if v is not None),
-              "versions": provenance.versions(), "results": results}
+    command = "python benchmarks/football_fidelity.py " + " ".join(
+        f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items() if v is not None)
+    # An existing file of the same task keeps the other backends' results (each with its own command).
+    record = json.loads(args.out.read_text()) if args.out and args.out.exists() else {}
+    if record.get("task") != args.task:
+        record = {"task": args.task, "results": {}, "commands": {}, "versions": {}}
+    for backend in args.backends.split(","):
+        record["results"][backend] = measure(args.task, backend, args.random_episodes, args.policy_episodes,
+                                             args.probe_episodes, data)
+        record["commands"][backend], record["versions"][backend] = command, provenance.versions()
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(record, indent=1) + "\n")
-    print(markdown(args.task, results))
+    print(markdown(args.task, record["results"]))
 
 
 if __name__ == "__main__":
