@@ -91,6 +91,15 @@ def _checkpoints(run_dir: Path) -> dict[int, Path]:
     return ckpts
 
 
+def _portable(path: Path) -> str:
+    """``path`` relative to the working directory when it lies under it: shipped provenance names no machine's
+    folders."""
+    try:
+        return str(path.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
+
+
 def _run_command(run_dir: Path) -> str | None:
     """The command that trained a run (from its config.json), so the data says how to remake it."""
     try:
@@ -339,7 +348,7 @@ def write_outputs(s: Setup, args: argparse.Namespace, chosen: Chosen, refs: Refe
     partial_norm = refs.normalize(partial.dense_return)
     demo_return = float(np.mean([ep["rewards"].sum() for ep in episodes]))
     demo_norm = refs.normalize(demo_return)
-    run_dir = None if chosen.run_dir is None else str(chosen.run_dir)
+    run_dir = None if chosen.run_dir is None else _portable(Path(chosen.run_dir))
     s.task_dir.mkdir(parents=True, exist_ok=True)
     meta = {
         "domain": s.domain.name, "task": s.task.name, "source_run": run_dir,

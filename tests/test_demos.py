@@ -161,3 +161,13 @@ def test_the_expert_trains_on_the_tasks_seed_preset_unless_a_seed_is_given(monke
         with pytest.raises(Stop):
             demos.choose_from_run(s, args)
         assert trained[-1] == seed, argv
+
+
+def test_the_source_run_is_recorded_relative_to_the_working_directory(tmp_path, monkeypatch):
+    from pathlib import Path
+
+    from hypo_bench.demos import _portable
+
+    monkeypatch.chdir(tmp_path)
+    assert _portable(tmp_path / "runs" / "expert") == "runs/expert"  # no machine's folder in shipped data
+    assert _portable(Path("/elsewhere/run")) == "/elsewhere/run"  # outside it: kept as given

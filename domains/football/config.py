@@ -228,3 +228,10 @@ def make_config(**config: Any) -> FootballConfig:
             _check_positions(side, config[side])
             config[side] = tuple((float(x), float(y)) for x, y in config[side])
     return FootballConfig(**config)
+
+
+def resolve_config(config: FootballConfig | None, overrides: dict[str, Any]) -> FootballConfig:
+    """A view's config: ``config`` with ``overrides`` applied, or one made from ``overrides`` alone."""
+    if config is None:
+        return make_config(**overrides)
+    return config.replace(**overrides) if overrides else config

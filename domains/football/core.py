@@ -17,7 +17,7 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from domains.base import DomainError, check_reward_setting
-from domains.football.config import FootballConfig, make_config
+from domains.football.config import FootballConfig, make_config, resolve_config
 from domains.football.render import render_frame
 from domains.football.sim import N_ACTIONS, OBS_ACTIVE, OBS_SIZE, STICKY_SIZE, FootballSim, checkpoint_reward
 
@@ -50,10 +50,7 @@ class FootballParallelEnv(ParallelEnv):
     def __init__(self, reward: str = "sparse", render_mode: str | None = None,
                  config: FootballConfig | None = None, **kwargs: Any) -> None:
         check_reward_setting(reward)
-        if config is None:
-            config = make_config(**kwargs)
-        elif kwargs:
-            config = config.replace(**kwargs)
+        config = resolve_config(config, kwargs)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise DomainError(f"unknown render_mode {render_mode!r} (valid: rgb_array)")
         if config.backend != "standin":

@@ -40,7 +40,7 @@ from pettingzoo import ParallelEnv
 
 from domains import base
 from domains.base import DomainError, check_reward_setting
-from domains.football.config import FootballConfig, make_config
+from domains.football.config import FootballConfig, make_config, resolve_config
 from domains.football.core import observation_space
 from domains.football.sim import N_ACTIONS, OBS_SIZE
 
@@ -242,10 +242,7 @@ class GRFParallelEnv(ParallelEnv):
     def __init__(self, reward: str = "sparse", render_mode: str | None = None,
                  config: FootballConfig | None = None, **kwargs: Any) -> None:
         check_reward_setting(reward)
-        if config is None:
-            config = make_config(**kwargs)
-        elif kwargs:
-            config = config.replace(**kwargs)
+        config = resolve_config(config, kwargs)
         _check(config, render_mode)
         self.config = config
         self.reward_setting = reward
