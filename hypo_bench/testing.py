@@ -106,8 +106,9 @@ def check_sim_state_hooks(original: gym.Env, fresh: gym.Env, choose_action: Call
                           steps: int = 1500, info_keys: tuple[str, ...] = ("sparse_reward", "dense_reward")) -> int:
     """Put ``original``'s ``get_sim_state()``, through a checkpoint file's safe save and load (plain data
     only), into ``fresh`` (another env of the task, reset from another seed), then step both with the
-    same actions, ``choose_action(original)`` each step, resetting each when its episode ends: asserts
-    the same observations, rewards, flags, ``info_keys`` values and next episodes' first observations.
+    same actions, ``choose_action(original)`` each step, resetting each when its episode ends: asserts the
+    same observations, rewards, flags, ``info_keys`` values (None where absent) and next episodes' first
+    observations.
     Returns how many episodes ended (so a test can ask that the reset RNG was exercised)."""
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "sim_state.pt"
@@ -119,7 +120,7 @@ def check_sim_state_hooks(original: gym.Env, fresh: gym.Env, choose_action: Call
         for env, trace in zip((original, fresh), traces, strict=True):
             obs, reward, terminated, truncated, info = env.step(action)
             trace.append((np.asarray(obs).tobytes(), float(reward), terminated, truncated,
-                          *(info[key] for key in info_keys)))
+                          *(info.get(key) for key in info_keys)))
             if terminated or truncated:
                 trace.append(np.asarray(env.reset()[0]).tobytes())
     for step, (a, b) in enumerate(zip(*traces, strict=True)):

@@ -16,12 +16,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import ROOT, only_run_dir, run_cli
+from conftest import ROOT, TINY, only_run_dir, run_cli
 
 from domains.base import DomainError
 from domains.football import DOMAIN, make_env, parallel_env
 from domains.football import sim as S
 from domains.football.config import GRF_SCENARIOS, make_config
+from hypo_bench.testing import check_sim_state_hooks
 
 GRF_SKIP = "gfootball (the real GRF engine) is not installed: docker/install-grf.sh builds it (CI does not)"
 ACADEMY = ("academy_3_vs_1_with_keeper", "academy_corner", "academy_counterattack_easy", "academy_counterattack_hard",
@@ -337,6 +338,46 @@ def test_seeding_repeats_an_episode_whatever_came_before(grf):
 
 
 @pytest.mark.parametrize("task", ["breakthrough", "3v1"])
+def test_a_restored_sim_state_continues_the_same_episodes(grf, task):
+    """A restored state (through a checkpoint file, into another env reset from another seed), mid-episode with
+    checkpoints collected, gives the same steps and next episodes: what makes a resumed training on the engine the
+    uninterrupted one. catches: a Python-side value gfootball keeps beside the engine (the checkpoints collected,
+    the previous game mode and owner, the reset RNG) left out of the state."""
+    original, fresh = DOMAIN.make(task, reward="dense", backend="grf"), DOMAIN.make(task, reward="dense", backend="grf")
+
+    def collected(env) -> int:
+        return sum(env.unwrapped.match._checkpoint_wrapper()._collected_checkpoints.values())
+
+    original.reset(seed=3)
+    fresh.reset(seed=99)
+    fresh.step(0)
+    # Running forward (action 5) collects checkpoints: the original holds more than the fresh env when restored,
+    # and running on collects more (paid once on the original, twice on an env that kept its own count).
+    while collected(original) <= collected(fresh):
+        _, _, terminated, truncated, _ = original.step(5)
+        assert not (terminated or truncated), "running forward lost the ball before a checkpoint"
+    rng = np.random.default_rng(0)
+    steps = iter(range(10**6))
+    ended = check_sim_state_hooks(original, fresh, lambda env: 5 if next(steps) < 20 or rng.random() < 0.3
+                                  else int(rng.integers(19)), steps=600,
+                                  info_keys=("sparse_reward", "dense_reward", "active", "end_reason"))
+    assert ended >= 3, "too few episodes ended to test the reset RNG"
+    original.close()
+    fresh.close()
+
+
+def test_a_damaged_engine_state_is_one_domain_error(grf):
+    # catches: the damaged snapshot reaching the engine, which ends the process instead of raising
+    env = DOMAIN.make("3v1", backend="grf")
+    env.reset(seed=0)
+    state = env.unwrapped.get_sim_state()
+    state["match"]["engine"] = b"not an engine state"
+    with pytest.raises(DomainError):
+        env.unwrapped.set_sim_state(state)
+    env.close()
+
+
+@pytest.mark.parametrize("task", ["breakthrough", "3v1"])
 def test_reset_layout_equals_the_standins(grf, task):
     # catches: the right team not turned into GRF's own frame, a wrong carrier or player order, missing
     # players not -1; GRF reports positions about 1% larger than the scenario places them (measured)
@@ -395,3 +436,38 @@ def test_the_cli_trains_ppo_on_the_real_engine(grf, tmp_path):
     assert '"backend": "grf"' in config
     shown = run_cli("--domain", "football", "--set", "env.backend=grf", "--algo", "ppo", "--show-config")
     assert shown.returncode == 0 and any(line.split()[:2] == ["backend", "grf"] for line in shown.stdout.splitlines())
+
+
+def test_a_resumed_training_on_the_engine_is_the_uninterrupted_one(grf, tmp_path):
+    # catches: the grf envs missing the harness's simulator-state hooks (a resume would reseed the engine's
+    # episodes and a run spanning sessions would not be the one its command makes)
+    import csv
+    import json
+    import shutil
+
+    from hypo_bench.files import load_state, save_state
+
+    def rows(run_dir):
+        with open(run_dir / "metrics.csv", newline="") as fh:
+            return [{k: v for k, v in row.items() if k not in ("wall_time_s", "charts/SPS")}
+                    for row in csv.DictReader(fh)]
+
+    demos = ROOT / "hypo_bench" / "data" / "football" / "3v1" / "demos"
+    args = ["--domain", "football", "--task", "3v1", "--set", "env.backend=grf", "--algo", "hypo", "--steps", "1024",
+            "--demos", str(demos), "--seed", "1", *TINY, "--set", "train.eval_every=256",
+            "--set", "train.snapshot_policies=true"]
+    full = tmp_path / "full"
+    proc = run_cli(*args, "--out", str(full), timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    full_dir = only_run_dir(full)
+    run_dir = tmp_path / "resumed" / full_dir.name
+    shutil.copytree(full_dir, run_dir)
+    (run_dir / "summary.json").unlink()
+    state = load_state(run_dir / "checkpoints" / f"step_{512:09d}.pt", "checkpoint")
+    assert state["global_step"] == 512 and len(state["sim_states"]) == 2
+    save_state(state, run_dir / "checkpoints" / "last.pt")
+    proc = run_cli("--resume", str(run_dir), "--no-progress", timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert rows(run_dir) == rows(full_dir)
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert (summary["resumed_at"], summary["reseeded_at"]) == ([512], [])

@@ -157,6 +157,51 @@ class _Match:
             self._prev_owner = owner
         return dense, score, done, reason
 
+    def _checkpoint_wrapper(self) -> Any:
+        env = self.env
+        while not isinstance(env, self.wrappers.CheckpointRewardWrapper):
+            env = env.env
+        return env
+
+    def get_state(self) -> dict[str, Any]:
+        """The match where it stands, as plain data: the engine's own snapshot (bytes) and the Python-side
+        values gfootball keeps beside it (its ``get_state`` pickles those; this never unpickles)."""
+        core = self.game._env  # gfootball's FootballEnvCore; its _env is the C++ engine
+        kept = core._state
+        engine = bytes(core._env.get_state(b""))
+        return {
+            "engine": engine, "engine_sha256": hashlib.sha256(engine).hexdigest(),
+            "engine_state": int(core._env.state), "waiting": int(core._env.waiting_for_game_count),
+            "score_diff": int(kept.previous_score_diff), "grf_mode": int(kept.previous_game_mode),
+            "grf_owner": int(kept.prev_ball_owned_team),
+            "collected": {int(k): int(v) for k, v in self._checkpoint_wrapper()._collected_checkpoints.items()},
+            "seed": int(self.game._config["game_engine_random_seed"]),
+            "reverse": bool(self.game._config["reverse_team_processing"]),
+            "prev_mode": int(self._prev_mode), "prev_owner": int(self._prev_owner),
+        }
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Put back what :meth:`get_state` returned. The engine parses its snapshot in C++ and ends the process
+        on one it cannot read, so a snapshot whose digest is not the one saved with it is refused first (a
+        damaged checkpoint; a checkpoint made to harm is trusted no more than any other native file)."""
+        engine = bytes(state["engine"])
+        if hashlib.sha256(engine).hexdigest() != state.get("engine_sha256"):
+            raise DomainError("the saved GRF engine state is damaged (its digest does not match)")
+        cfg, core = self.game._config, self.game._env
+        cfg["game_engine_random_seed"], cfg["reverse_team_processing"] = int(state["seed"]), bool(state["reverse"])
+        core._env.set_state(engine)
+        core._env.state = type(core._env.state).values[int(state["engine_state"])]
+        core._env.waiting_for_game_count = int(state["waiting"])
+        if not core._retrieve_observation():
+            raise DomainError("the saved GRF engine state does not hold a match in play")
+        kept = core._state
+        kept.previous_score_diff, kept.previous_game_mode = int(state["score_diff"]), int(state["grf_mode"])
+        kept.prev_ball_owned_team = int(state["grf_owner"])
+        self._checkpoint_wrapper()._collected_checkpoints = {int(k): int(v) for k, v in state["collected"].items()}
+        self.game._cached_observation = None
+        self.raw = self.game.observation()
+        self._prev_mode, self._prev_owner = int(state["prev_mode"]), int(state["prev_owner"])
+
     def observation(self, raw: dict, sticky: bool, low: np.ndarray, high: np.ndarray,
                     active: int | None = None) -> np.ndarray:
         """simple115v2 by gfootball's own conversion (+ the sticky bits), clipped into the stand-in's Box."""
@@ -223,6 +268,16 @@ class GRFFootballEnv(gym.Env):
         reward = info["dense_reward"] if self.reward_setting == "dense" else sparse
         terminated = done and reason != "time_limit"
         return self._obs(), reward, terminated, done and not terminated, info
+
+    # The harness's optional exact-resume hook (domains.base.SIM_STATE_HOOKS), as plain data.
+    def get_sim_state(self) -> dict[str, Any]:
+        """The match (:meth:`_Match.get_state`) and the reset RNG."""
+        return {"match": self.match.get_state(), "rng": self.np_random.bit_generator.state}
+
+    def set_sim_state(self, state: dict[str, Any]) -> None:
+        """Put back what :meth:`get_sim_state` returned."""
+        self.match.set_state(state["match"])
+        self.np_random.bit_generator.state = state["rng"]
 
     def render(self) -> None:
         return None
