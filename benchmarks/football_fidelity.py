@@ -10,6 +10,9 @@ backend, the same seeds and the same measurements:
 * ``random``, ``expert``, ``partial_expert``: goal rate (Wilson 95% interval), episode length (mean and
   95% interval) and how episodes ended, for a uniform-random policy and the task's shipped policies
   (greedy), each over its own fresh seeds;
+* ``policies`` (``--policy NAME=PATH``, repeatable): any other policy file or training checkpoint (a run's
+  ``checkpoints/last.pt``: its final policy), measured as the shipped ones; ``--only-policies`` measures
+  just those (the transfer of policies trained on one backend, evaluated on both);
 * ``probes`` (the multi-agent view, only the ball carrier driven, every other left player left to the
   backend: the stand-in's scripted teammates, GRF's built-in AI): ``run_at_defender`` (the carrier runs
   right: the step the opponents take the ball), ``teammates`` (the same episodes: the other attackers'
@@ -39,7 +42,8 @@ LEFT, RIGHT, BALL, OWNER = slice(0, 22), slice(44, 66), slice(88, 91), slice(94,
 """simple115v2: left players' (x, y), right players' (x, y), the ball (x, y, z), owner (none, left, right)."""
 RIGHT_ACTION, SHORT_PASS, IDLE = 5, 11, 0
 """GRF's action numbers."""
-SEED_BASES = {"layout": 0, "random": 100_000, "expert": 200_000, "partial_expert": 300_000, "probes": 400_000}
+SEED_BASES = {"layout": 0, "random": 100_000, "expert": 200_000, "partial_expert": 300_000, "probes": 400_000,
+              "policies": 500_000}
 """First episode seed of each measurement (the same on both backends)."""
 
 
@@ -184,6 +188,12 @@ def probes(task: str, backend: str, n: int) -> dict[str, Any]:
                            "steps_after_press": mean_interval(released) if len(released) > 1 else released}}
 
 
+def measure_policies(task: str, backend: str, policies: dict[str, Path], n: int) -> dict[str, Any]:
+    """``policies`` by name, each over the same ``n`` fresh seeds."""
+    return {name: {**episodes(task, backend, policy_actor(path), n, SEED_BASES["policies"]), "path": str(path)}
+            for name, path in policies.items()}
+
+
 def measure(task: str, backend: str, random_episodes: int, policy_episodes: int, probe_episodes: int,
             data: Path) -> dict[str, Any]:
     """Every measurement of one backend."""
@@ -232,23 +242,49 @@ def main() -> None:
     p.add_argument("--random-episodes", type=int, default=1000)
     p.add_argument("--policy-episodes", type=int, default=200)
     p.add_argument("--probe-episodes", type=int, default=20)
+    p.add_argument("--policy", action="append", default=[], metavar="NAME=PATH",
+                   help="another policy file or checkpoint to measure on each backend (repeatable)")
+    p.add_argument("--only-policies", action="store_true", help="measure only the --policy ones")
     p.add_argument("--out", type=Path)
     args = p.parse_args()
+    policies = {}
+    for item in args.policy:
+        name, sep, path = item.partition("=")
+        if not sep or not name or not Path(path).is_file():
+            p.error(f"--policy {item!r}: NAME=PATH of an existing file expected")
+        policies[name] = Path(path)
+    if args.only_policies and not policies:
+        p.error("--only-policies needs at least one --policy")
     data = Path(__file__).resolve().parent.parent / "hypo_bench" / "data" / "football" / args.task
     command = "python benchmarks/football_fidelity.py " + " ".join(
-        f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items() if v is not None)
+        f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items()
+        if v not in (None, False, []) and k != "policy") + "".join(f" --policy {item}" for item in args.policy)
     # An existing file of the same task keeps the other backends' results (each with its own command).
     record = json.loads(args.out.read_text()) if args.out and args.out.exists() else {}
     if record.get("task") != args.task:
         record = {"task": args.task, "results": {}, "commands": {}, "versions": {}}
     for backend in args.backends.split(","):
-        record["results"][backend] = measure(args.task, backend, args.random_episodes, args.policy_episodes,
-                                             args.probe_episodes, data)
-        record["commands"][backend], record["versions"][backend] = command, provenance.versions()
+        if args.only_policies:
+            measured = measure_policies(args.task, backend, policies, args.policy_episodes)
+            record.setdefault("policies", {}).setdefault(backend, {}).update(measured)
+            record.setdefault("policy_commands", {})[backend] = command
+        else:
+            record["results"][backend] = measure(args.task, backend, args.random_episodes, args.policy_episodes,
+                                                 args.probe_episodes, data)
+            if policies:
+                record.setdefault("policies", {}).setdefault(backend, {}).update(
+                    measure_policies(args.task, backend, policies, args.policy_episodes))
+            record["commands"][backend] = command
+        record["versions"][backend] = provenance.versions()
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(record, indent=1) + "\n")
-    print(markdown(args.task, record["results"]))
+    if record["results"] and not args.only_policies:
+        print(markdown(args.task, record["results"]))
+    for backend, measured in record.get("policies", {}).items():
+        for name, r in measured.items():
+            print(f"{backend} {name}: {r['goals']}/{r['episodes']} goals ({100 * r['goal_rate']:.1f}%, "
+                  f"{100 * r['goal_rate_low']:.1f}-{100 * r['goal_rate_high']:.1f}), length {r['length']['mean']:.1f}")
 
 
 if __name__ == "__main__":

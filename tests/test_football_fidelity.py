@@ -42,3 +42,26 @@ def test_the_stand_in_measurements_are_the_known_layout_and_repeat(fidelity):
         a, b = dict(first[part]), dict(second[part])
         a.pop("steps_per_s", None), b.pop("steps_per_s", None)
         assert a == b, part
+
+
+def test_only_policies_adds_them_and_keeps_what_the_file_held(tmp_path):
+    # catches: --only-policies replacing the backend's measured results, or the policy not measured on it
+    import json
+    import subprocess
+    import sys
+
+    expert = SCRIPT.parent.parent / "hypo_bench" / "data" / "football" / "3v1" / "expert.pt"
+    out = tmp_path / "3v1.json"
+    out.write_text(json.dumps({"task": "3v1", "results": {"standin": {"kept": 1}}, "commands": {}, "versions": {}}))
+    proc = subprocess.run([sys.executable, str(SCRIPT), "--task", "3v1", "--backends", "standin", "--only-policies",
+                           "--policy", f"trained={expert}", "--policy-episodes", "3", "--out", str(out)],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    record = json.loads(out.read_text())
+    assert record["results"] == {"standin": {"kept": 1}}
+    measured = record["policies"]["standin"]["trained"]
+    assert measured["episodes"] == 3 and measured["path"] == str(expert)
+    command = record["policy_commands"]["standin"]
+    assert "--only-policies" in command and f"--policy trained={expert}" in command
+    bad = subprocess.run([sys.executable, str(SCRIPT), "--only-policies"], capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and "--policy" in bad.stderr
