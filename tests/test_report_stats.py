@@ -467,3 +467,10 @@ def test_a_run_made_from_an_edited_tree_is_reported_as_not_its_commit(tmp_path):
     assert report.main([str(tmp_path / "runs"), "--out", str(tmp_path / "out")]) == 0
     text = (tmp_path / "out" / "table.md").read_text()
     assert "Project commit: abcdef01 (2 runs), abcdef01 with uncommitted changes (1 runs)." in text
+
+
+def test_counted_values_say_run_or_runs():
+    from hypo_bench.report.runs import _counted
+
+    assert _counted({"b": 5, "a": 1}) == "a (1 run), b (5 runs)"
+    assert _counted({"a": 3}) == "a"

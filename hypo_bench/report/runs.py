@@ -287,7 +287,7 @@ def _counted(counts: dict[Any, int], fmt: Any = str) -> str:
     """One value as itself; several, each with its number of runs."""
     if len(counts) == 1:
         return fmt(next(iter(counts)))
-    return ", ".join(f"{fmt(k)} ({n} runs)" for k, n in sorted(counts.items()))
+    return ", ".join(f"{fmt(k)} ({n} run{'s' if n != 1 else ''})" for k, n in sorted(counts.items()))
 
 
 def provenance_lines(run_dirs: list[Path]) -> list[str]:
