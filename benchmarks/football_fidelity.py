@@ -264,6 +264,7 @@ def main() -> None:
     if record.get("task") != args.task:
         record = {"task": args.task, "results": {}, "commands": {}, "versions": {}}
     for backend in args.backends.split(","):
+        versions = provenance.versions()  # before measuring: the commit that runs, not the one at the end
         if args.only_policies:
             measured = measure_policies(args.task, backend, policies, args.policy_episodes)
             record.setdefault("policies", {}).setdefault(backend, {}).update(measured)
@@ -275,7 +276,7 @@ def main() -> None:
                 record.setdefault("policies", {}).setdefault(backend, {}).update(
                     measure_policies(args.task, backend, policies, args.policy_episodes))
             record["commands"][backend] = command
-        record["versions"][backend] = provenance.versions()
+        record["versions"][backend] = versions
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(record, indent=1) + "\n")
