@@ -453,7 +453,7 @@ def test_reports_say_the_budget_versions_and_commit_the_runs_recorded(tmp_path, 
     assert report.main([str(tmp_path / "runs"), "--out", str(tmp_path / "out")]) == 0
     text = (tmp_path / "out" / "table.md").read_text()
     assert "Runs: 3; env steps per run: 11,000." in text
-    assert "torch 2.12.0 (1 runs), 2.13.0+cpu (2 runs), mujoco 4.1.0." in text
+    assert "torch 2.12.0 (1 run), 2.13.0+cpu (2 runs), mujoco 4.1.0." in text
     assert "Project commit: abcdef01." in text and "dirty" not in text and "uncommitted" not in text
 
 
@@ -466,7 +466,7 @@ def test_a_run_made_from_an_edited_tree_is_reported_as_not_its_commit(tmp_path):
         (run / "config.json").write_text(json.dumps(record))
     assert report.main([str(tmp_path / "runs"), "--out", str(tmp_path / "out")]) == 0
     text = (tmp_path / "out" / "table.md").read_text()
-    assert "Project commit: abcdef01 (2 runs), abcdef01 with uncommitted changes (1 runs)." in text
+    assert "Project commit: abcdef01 (2 runs), abcdef01 with uncommitted changes (1 run)." in text
 
 
 def test_counted_values_say_run_or_runs():
