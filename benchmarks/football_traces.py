@@ -1,0 +1,147 @@
+"""Record football traces on a backend, and compare the stand-in's against the real engine's.
+
+    python benchmarks/football_traces.py record --task 3v1 --backend grf --out runs/traces
+    python benchmarks/football_traces.py record --task 3v1 --backend standin --out runs/traces
+    python benchmarks/football_traces.py report --task 3v1 --traces runs/traces --out results/football-traces/3v1.json
+
+``record`` needs the grf backend (docker/install-grf.sh) for ``--backend grf``. It writes
+``OUT/TASK/BACKEND/POLICY.npz`` (and ``.json``) for each ``--policies`` entry: ``random`` (uniform),
+``builtin`` (nobody driven: GRF's built-in AI, the stand-in's scripted players), the probes
+``run_at_defender`` and ``short_pass`` (only the carrier driven), the task's shipped ``expert`` and
+``partial_expert`` (greedy), and ``NAME=PATH`` for any other policy file or checkpoint. Each policy's
+episodes use the same seeds on both backends. ``report`` computes every statistic of
+:mod:`domains.football.traces` on both and prints the table: the stand-in's value, the real engine's
+mean and 95% interval, and whether the stand-in agrees (inside the interval or within 15%).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from domains.football.traces import TEAM_POLICIES, Trace, compare, record_single, record_team
+from hypo_bench import provenance
+
+DEFAULT_POLICIES = ("random", "builtin", "run_at_defender", "short_pass", "expert", "partial_expert")
+SEED_BASES = {"random": 100_000, "builtin": 600_000, "run_at_defender": 400_000, "short_pass": 420_000,
+              "expert": 200_000, "partial_expert": 300_000}
+"""First episode seed of each policy (the same on both backends); other policies start at 500,000."""
+DATA = Path(__file__).resolve().parent.parent / "hypo_bench" / "data" / "football"
+
+
+def task_settings(task: str, backend: str) -> dict[str, Any]:
+    """The task's own settings (as ``hypo_bench.run`` builds it) and the backend."""
+    from domains.football import DOMAIN
+
+    return {**DOMAIN.task(task).kwargs, "backend": backend}
+
+
+def layout_counts(task: str) -> tuple[int, int, int]:
+    """Left players, right players and the carrier's index of the task."""
+    from domains.football.config import make_config
+
+    layout = make_config(task=task).layout()
+    return len(layout.left), len(layout.right), layout.carrier
+
+
+def greedy(path: Path):
+    """The greedy action of a policy file or checkpoint."""
+    from hypo_bench.policies import load_policy
+
+    policy = load_policy(path)
+    return lambda obs, rng: int(np.asarray(policy.act(obs[None], deterministic=True).actions).reshape(-1)[0])
+
+
+def record(task: str, backend: str, name: str, path: Path | None, episodes: int, command: str) -> Trace:
+    """One policy's trace on one backend."""
+    from domains.football import make_env, parallel_env
+
+    n_left, n_right, carrier = layout_counts(task)
+    settings = task_settings(task, backend)
+    seed_base = SEED_BASES.get(name, 500_000)
+    meta = {"task": task, "backend": backend, "policy": name, "policy_path": None if path is None else str(path),
+            "episodes": episodes, "seed_base": seed_base, "settings": settings, "carrier": carrier,
+            "command": command, "versions": provenance.versions()}
+    if name in TEAM_POLICIES:
+        env = parallel_env(**settings)
+        try:
+            return record_team(env, name, carrier, episodes, seed_base, n_left, n_right, meta)
+        finally:
+            env.close()
+    act = (lambda obs, rng: int(rng.integers(19))) if name == "random" else greedy(path)
+    env = make_env(**settings)
+    try:
+        return record_single(env, act, episodes, seed_base, n_left, n_right, meta)
+    finally:
+        env.close()
+
+
+def policies_of(task: str, items: list[str]) -> dict[str, Path | None]:
+    out: dict[str, Path | None] = {}
+    for item in items:
+        name, sep, path = item.partition("=")
+        if sep:
+            out[name] = Path(path)
+        elif name in ("expert", "partial_expert"):
+            out[name] = DATA / task / f"{name}.pt"
+        elif name == "random" or name in TEAM_POLICIES:
+            out[name] = None
+        else:
+            raise SystemExit(f"football_traces: unknown policy {item!r} (a built-in name or NAME=PATH)")
+    return out
+
+
+def markdown(task: str, report: dict[str, list[dict[str, Any]]]) -> str:
+    lines = [f"| {task}: policy | statistic | stand-in | real GRF [95%] | agrees |", "|---|---|---|---|---|"]
+    for policy, rows in report.items():
+        for r in rows:
+            s, g = r["standin"], r["real"]
+            lines.append(f"| {policy} | {r['statistic']} | {s['mean']:.3f} (n {s['n']}) | {g['mean']:.3f} "
+                         f"[{g['low']:.3f}, {g['high']:.3f}] (n {g['n']}) | {'yes' if r['agrees'] else '**no**'} |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="command", required=True)
+    rec = sub.add_parser("record", help="record traces of the policies on one backend")
+    rec.add_argument("--task", default="3v1", choices=("3v1", "breakthrough"))
+    rec.add_argument("--backend", default="grf", choices=("standin", "grf"))
+    rec.add_argument("--policies", default=",".join(DEFAULT_POLICIES))
+    rec.add_argument("--episodes", type=int, default=100)
+    rec.add_argument("--out", type=Path, required=True)
+    rep = sub.add_parser("report", help="the stand-in's traces against the real engine's")
+    rep.add_argument("--task", default="3v1", choices=("3v1", "breakthrough"))
+    rep.add_argument("--traces", type=Path, required=True, help="the folder record wrote (TASK/BACKEND/POLICY.npz)")
+    rep.add_argument("--out", type=Path)
+    args = p.parse_args()
+    if args.command == "record":
+        command = (f"python benchmarks/football_traces.py record --task {args.task} --backend {args.backend} "
+                   f"--policies {args.policies} --episodes {args.episodes} --out {args.out}")
+        for name, path in policies_of(args.task, args.policies.split(",")).items():
+            trace = record(args.task, args.backend, name, path, args.episodes, command)
+            trace.save(args.out / args.task / args.backend / f"{name}.npz")
+            print(f"{args.backend} {name}: {trace.episodes} episodes, {len(trace.action)} steps, "
+                  f"{int(trace.goal.sum())} goals")
+        return
+    folder = args.traces / args.task
+    carrier = layout_counts(args.task)[2]
+    report = {}
+    for real_path in sorted((folder / "grf").glob("*.npz")):
+        standin_path = folder / "standin" / real_path.name
+        if standin_path.exists():
+            report[real_path.stem] = compare(Trace.load(standin_path), Trace.load(real_path), carrier)
+    if not report:
+        raise SystemExit(f"football_traces: no policy traced on both backends under {folder}")
+    print(markdown(args.task, report))
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps({"task": args.task, "report": report}, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
