@@ -366,6 +366,29 @@ def test_a_restored_sim_state_continues_the_same_episodes(grf, task):
     fresh.close()
 
 
+def test_a_state_restored_one_step_before_the_episode_ends(grf):
+    """catches: gfootball's step count left at the fresh env's 0, so the restored episode's last step looks like a
+    first step and gfootball writes a dump with the writer it has just dropped (an AttributeError that ended a
+    resumed training on the engine)."""
+    original, fresh = DOMAIN.make("3v1", backend="grf"), DOMAIN.make("3v1", backend="grf")
+    original.reset(seed=4)
+    length = 0
+    while True:  # run at the defender until the episode ends
+        _, _, terminated, truncated, _ = original.step(5)
+        length += 1
+        if terminated or truncated:
+            break
+    assert length > 2
+    original.reset(seed=4)
+    for _ in range(length - 1):
+        original.step(5)
+    fresh.reset(seed=99)
+    ended = check_sim_state_hooks(original, fresh, lambda env: 5, steps=40, info_keys=("end_reason",))
+    assert ended >= 2
+    original.close()
+    fresh.close()
+
+
 def test_a_damaged_engine_state_is_one_domain_error(grf):
     # catches: the damaged snapshot reaching the engine, which ends the process instead of raising
     env = DOMAIN.make("3v1", backend="grf")

@@ -62,10 +62,11 @@ def _gfootball() -> types.SimpleNamespace:
             warnings.simplefilter("ignore")
             import gfootball_engine  # noqa: F401  (a build without its engine would fail later, less clearly)
             from gfootball import env as football
-            from gfootball.env import scenario_builder, wrappers
+            from gfootball.env import observation_processor, scenario_builder, wrappers
     except ImportError as exc:
         raise DomainError(INSTALL_HINT) from exc
-    return types.SimpleNamespace(football=football, scenario_builder=scenario_builder, wrappers=wrappers)
+    return types.SimpleNamespace(football=football, scenario_builder=scenario_builder, wrappers=wrappers,
+                                 observation_processor=observation_processor)
 
 
 def register_scenario(config: FootballConfig) -> str:
@@ -102,6 +103,7 @@ class _Match:
     def __init__(self, config: FootballConfig, controllers: int, action_set: str) -> None:
         grf = _gfootball()
         self.wrappers = grf.wrappers
+        self._observation_processor = grf.observation_processor.ObservationProcessor
         level = register_scenario(config)
         self.logdir = tempfile.mkdtemp(prefix="hypo_bench_grf_")  # dumps and videos are off; GRF wants a folder
         try:
@@ -178,6 +180,7 @@ class _Match:
             "seed": int(self.game._config["game_engine_random_seed"]),
             "reverse": bool(self.game._config["reverse_team_processing"]),
             "prev_mode": int(self._prev_mode), "prev_owner": int(self._prev_owner),
+            "step_count": int(core._step_count),
         }
 
     def set_state(self, state: dict[str, Any]) -> None:
@@ -197,6 +200,12 @@ class _Match:
         kept = core._state
         kept.previous_score_diff, kept.previous_game_mode = int(state["score_diff"]), int(state["grf_mode"])
         kept.prev_ball_owned_team = int(state["grf_owner"])
+        # gfootball writes a dump on an episode's first step and drops its dump writer when an episode ends: a
+        # restored episode that ends on its next step must not look like a first step. (States saved before this
+        # value was kept: the engine's own step count, the same number after an academy reset.)
+        core._step_count = int(state.get("step_count", core._step))
+        if core._trace is None:
+            core._trace = self._observation_processor(core._config)
         self._checkpoint_wrapper()._collected_checkpoints = {int(k): int(v) for k, v in state["collected"].items()}
         self.game._cached_observation = None
         self.raw = self.game.observation()
