@@ -360,7 +360,7 @@ def _shot_angle_spread(distance_m: float, trials: int = 400, **config) -> float:
         sim.reset(seed)
         p = sim.left[1]
         p.x, p.y, p.vx, p.vy, p.fx, p.fy = S.HALF_LENGTH - distance_m, 0.0, 0.0, 0.0, 1.0, 0.0
-        sim.set_ball(p.x + S.BALL_OFFSET, 0.0, owner=p)
+        sim.set_ball(p.x + sim.cfg.ball_offset, 0.0, owner=p)
         sim.step([None, S.SHOT, None, None])
         angles.append(math.atan2(sim.bvy, sim.bvx))
     return float(np.std(angles))

@@ -7,14 +7,19 @@ Positions are in GRF's normalized units (x in [-1, 1] toward the opponent goal, 
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from dataclasses import dataclass, fields
+from pathlib import Path
 from typing import Any
 
 from domains.base import DomainError, setting
 
 TASKS = ("breakthrough", "3v1")
 BACKENDS = ("standin", "grf")
+DYNAMICS = ("v1", "calibrated")
+CALIBRATED_FILE = Path(__file__).with_name("calibrated.json")
+"""The knobs fitted to the real GRF engine (written by benchmarks/football_calibrate.py)."""
 GRF_SCENARIOS = {"breakthrough": "breakthrough", "3v1": "academy_3_vs_1_with_keeper"}
 """The GRF scenario each task runs on the grf backend (``breakthrough`` ships in domains/football/grf_scenarios)."""
 MAX_PLAYERS = 11
@@ -48,6 +53,10 @@ class FootballConfig:
     """Scenario: ``breakthrough`` (3 attackers vs a defensive line + keeper) or ``3v1`` (GRF academy)."""
     backend: str = setting("standin", choices=BACKENDS)
     """Simulator: ``standin`` (this package's fast 2D one) or ``grf`` (the real GRF engine: docker/install-grf.sh)."""
+    dynamics: str = setting("v1", choices=DYNAMICS)
+    """Where the mechanics' knobs start from: ``v1`` (the stand-in as first built: every result made before the
+    calibration) or ``calibrated`` (fitted to the real GRF engine, domains/football/calibrated.json); a knob set
+    explicitly wins either way."""
     scenario: str | None = None
     """``grf`` backend only: a GRF academy scenario (``academy_...``) to run instead of the task's own (None)."""
     max_steps: int = setting(400, low=1, high=10**6)
@@ -121,6 +130,29 @@ class FootballConfig:
     """Multiplier on the shot error when shooting while sprinting (worse ball handling)."""
     pass_noise: float = setting(0.04, low=0)
     """Standard deviation (rad) of a short pass's direction error (long x1.5, high x2)."""
+    kick_delay: int = setting(0, low=0, high=30)
+    """Steps from a pass or shot press to the kick (0: on the press; GRF's kick takes a few steps)."""
+    kick_hold: int = setting(0, low=0, high=30)
+    """Steps that pressing the same kick again on the next steps can add to ``kick_delay`` (GRF: a held press)."""
+    ball_offset: float = setting(0.5, low=0)
+    """Metres ahead of its carrier at which a carried ball sits."""
+    ball_radius: float = setting(0.0, low=0)
+    """Metres the observation adds to the ball's height (GRF reports the ball's centre: 0.11 on the ground)."""
+    control_height: float = setting(1.8, low=0)
+    """A loose ball above this height (m) cannot be controlled by a field player."""
+    tackle_knock_speed: float = setting(0.0, low=0)
+    """A tackle knocks the ball loose at this speed (m/s, a random direction) instead of winning it (0: won)."""
+    tackle_knock_vz: float = setting(0.0, low=0)
+    """Upward speed (m/s) of a ball knocked loose by a tackle."""
+    press_distance: float = setting(0.0, low=0)
+    """The pressing defender holds this far (m) goal-side of the carrier (0: it runs at the carrier)."""
+    chase_radius: float = setting(0.0, low=0)
+    """The nearest defender goes for a loose ball only within this distance (m) of it, else holds its slot (0:
+    always)."""
+    mate_ahead: float = setting(6.0, low=-60, high=60)
+    """Scripted teammates without the ball run to this far (m) ahead of the ball (negative: behind it)."""
+    mate_width: float = setting(1.0, low=0, high=1)
+    """Scripted teammates' target y as a fraction of their start y, the rest taken toward the ball's y."""
 
     def __post_init__(self) -> None:
         if self.task not in TASKS:
@@ -132,6 +164,15 @@ class FootballConfig:
                 raise DomainError(f"scenario={self.scenario!r} needs backend=grf (the stand-in runs its tasks only)")
             if not isinstance(self.scenario, str) or not self.scenario.startswith("academy_"):
                 raise DomainError(f"scenario must name a GRF academy scenario (academy_...), got {self.scenario!r}")
+        if self.dynamics not in DYNAMICS:
+            raise DomainError(f"unknown football dynamics {self.dynamics!r} (valid: {', '.join(DYNAMICS)})")
+        for name in ("kick_delay", "kick_hold"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 30:
+                raise DomainError(f"{name} must be an integer in [0, 30] (steps), got {value!r}")
+        _check_number("mate_ahead", self.mate_ahead, positive=False, allow_negative=True)
+        if not -60 <= self.mate_ahead <= 60:
+            raise DomainError(f"mate_ahead must be in [-60, 60] (m), got {self.mate_ahead!r}")
         if not isinstance(self.max_steps, int) or self.max_steps <= 0:
             raise DomainError(f"max_steps must be a positive integer, got {self.max_steps!r}")
         if not isinstance(self.line_defenders, int) or not 1 <= self.line_defenders <= MAX_PLAYERS - 1:
@@ -145,11 +186,12 @@ class FootballConfig:
             "defender_speed", "keeper_speed", "tackle_radius", "control_radius", "mark_radius", "line_gap",
             "keeper_line", "keeper_rush_radius", "keeper_reach", "keeper_save_full_speed",
             "keeper_save_zero_speed", "ball_friction", "shot_noise", "shot_noise_per_m", "shot_clean_distance",
-            "pass_noise",
-            "sprint_shot_noise_factor", "dribble_tackle_factor", "carrier_speed_factor",
+            "pass_noise", "sprint_shot_noise_factor", "dribble_tackle_factor", "carrier_speed_factor",
+            "ball_offset", "ball_radius", "control_height", "tackle_knock_speed", "tackle_knock_vz", "press_distance",
+            "chase_radius",
         ):
             _check_number(name, getattr(self, name), positive=False)
-        for name in ("tackle_prob", "keeper_save_prob", "line_shift"):
+        for name in ("tackle_prob", "keeper_save_prob", "line_shift", "mate_width"):
             value = getattr(self, name)
             _check_number(name, value, positive=False)
             if value > 1:
@@ -190,8 +232,14 @@ class FootballConfig:
         return self.scenario if self.scenario is not None else GRF_SCENARIOS[self.task]
 
     def replace(self, **changes: Any) -> FootballConfig:
-        """A copy with some fields changed (validated again)."""
-        return make_config(**{**dataclasses.asdict(self), **changes})
+        """A copy with some fields changed (validated again). Changing ``dynamics`` moves the knobs still at the
+        old preset's values to the new one's."""
+        values = dataclasses.asdict(self)
+        new = changes.get("dynamics", self.dynamics)
+        if new != self.dynamics:
+            old = dynamics_preset(self.dynamics)
+            values = {k: v for k, v in values.items() if k not in old or v != old[k]}
+        return make_config(**{**values, **changes})
 
 
 def _check_number(name: str, value: Any, positive: bool, allow_negative: bool = False) -> None:
@@ -217,12 +265,31 @@ def _check_positions(name: str, positions: Any) -> None:
             raise DomainError(f"{name}: position ({x}, {y}) is outside the pitch |x| <= 1, |y| <= 0.42")
 
 
+def dynamics_preset(name: str) -> dict[str, Any]:
+    """The knobs a ``dynamics`` preset sets: none for ``v1`` (the field defaults), the fitted ones for
+    ``calibrated``."""
+    if name == "v1":
+        return {}
+    if name != "calibrated":
+        raise DomainError(f"unknown football dynamics {name!r} (valid: {', '.join(DYNAMICS)})")
+    try:
+        knobs = json.loads(CALIBRATED_FILE.read_text())["knobs"]
+    except (OSError, ValueError, KeyError) as exc:
+        raise DomainError(f"{CALIBRATED_FILE}: the calibrated knobs cannot be read ({exc})") from exc
+    known = {f.name for f in fields(FootballConfig)}
+    if not isinstance(knobs, dict) or set(knobs) - known:
+        raise DomainError(f"{CALIBRATED_FILE}: knobs must name FootballConfig fields")
+    return knobs
+
+
 def make_config(**config: Any) -> FootballConfig:
-    """Build a :class:`FootballConfig`, turning unknown fields into one clear :class:`DomainError`."""
+    """Build a :class:`FootballConfig`, turning unknown fields into one clear :class:`DomainError`. The
+    ``dynamics`` preset fills the knobs not given."""
     known = {f.name for f in fields(FootballConfig)}
     unknown = sorted(set(config) - known)
     if unknown:
         raise DomainError(f"unknown football config field(s): {', '.join(unknown)}")
+    config = {**dynamics_preset(config.get("dynamics", "v1")), **config}
     for side in ("left_positions", "right_positions"):
         if config.get(side) is not None:
             _check_positions(side, config[side])

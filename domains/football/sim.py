@@ -31,8 +31,8 @@ GOAL_HEIGHT = 2.44
 GRAVITY = 9.81
 AIR_DRAG = 0.1
 """Exponential decay rate (1/s) of a lofted ball's horizontal speed."""
-BALL_OFFSET = 0.5
-"""Metres ahead of its carrier at which a carried ball sits."""
+KICKS = frozenset({9, 10, 11, 12})
+"""The long, high and short pass and the shot: only the carrier kicks."""
 PLAYER_MARGIN = 2.0
 """Players may stand this far (m) outside the lines."""
 KICK_COOLDOWN = 3
@@ -41,8 +41,6 @@ SLIDE_STEPS = 8
 """Steps a sliding player stays down."""
 RECEIVE_RADIUS_BONUS = 0.5
 """Extra control radius (m) of a pass's intended receiver."""
-MAX_CONTROL_HEIGHT = 1.8
-"""A ball above this height (m) flies over field players."""
 MAX_CONTROL_SPEED = 30.0
 """A loose ball faster than this (m/s) cannot be controlled by a field player."""
 
@@ -132,7 +130,7 @@ class FootballSim:
         self.owner_team = 0
         self.prev_owner_team = 0
         self.last_touch_team = 0
-        self.bx = carrier.x + BALL_OFFSET
+        self.bx = carrier.x + self.cfg.ball_offset
         self.by = carrier.y
         self.bz = 0.0
         self.bvx = self.bvy = self.bvz = 0.0
@@ -145,12 +143,14 @@ class FootballSim:
         self.terminated = False
         self.truncated = False
         self.end_reason = ""
+        self.kick_player = -1  # a pressed kick waiting for kick_delay: who, which, first and last press, kicks at
+        self.kick_action = self.kick_start = self.kick_pressed = self.kick_at = 0
 
     # Everything a step or reset changes, as plain data (the harness's exact resume saves it in a
     # checkpoint); the rest (config, layout, derived constants) comes from the config alone.
     _BALL_AND_MATCH = ("owner_team", "prev_owner_team", "last_touch_team", "bx", "by", "bz", "bvx", "bvy", "bvz",
                        "shot", "keeper_cooldown", "steps", "game_mode", "scored", "terminated", "truncated",
-                       "end_reason")
+                       "end_reason", "kick_player", "kick_action", "kick_start", "kick_pressed", "kick_at")
     _FROM_CONFIG = frozenset({"cfg", "layout", "n_left", "n_right", "_alpha", "_decay", "_air_decay"})
 
     def get_state(self) -> dict:
@@ -171,6 +171,9 @@ class FootballSim:
 
     def set_state(self, state: dict) -> None:
         """Put back what :meth:`get_state` returned (from a sim of the same config)."""
+        missing = [k for k in self._BALL_AND_MATCH if k not in state["fields"]]
+        if missing:
+            raise ValueError(f"a state without {', '.join(missing)} (saved by another version of the simulator)")
         teams = []
         for side, (values, size) in enumerate(zip(state["players"], (self.n_left, self.n_right), strict=True)):
             if len(values) != size:
@@ -218,6 +221,8 @@ class FootballSim:
             a = actions[i]
             if a is not None and a != IDLE:
                 self._apply_action(p, a)
+        if self.kick_player >= 0:
+            self._pending_kick()
 
         self._move_left(actions)
         self._move_right()
@@ -256,7 +261,26 @@ class FootballSim:
                 p.vx = p.fx * 7.0
                 p.vy = p.fy * 7.0
         elif self.owner is p and not p.down:  # passes and shot: only the carrier kicks
-            self._kick(p, a)
+            if not self.cfg.kick_delay:
+                self._kick(p, a)
+            elif self.kick_player < 0:
+                self.kick_player, self.kick_action = p.index, a
+                self.kick_pressed = self.kick_start = self.steps
+                self.kick_at = self.steps + self.cfg.kick_delay
+            elif (self.kick_player == p.index and a == self.kick_action and self.kick_pressed == self.steps - 1
+                  and self.kick_at - self.kick_start < self.cfg.kick_delay + self.cfg.kick_hold):
+                # pressed again on the next step: held, so the kick comes one step later
+                self.kick_pressed = self.steps
+                self.kick_at += 1
+
+    def _pending_kick(self) -> None:
+        """Kick a pressed kick when its delay is over, or drop it once its kicker has lost the ball."""
+        p = self.left[self.kick_player]
+        if self.owner is not p or p.down:
+            self.kick_player = -1
+        elif self.steps >= self.kick_at:
+            self.kick_player = -1
+            self._kick(p, self.kick_action)
 
     # ------------------------------------------------------------------ kicks
     def _kick(self, p: Player, a: int) -> None:
@@ -404,8 +428,9 @@ class FootballSim:
         if p is self.receiver:  # meet the ball
             self._seek(p, self.bx + self.bvx * 0.3, self.by + self.bvy * 0.3, cfg.sprint_speed)
             return
-        tx = min(self.bx + 6.0, HALF_LENGTH - 12.0)
-        ty = p.home_y
+        tx = min(self.bx + cfg.mate_ahead, HALF_LENGTH - 12.0)
+        w = cfg.mate_width
+        ty = p.home_y if w == 1.0 else p.home_y * w + self.by * (1.0 - w)
         # keep away from the nearest opponent around the target
         best_d2, oy = 1e18, 0.0
         for q in self.right:
@@ -452,6 +477,8 @@ class FootballSim:
             d2 = (q.x - bx) ** 2 + (q.y - by) ** 2
             if d2 < best:
                 best, presser = d2, q
+        if owner is None and cfg.chase_radius and best > cfg.chase_radius * cfg.chase_radius:
+            presser = None  # a loose ball out of reach: everyone holds the line
         speed = cfg.defender_speed
         marked: list[Player] = []
         for q in self.right[1:]:
@@ -459,7 +486,12 @@ class FootballSim:
                 self._integrate(q, 0.0, 0.0)
                 continue
             if q is presser:
-                if owner is not None:
+                if owner is not None and owner.team == 0 and cfg.press_distance:
+                    gx, gy = HALF_LENGTH - owner.x, -owner.y  # hold goal-side of the carrier
+                    g = math.sqrt(gx * gx + gy * gy) or 1.0
+                    k = cfg.press_distance / g
+                    self._seek(q, owner.x + owner.vx * 0.3 + gx * k, owner.y + owner.vy * 0.3 + gy * k, speed)
+                elif owner is not None:
                     self._seek(q, owner.x + owner.vx * 0.3, owner.y + owner.vy * 0.3, speed)
                 else:
                     self._seek(q, bx + self.bvx * 0.3, by + self.bvy * 0.3, speed)
@@ -488,8 +520,9 @@ class FootballSim:
     def _carry(self) -> None:
         p = self.owner
         assert p is not None
-        self.bx = p.x + p.fx * BALL_OFFSET
-        self.by = p.y + p.fy * BALL_OFFSET
+        offset = self.cfg.ball_offset
+        self.bx = p.x + p.fx * offset
+        self.by = p.y + p.fy * offset
         self.bz = 0.0
         self.bvx, self.bvy, self.bvz = p.vx, p.vy, 0.0
 
@@ -504,8 +537,25 @@ class FootballSim:
             if q.down:
                 continue
             if (q.x - p.x) ** 2 + (q.y - p.y) ** 2 <= r2 and self.rng.random() < prob:
-                self._gain(q)
+                if cfg.tackle_knock_speed:
+                    self._knock_loose(p, q)
+                else:
+                    self._gain(q)
                 return
+
+    def _knock_loose(self, carrier: Player, tackler: Player) -> None:
+        """A tackle that knocks the ball off the carrier's foot: loose, in a random direction, bouncing up."""
+        angle = self.rng.uniform(-math.pi, math.pi)
+        speed = self.cfg.tackle_knock_speed
+        self.owner = None
+        self.owner_team = -1
+        self.last_touch_team = tackler.team
+        self.receiver = None
+        self.shot = False
+        carrier.cooldown = KICK_COOLDOWN
+        self.bvx = carrier.vx + speed * math.cos(angle)
+        self.bvy = carrier.vy + speed * math.sin(angle)
+        self.bvz = self.cfg.tackle_knock_vz
 
     def _gain(self, p: Player) -> None:
         self.owner = p
@@ -550,7 +600,7 @@ class FootballSim:
                         continue
                     radius = cfg.keeper_reach
                 else:
-                    if z > MAX_CONTROL_HEIGHT or speed > MAX_CONTROL_SPEED:
+                    if z > cfg.control_height or speed > MAX_CONTROL_SPEED:
                         continue
                     radius = cfg.control_radius + (RECEIVE_RADIUS_BONUS if p is self.receiver else 0.0)
                 px, py = p.x - x0, p.y - y0
@@ -615,7 +665,7 @@ class FootballSim:
                 buf[off_dir + j + 1] = p.vy * diy
         buf[88] = self.bx * ix
         buf[89] = self.by * iy
-        buf[90] = self.bz
+        buf[90] = self.bz + self.cfg.ball_radius if self.cfg.ball_radius else self.bz
         buf[91] = self.bvx * dix
         buf[92] = self.bvy * diy
         buf[93] = self.bvz * DT
