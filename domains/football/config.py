@@ -237,8 +237,9 @@ class FootballConfig:
         values = dataclasses.asdict(self)
         new = changes.get("dynamics", self.dynamics)
         if new != self.dynamics:
-            old = dynamics_preset(self.dynamics)
-            values = {k: v for k, v in values.items() if k not in old or v != old[k]}
+            old, defaults = dynamics_preset(self.dynamics), {f.name: f.default for f in fields(FootballConfig)}
+            moved = set(old) | set(dynamics_preset(new))
+            values = {k: v for k, v in values.items() if k not in moved or v != old.get(k, defaults[k])}
         return make_config(**{**values, **changes})
 
 

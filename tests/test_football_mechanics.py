@@ -1,0 +1,209 @@
+"""The football stand-in's calibrated mechanics against hand-computed cases, the dynamics presets, and the v1
+dynamics reproducing the stand-in as it was before them, to the bit."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+
+import numpy as np
+import pytest
+
+from domains.base import DomainError
+from domains.football import DOMAIN, config, parallel_env
+from domains.football import sim as S
+from domains.football.config import FootballConfig, make_config
+
+FROZEN = dict(defender_speed=0.0, keeper_speed=0.0, tackle_prob=0.0)
+
+
+def sim_of(**knobs) -> S.FootballSim:
+    sim = S.FootballSim(make_config(task="3v1", **knobs))
+    sim.reset(0)
+    return sim
+
+
+def step_carrier(sim: S.FootballSim, action: int) -> None:
+    actions: list[int | None] = [S.IDLE] * sim.n_left
+    actions[1] = action
+    sim.step(actions)
+
+
+@pytest.mark.parametrize("delay", [1, 3])
+def test_a_pass_pressed_at_step_t_leaves_at_t_plus_the_delay(delay):
+    # catches: the kick on the press (no delay), or one step early or late
+    sim = sim_of(kick_delay=delay, **FROZEN)
+    step_carrier(sim, S.SHORT_PASS)  # step 1: pressed
+    for t in range(2, 1 + delay):
+        step_carrier(sim, S.IDLE)
+        assert sim.owner is sim.left[1], f"the ball left at step {t}, before 1 + {delay}"
+    step_carrier(sim, S.IDLE)
+    assert sim.owner is None and sim.receiver is not None and sim.steps == 1 + delay
+
+
+def test_a_held_press_delays_the_kick_up_to_kick_hold():
+    # three presses on consecutive steps: kicked kick_delay after the last one; a fourth beyond kick_hold is ignored
+    def kicked_at(presses: list[int]) -> int:
+        sim = sim_of(kick_delay=2, kick_hold=2, **FROZEN)
+        for _ in range(12):
+            step_carrier(sim, S.SHORT_PASS if sim.steps + 1 in presses else S.IDLE)
+            if sim.owner is None:
+                return sim.steps
+        raise AssertionError("never kicked")
+
+    assert kicked_at([1]) == 3
+    assert kicked_at([1, 2]) == 4
+    assert kicked_at([1, 2, 3]) == 5
+    assert kicked_at([1, 2, 3, 4]) == 5  # at most kick_hold extra steps
+    assert kicked_at([1, 3]) == 3  # not consecutive: not held
+
+
+def test_a_pending_kick_is_dropped_when_the_kicker_loses_the_ball():
+    sim = sim_of(kick_delay=3, **FROZEN)
+    step_carrier(sim, S.SHORT_PASS)
+    sim.set_ball(sim.bx, sim.by)  # the ball knocked off the kicker's foot
+    sim._gain(sim.left[2])  # ... and won by a teammate
+    step_carrier(sim, S.IDLE)
+    step_carrier(sim, S.IDLE)
+    step_carrier(sim, S.IDLE)
+    assert sim.kick_player == -1 and sim.owner is sim.left[2]
+
+
+def _defender_at(sim: S.FootballSim, dx: float) -> S.Player:
+    carrier, defender = sim.left[1], sim.right[1]
+    defender.x, defender.y, defender.vx, defender.vy = carrier.x + dx, carrier.y, 0.0, 0.0
+    return defender
+
+
+def test_a_tackle_happens_only_inside_its_radius_and_knocks_the_ball_loose():
+    # catches: a tackle from outside tackle_radius; the tackler winning the ball when knock speed is set
+    knobs = dict(defender_speed=0.0, keeper_speed=0.0, tackle_prob=1.0, tackle_radius=1.5, tackle_knock_speed=3.0,
+                 tackle_knock_vz=2.0)
+    sim = sim_of(**knobs)
+    _defender_at(sim, 1.6)
+    step_carrier(sim, S.IDLE)
+    assert sim.owner is sim.left[1], "tackled from 1.6 m with a 1.5 m radius"
+    sim = sim_of(**knobs)
+    _defender_at(sim, 1.4)
+    step_carrier(sim, S.IDLE)
+    assert sim.owner is None and sim.bvz == 2.0 and sim.left[1].cooldown == S.KICK_COOLDOWN
+    assert math.hypot(sim.bvx - sim.left[1].vx, sim.bvy - sim.left[1].vy) == pytest.approx(3.0)
+    won = sim_of(**{**knobs, "tackle_knock_speed": 0.0})
+    _defender_at(won, 1.4)
+    step_carrier(won, S.IDLE)
+    assert won.owner is won.right[1]
+
+
+def test_a_knocked_ball_above_the_control_height_is_nobodys():
+    sim = sim_of(**FROZEN, control_height=0.3)
+    sim.set_ball(sim.left[2].x, sim.left[2].y, z=0.5)
+    sim.left[2].vx = sim.left[2].vy = 0.0
+    sim._loose_ball(sim.bx - 0.1, sim.by)
+    assert sim.owner is None
+    sim.bz = 0.2
+    sim._loose_ball(sim.bx - 0.1, sim.by)
+    assert sim.owner is sim.left[2]
+
+
+def test_ownership_during_a_dribble_and_the_ball_radius():
+    # the carried ball sits ball_offset ahead, owned throughout; the observation adds ball_radius to its height
+    sim = sim_of(**FROZEN, ball_offset=0.7, ball_radius=0.11)
+    for _ in range(5):
+        step_carrier(sim, S.RIGHT)
+        p = sim.left[1]
+        assert sim.owner is p and math.hypot(sim.bx - p.x, sim.by - p.y) == pytest.approx(0.7)
+        obs = sim.observation_base()
+        assert obs[90] == pytest.approx(0.11) and obs[95] == 1.0
+
+
+def test_the_presser_holds_its_distance_goal_side():
+    sim = sim_of(tackle_prob=0.0, keeper_speed=0.0, press_distance=2.0)
+    carrier = sim.left[1]
+    for _ in range(60):
+        step_carrier(sim, S.IDLE)
+    d = sim.right[1]
+    assert math.hypot(d.x - carrier.x, d.y - carrier.y) == pytest.approx(2.0, abs=0.05)
+    assert d.x > carrier.x  # between the carrier and the goal
+
+
+def test_a_loose_ball_beyond_the_chase_radius_is_not_chased():
+    # a ball at rest 20 m behind the defender and 15 m to its side (the attacker it would mark is straight behind):
+    # chasing (radius 0: always) takes it sideways toward the ball, a 5 m radius leaves it on its line to mark
+    def sideways(radius: float) -> float:
+        sim = sim_of(tackle_prob=0.0, keeper_speed=0.0, chase_radius=radius)
+        d = sim.right[1]
+        y0 = d.y
+        sim.set_ball(d.x - 20.0, d.y + 15.0)
+        for _ in range(10):
+            sim.step([S.IDLE] * sim.n_left)
+            sim.bvx = sim.bvy = 0.0
+        return d.y - y0
+
+    assert sideways(0.0) > 2.0 and abs(sideways(5.0)) < 1.0
+    assert sideways(30.0) == sideways(0.0)  # inside the radius: chased
+
+
+def test_teammates_formation_width_pulls_toward_the_ball():
+    sim = sim_of(**FROZEN, mate_ahead=-5.0, mate_width=0.5)
+    mate = sim.left[2]
+    sim.set_ball(10.0, 0.0, owner=None)
+    for _ in range(80):
+        sim.step([S.IDLE, S.IDLE, None, S.IDLE])
+        sim.bx, sim.by, sim.bvx, sim.bvy = 10.0, 0.0, 0.0, 0.0
+    assert mate.x == pytest.approx(5.0, abs=0.1) and mate.y == pytest.approx(0.5 * mate.home_y, abs=0.1)
+
+
+# ------------------------------------------------------------------------------------------- presets
+def test_the_calibrated_preset_fills_the_knobs_not_given(tmp_path, monkeypatch):
+    path = tmp_path / "calibrated.json"
+    path.write_text(json.dumps({"knobs": {"kick_delay": 4, "press_distance": 1.5}}))
+    monkeypatch.setattr(config, "CALIBRATED_FILE", path)
+    cfg = make_config(task="3v1", dynamics="calibrated")
+    assert (cfg.kick_delay, cfg.press_distance) == (4, 1.5)
+    assert make_config(task="3v1", dynamics="calibrated", kick_delay=1).kick_delay == 1  # explicit wins
+    assert make_config(task="3v1").kick_delay == 0
+    back = cfg.replace(dynamics="v1")
+    assert (back.kick_delay, back.press_distance) == (0, 0.0)
+    assert make_config(task="3v1").replace(dynamics="calibrated").kick_delay == 4
+    path.write_text(json.dumps({"knobs": {"warp_drive": 1}}))
+    with pytest.raises(DomainError, match="FootballConfig fields"):
+        make_config(dynamics="calibrated")
+    with pytest.raises(DomainError, match="unknown football dynamics"):
+        make_config(dynamics="v9")
+
+
+def test_the_shipped_calibrated_knobs_are_valid():
+    cfg = make_config(dynamics="calibrated")
+    assert isinstance(cfg, FootballConfig)
+
+
+# The stand-in before the calibrated mechanics (commit bfa07f6), hashed over 30 seeded random episodes of each
+# task's Gymnasium view (observations and dense rewards) and 60 steps of its PettingZoo view's state.
+V1_HASHES = {"breakthrough": (1856, "c2cce2a5bdaf232c23b8a9f06d68436a6161ac3edda288a7ac608a9fc05b751c"),
+             "3v1": (870, "c04eeedd40e050bbe4f6cc0d347f47dcc0fa15b41b66990ba07fcb98f30909b6")}
+
+
+@pytest.mark.parametrize("task", sorted(V1_HASHES))
+def test_v1_dynamics_reproduce_the_stand_in_before_calibration_to_the_bit(task):
+    # catches: a new mechanic's neutral value that is not neutral (a reordered RNG draw, a float changed)
+    env = DOMAIN.make(task, dynamics="v1")
+    digest, rng, steps = hashlib.sha256(), np.random.default_rng(0), 0
+    for episode in range(30):
+        obs, _ = env.reset(seed=episode)
+        digest.update(obs.tobytes())
+        while True:
+            obs, _, terminated, truncated, info = env.step(int(rng.integers(19)))
+            steps += 1
+            digest.update(obs.tobytes())
+            digest.update(np.float64(info["dense_reward"]).tobytes())
+            if terminated or truncated:
+                break
+    team = parallel_env(task=task, dynamics="v1")
+    team.reset(seed=5)
+    for _ in range(60):
+        if not team.agents:
+            team.reset()
+        team.step({})
+        digest.update(team.state().tobytes())
+    assert (steps, digest.hexdigest()) == V1_HASHES[task]
