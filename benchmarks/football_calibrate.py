@@ -54,7 +54,9 @@ KNOBS: tuple[tuple[str, float, float, bool], ...] = (
     ("accel_time", 0.1, 0.6, False),
 )
 """(knob, low, high, integer): the search space (FootballConfig fields)."""
-FIT_POLICIES = ("random", "builtin", "run_at_defender", "short_pass")
+FIT_POLICIES = ("random", "run_at_defender", "short_pass")
+"""The policies the fit uses: the same driver on both backends. ``builtin`` is not one: its carrier is the
+backend's own AI (GRF's against the stand-in's script), a difference of policy, not of dynamics."""
 CAP = 25.0
 """A row's loss is at most this (5 half-widths squared): one wild statistic does not drown the rest."""
 FLOORS = {"length": 1.0, "first_loss": 1.0, "pass_delay": 0.5}

@@ -49,9 +49,9 @@ def gym_rate(env: gym.Env, n_actions: int, steps: int, repeats: int, seed: int =
     return _rate(run, steps, repeats)
 
 
-def sim_rate(task: str, steps: int, repeats: int) -> float:
+def sim_rate(task: str, steps: int, repeats: int, dynamics: str = "v1") -> float:
     """Steps/s of the bare simulator with the active player acting randomly, teammates scripted."""
-    env = make_env(**DOMAIN.task(task).kwargs)  # the task as benchmarked (its difficulty kwargs)
+    env = make_env(**DOMAIN.task(task).kwargs, dynamics=dynamics)  # the task as benchmarked (its difficulty kwargs)
     sim = env.sim
     acts: list[int | None] = [None] * sim.n_left
     actions = np.random.default_rng(0).integers(0, 19, size=steps).tolist()
@@ -70,9 +70,9 @@ def sim_rate(task: str, steps: int, repeats: int) -> float:
     return _rate(run, steps, repeats)
 
 
-def parallel_rate(task: str, steps: int, repeats: int) -> float:
+def parallel_rate(task: str, steps: int, repeats: int, dynamics: str = "v1") -> float:
     """Steps/s of the PettingZoo core, every left player acting randomly."""
-    env = parallel_env(**DOMAIN.task(task).kwargs)
+    env = parallel_env(**DOMAIN.task(task).kwargs, dynamics=dynamics)
     rng = np.random.default_rng(0)
     env.reset(seed=0)
     agents = list(env.possible_agents)
@@ -101,6 +101,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--task", default="breakthrough")
     parser.add_argument("--backend", choices=("standin", "grf"), default="standin")
+    parser.add_argument("--dynamics", choices=("v1", "calibrated"), default="v1", help="the stand-in's mechanics")
     args = parser.parse_args(argv)
     if args.backend == "grf":
         kwargs = DOMAIN.task(args.task).kwargs
@@ -111,14 +112,16 @@ def main(argv: list[str] | None = None) -> None:
         _print(rows)
         print(f"\nstand-in / grf: {rows[1][1] / rows[0][1]:,.0f}x")
         return
+    dyn, tag = args.dynamics, "" if args.dynamics == "v1" else f" ({args.dynamics})"
     rows = [
-        (f"football {args.task}: simulator step only", sim_rate(args.task, args.steps, args.repeats)),
-        (f"football {args.task}: FootballEnv (unwrapped)",
-         gym_rate(make_env(**DOMAIN.task(args.task).kwargs), 19, args.steps, args.repeats)),
-        (f"football {args.task}: gymnasium.make (checker wrappers)",
-         gym_rate(gym.make(f"hypo_bench/Football{'Breakthrough' if args.task == 'breakthrough' else '3v1'}-v0"),
-                  19, args.steps, args.repeats)),
-        (f"football {args.task}: PettingZoo core (4 agents)", parallel_rate(args.task, args.steps, args.repeats)),
+        (f"football {args.task}{tag}: simulator step only", sim_rate(args.task, args.steps, args.repeats, dyn)),
+        (f"football {args.task}{tag}: FootballEnv (unwrapped)",
+         gym_rate(make_env(**DOMAIN.task(args.task).kwargs, dynamics=dyn), 19, args.steps, args.repeats)),
+        (f"football {args.task}{tag}: gymnasium.make (checker wrappers)",
+         gym_rate(gym.make(f"hypo_bench/Football{'Breakthrough' if args.task == 'breakthrough' else '3v1'}-v0",
+                           dynamics=dyn), 19, args.steps, args.repeats)),
+        (f"football {args.task}{tag}: PettingZoo core (4 agents)",
+         parallel_rate(args.task, args.steps, args.repeats, dyn)),
     ]
     hopper = gym.make("Hopper-v5")
     hopper.reset(seed=0)

@@ -33,11 +33,17 @@ SEED_BASES = {"random": 100_000, "builtin": 600_000, "run_at_defender": 400_000,
 DATA = Path(__file__).resolve().parent.parent / "hypo_bench" / "data" / "football"
 
 
-def task_settings(task: str, backend: str) -> dict[str, Any]:
-    """The task's own settings (as ``hypo_bench.run`` builds it) and the backend."""
+def task_settings(task: str, backend: str, dynamics: str = "v1") -> dict[str, Any]:
+    """The task's own settings (as ``hypo_bench.run`` builds it), the backend and the stand-in's dynamics."""
     from domains.football import DOMAIN
 
-    return {**DOMAIN.task(task).kwargs, "backend": backend}
+    settings = {**DOMAIN.task(task).kwargs, "backend": backend}
+    return settings if backend == "grf" else {**settings, "dynamics": dynamics}
+
+
+def folder_name(backend: str, dynamics: str) -> str:
+    """Where a backend's traces go: ``grf``, ``standin`` (v1) or ``standin-calibrated``."""
+    return backend if backend == "grf" or dynamics == "v1" else f"{backend}-{dynamics}"
 
 
 def layout_counts(task: str) -> tuple[int, int, int]:
@@ -56,12 +62,13 @@ def greedy(path: Path):
     return lambda obs, rng: int(np.asarray(policy.act(obs[None], deterministic=True).actions).reshape(-1)[0])
 
 
-def record(task: str, backend: str, name: str, path: Path | None, episodes: int, command: str) -> Trace:
+def record(task: str, backend: str, name: str, path: Path | None, episodes: int, command: str,
+           dynamics: str = "v1") -> Trace:
     """One policy's trace on one backend."""
     from domains.football import make_env, parallel_env
 
     n_left, n_right, carrier = layout_counts(task)
-    settings = task_settings(task, backend)
+    settings = task_settings(task, backend, dynamics)
     seed_base = SEED_BASES.get(name, 500_000)
     meta = {"task": task, "backend": backend, "policy": name, "policy_path": None if path is None else str(path),
             "episodes": episodes, "seed_base": seed_base, "settings": settings, "carrier": carrier,
@@ -113,18 +120,22 @@ def main() -> None:
     rec.add_argument("--backend", default="grf", choices=("standin", "grf"))
     rec.add_argument("--policies", default=",".join(DEFAULT_POLICIES))
     rec.add_argument("--episodes", type=int, default=100)
+    rec.add_argument("--dynamics", default="v1", choices=("v1", "calibrated"), help="the stand-in's (standin only)")
     rec.add_argument("--out", type=Path, required=True)
     rep = sub.add_parser("report", help="the stand-in's traces against the real engine's")
     rep.add_argument("--task", default="3v1", choices=("3v1", "breakthrough"))
     rep.add_argument("--traces", type=Path, required=True, help="the folder record wrote (TASK/BACKEND/POLICY.npz)")
+    rep.add_argument("--standin", default="standin", help="the stand-in's folder: standin (v1) or standin-calibrated")
     rep.add_argument("--out", type=Path)
     args = p.parse_args()
     if args.command == "record":
+        if args.backend == "grf" and args.dynamics != "v1":
+            p.error("--dynamics is the stand-in's")
         command = (f"python benchmarks/football_traces.py record --task {args.task} --backend {args.backend} "
-                   f"--policies {args.policies} --episodes {args.episodes} --out {args.out}")
+                   f"--dynamics {args.dynamics} --policies {args.policies} --episodes {args.episodes} --out {args.out}")
         for name, path in policies_of(args.task, args.policies.split(",")).items():
-            trace = record(args.task, args.backend, name, path, args.episodes, command)
-            trace.save(args.out / args.task / args.backend / f"{name}.npz")
+            trace = record(args.task, args.backend, name, path, args.episodes, command, args.dynamics)
+            trace.save(args.out / args.task / folder_name(args.backend, args.dynamics) / f"{name}.npz")
             print(f"{args.backend} {name}: {trace.episodes} episodes, {len(trace.action)} steps, "
                   f"{int(trace.goal.sum())} goals")
         return
@@ -132,7 +143,7 @@ def main() -> None:
     carrier = layout_counts(args.task)[2]
     report = {}
     for real_path in sorted((folder / "grf").glob("*.npz")):
-        standin_path = folder / "standin" / real_path.name
+        standin_path = folder / args.standin / real_path.name
         if standin_path.exists():
             report[real_path.stem] = compare(Trace.load(standin_path), Trace.load(real_path), carrier)
     if not report:
@@ -140,7 +151,7 @@ def main() -> None:
     print(markdown(args.task, report))
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
-        args.out.write_text(json.dumps({"task": args.task, "report": report}, indent=1) + "\n")
+        args.out.write_text(json.dumps({"task": args.task, "standin": args.standin, "report": report}, indent=1) + "\n")
 
 
 if __name__ == "__main__":
