@@ -127,7 +127,15 @@ def main() -> None:
     rep.add_argument("--traces", type=Path, required=True, help="the folder record wrote (TASK/BACKEND/POLICY.npz)")
     rep.add_argument("--standin", default="standin", help="the stand-in's folder: standin (v1) or standin-calibrated")
     rep.add_argument("--out", type=Path)
+    sam = sub.add_parser("sample", help="the first episodes of every trace (what the repository ships)")
+    sam.add_argument("--traces", type=Path, required=True)
+    sam.add_argument("--episodes", type=int, default=5)
+    sam.add_argument("--out", type=Path, required=True)
     args = p.parse_args()
+    if args.command == "sample":
+        for path in sorted(args.traces.glob("*/*/*.npz")):
+            Trace.load(path).head(args.episodes).save(args.out / path.relative_to(args.traces))
+        return
     if args.command == "record":
         if args.backend == "grf" and args.dynamics != "v1":
             p.error("--dynamics is the stand-in's")

@@ -142,6 +142,15 @@ def test_save_load_round_trip_and_refusals(tmp_path: Path) -> None:
         Trace.load(tmp_path / "obj.npz")
 
 
+def test_head_is_the_first_episodes(tmp_path: Path) -> None:
+    full = synthetic()
+    first = full.head(1)
+    assert first.episodes == 1 and per_episode(first, CARRIER)["length"] == [11.0]
+    first.save(tmp_path / "h.npz")
+    assert Trace.load(tmp_path / "h.npz").meta["sample_of"] == 2
+    assert full.head(9).episodes == 2
+
+
 def test_recorder_frames_are_the_env_observations() -> None:
     env = make_env(task="3v1")
     obs, _ = env.reset(seed=3)

@@ -90,6 +90,16 @@ class Trace:
         return {"left": self.left[f], "right": self.right[f], "ball": self.ball[f], "owner": self.owner[f],
                 "mode": self.mode[f], "driven": self.driven[f], "action": self.action[s]}
 
+    def head(self, n: int) -> Trace:
+        """The first ``n`` episodes (a shipped sample of a long trace)."""
+        n = min(n, self.episodes)
+        f, k = int(self.frame_offsets[n]), int(self.step_offsets[n])
+        return Trace(left=self.left[:f], right=self.right[:f], ball=self.ball[:f], owner=self.owner[:f],
+                     mode=self.mode[:f], driven=self.driven[:f], action=self.action[:k],
+                     frame_offsets=self.frame_offsets[:n + 1], step_offsets=self.step_offsets[:n + 1],
+                     goal=self.goal[:n], end_reason=self.end_reason[:n], seed=self.seed[:n],
+                     meta={**self.meta, "episodes": n, "sample_of": self.episodes})
+
     def save(self, path: Path) -> None:
         """``path`` (.npz) and its metadata beside it (.json)."""
         path.parent.mkdir(parents=True, exist_ok=True)
