@@ -34,9 +34,11 @@ import numpy as np
 from domains.football.traces import Trace, agreement, interval, per_episode, record_single, record_team
 from hypo_bench import provenance
 
+MEASURED = {"kick_delay": 4, "kick_hold": 5, "start_loose": 2}
+"""Knobs read off the engine directly, not searched (docs/football.md, "Calibrating the stand-in"): a short pass
+pressed on 1, 2, 3, 4, 5 and 7 consecutive steps leaves the foot (2 m away) 4.5, 5.5, 7, 8, 9.7 and 9.7 steps
+after the first press; the ball is nobody's for the first two frames of an episode and the left team still."""
 KNOBS: tuple[tuple[str, float, float, bool], ...] = (
-    ("kick_delay", 0, 8, True),
-    ("kick_hold", 0, 6, True),
     ("ball_offset", 0.3, 1.0, False),
     ("ball_radius", 0.0, 0.2, False),
     ("control_height", 0.1, 1.8, False),
@@ -122,6 +124,10 @@ def loss(ours: dict[str, dict[str, dict[str, float]]], real: dict[str, dict[str,
     return total, agree, rows
 
 
+def sum_parts(parts: list[tuple[float, int, int]]) -> tuple[float, int, int]:
+    return sum(q[0] for q in parts), sum(q[1] for q in parts), sum(q[2] for q in parts)
+
+
 def decode(x: np.ndarray) -> dict[str, Any]:
     """Knob values from a point of the unit cube (integers rounded)."""
     knobs: dict[str, Any] = {}
@@ -145,6 +151,7 @@ def main() -> None:
     p.add_argument("--popsize", type=int, default=12)
     p.add_argument("--sigma", type=float, default=0.25, help="CMA-ES's initial step in the unit cube")
     p.add_argument("--seed", type=int, default=1)
+    p.add_argument("--start", type=Path, help="a previous fit's file: start from its knobs (default: v1's)")
     p.add_argument("--out", type=Path, required=True)
     args = p.parse_args()
     import cma  # the calibrate extra
@@ -156,16 +163,20 @@ def main() -> None:
     versions = provenance.versions()
 
     def evaluate(knobs: dict[str, Any]) -> tuple[float, int, int]:
-        parts = [loss(standin_statistics(t, knobs, real[t][1], args.episodes), real[t][0]) for t in tasks]
-        return sum(q[0] for q in parts), sum(q[1] for q in parts), sum(q[2] for q in parts)
+        knobs = {**MEASURED, **knobs}
+        return sum_parts([loss(standin_statistics(t, knobs, real[t][1], args.episodes), real[t][0]) for t in tasks])
 
     v1 = {name: getattr(FootballConfig(), name) for name, *_ in KNOBS}
     start = time.perf_counter()
-    v1_loss = evaluate(v1)
+    loss_of_v1 = v1_loss = sum_parts([loss(standin_statistics(t, {}, real[t][1], args.episodes), real[t][0])
+                                      for t in tasks])
     print(f"v1: loss {v1_loss[0]:.1f}, {v1_loss[1]}/{v1_loss[2]} rows agree ({time.perf_counter() - start:.1f} s)")
-    es = cma.CMAEvolutionStrategy(encode(v1), args.sigma, {"bounds": [0.0, 1.0], "seed": args.seed,
+    first = {**v1, **json.loads(args.start.read_text())["knobs"]} if args.start else v1
+    first = {k: v for k, v in first.items() if k not in MEASURED}
+    best = (evaluate(first), first)
+    print(f"start: loss {best[0][0]:.1f}, {best[0][1]}/{best[0][2]} rows agree")
+    es = cma.CMAEvolutionStrategy(encode(first), args.sigma, {"bounds": [0.0, 1.0], "seed": args.seed,
                                                              "popsize": args.popsize, "verbose": -9})
-    best = (v1_loss, v1)
     history = []
     for generation in range(args.generations):
         points = es.ask()
@@ -179,8 +190,9 @@ def main() -> None:
               f"so far {best[0][0]:.1f} ({time.perf_counter() - start:.0f} s)", flush=True)
     command = "python benchmarks/football_calibrate.py " + " ".join(
         f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items() if v is not None)
-    record = {"knobs": best[1], "loss": best[0][0], "rows_agree": best[0][1], "rows": best[0][2],
-              "v1_loss": v1_loss[0], "v1_rows_agree": v1_loss[1], "tasks": tasks, "fit_policies": list(policies),
+    record = {"knobs": {**MEASURED, **best[1]}, "measured": MEASURED, "loss": best[0][0], "rows_agree": best[0][1],
+              "rows": best[0][2],
+              "v1_loss": loss_of_v1[0], "v1_rows_agree": loss_of_v1[1], "tasks": tasks, "fit_policies": list(policies),
               "search": {"optimizer": f"cma {cma.__version__}", "generations": args.generations,
                          "popsize": args.popsize, "sigma": args.sigma, "seed": args.seed,
                          "space": [list(k) for k in KNOBS]},
@@ -190,7 +202,7 @@ def main() -> None:
                               for t in tasks},
               "versions": versions}
     args.out.write_text(json.dumps(record, indent=1) + "\n")
-    print(json.dumps(best[1]))
+    print(json.dumps(record["knobs"]))
 
 
 if __name__ == "__main__":

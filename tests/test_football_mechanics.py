@@ -117,6 +117,18 @@ def test_ownership_during_a_dribble_and_the_ball_radius():
         assert obs[90] == pytest.approx(0.11) and obs[95] == 1.0
 
 
+def test_the_ball_is_nobodys_for_the_first_start_loose_steps():
+    sim = sim_of(start_loose=2)
+    carrier, start = sim.left[1], (sim.left[1].x, sim.left[1].y)
+    assert sim.owner is None and sim.observation_base()[94] == 1.0
+    step_carrier(sim, S.RIGHT)
+    assert sim.owner is None and (carrier.x, carrier.y) == start and carrier.direction == 0  # the action had no effect
+    step_carrier(sim, S.RIGHT)
+    assert sim.owner is carrier and sim.owner_team == 0
+    step_carrier(sim, S.RIGHT)
+    assert carrier.x > start[0] and not sim.terminated
+
+
 def test_the_presser_holds_its_distance_goal_side():
     sim = sim_of(tackle_prob=0.0, keeper_speed=0.0, press_distance=2.0)
     carrier = sim.left[1]

@@ -134,6 +134,9 @@ class FootballConfig:
     """Steps from a pass or shot press to the kick (0: on the press; GRF's kick takes a few steps)."""
     kick_hold: int = setting(0, low=0, high=30)
     """Steps that pressing the same kick again on the next steps can add to ``kick_delay`` (GRF: a held press)."""
+    start_loose: int = setting(0, low=0, high=30)
+    """Steps after the reset in which the left team stands still and the ball is nobody's, before the carrier
+    has it (GRF: about 2)."""
     ball_offset: float = setting(0.5, low=0)
     """Metres ahead of its carrier at which a carried ball sits."""
     ball_radius: float = setting(0.0, low=0)
@@ -166,7 +169,7 @@ class FootballConfig:
                 raise DomainError(f"scenario must name a GRF academy scenario (academy_...), got {self.scenario!r}")
         if self.dynamics not in DYNAMICS:
             raise DomainError(f"unknown football dynamics {self.dynamics!r} (valid: {', '.join(DYNAMICS)})")
-        for name in ("kick_delay", "kick_hold"):
+        for name in ("kick_delay", "kick_hold", "start_loose"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 30:
                 raise DomainError(f"{name} must be an integer in [0, 30] (steps), got {value!r}")

@@ -143,6 +143,9 @@ class FootballSim:
         self.terminated = False
         self.truncated = False
         self.end_reason = ""
+        if self.cfg.start_loose:
+            self.owner = None
+            self.owner_team = -1
         self.kick_player = -1  # a pressed kick waiting for kick_delay: who, which, first and last press, kicks at
         self.kick_action = self.kick_start = self.kick_pressed = self.kick_at = 0
 
@@ -217,6 +220,9 @@ class FootballSim:
         if self.keeper_cooldown:
             self.keeper_cooldown -= 1
 
+        if self.steps <= self.cfg.start_loose:
+            self._start_step()
+            return
         for i, p in enumerate(self.left):
             a = actions[i]
             if a is not None and a != IDLE:
@@ -239,6 +245,16 @@ class FootballSim:
                     self.end_reason = "possession_change"
                 self.prev_owner_team = self.owner_team
         if not self.terminated and self.steps >= self.cfg.max_steps:
+            self.truncated = True
+            self.end_reason = "time_limit"
+
+    def _start_step(self) -> None:
+        """One of the first ``start_loose`` steps: the right team moves, the left team waits, then the carrier
+        has the ball."""
+        self._move_right()
+        if self.steps == self.cfg.start_loose:
+            self._gain(self.left[self.layout.carrier])
+        if self.steps >= self.cfg.max_steps:
             self.truncated = True
             self.end_reason = "time_limit"
 
