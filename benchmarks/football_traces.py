@@ -30,7 +30,8 @@ DEFAULT_POLICIES = ("random", "builtin", "run_at_defender", "short_pass", "exper
 SEED_BASES = {"random": 100_000, "builtin": 600_000, "run_at_defender": 400_000, "short_pass": 420_000,
               "expert": 200_000, "partial_expert": 300_000}
 """First episode seed of each policy (the same on both backends); other policies start at 500,000."""
-DATA = Path(__file__).resolve().parent.parent / "hypo_bench" / "data" / "football"
+ROOT = Path(__file__).resolve().parent.parent
+DATA = ROOT / "hypo_bench" / "data" / "football"
 
 
 def task_settings(task: str, backend: str, dynamics: str = "v1") -> dict[str, Any]:
@@ -70,7 +71,8 @@ def record(task: str, backend: str, name: str, path: Path | None, episodes: int,
     n_left, n_right, carrier = layout_counts(task)
     settings = task_settings(task, backend, dynamics)
     seed_base = SEED_BASES.get(name, 500_000)
-    meta = {"task": task, "backend": backend, "policy": name, "policy_path": None if path is None else str(path),
+    shown = None if path is None else str(path.relative_to(ROOT) if path.is_relative_to(ROOT) else path)
+    meta = {"task": task, "backend": backend, "policy": name, "policy_path": shown,
             "episodes": episodes, "seed_base": seed_base, "settings": settings, "carrier": carrier,
             "command": command, "versions": provenance.versions()}
     if name in TEAM_POLICIES:

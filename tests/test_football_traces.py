@@ -183,3 +183,24 @@ def test_cli_records_and_reports(tmp_path: Path) -> None:
     out = subprocess.run([sys.executable, script, "report", "--task", "3v1", "--traces", str(tmp_path)],
                          check=True, capture_output=True, text=True, cwd=ROOT).stdout
     assert "| short_pass | pass_delay |" in out and "**no**" not in out
+
+
+SAMPLE = ROOT / "results" / "football-traces" / "sample"
+
+
+@pytest.mark.parametrize("task", ["3v1", "breakthrough"])
+def test_the_shipped_engine_sample_loads_and_reports_beside_the_stand_in(task: str) -> None:
+    # the shipped real-engine episodes (5 per policy) against the stand-in on the same seeds, without gfootball
+    paths = sorted((SAMPLE / task / "grf").glob("*.npz"))
+    assert {p.stem for p in paths} == {"random", "builtin", "run_at_defender", "short_pass", "expert",
+                                       "partial_expert"}
+    for path in paths:
+        real = Trace.load(path)
+        assert real.episodes == 5 and real.meta["versions"]["gfootball"] == "2.10.2"
+        assert real.meta["task"] == task and real.meta["backend"] == "grf"
+    real = Trace.load(SAMPLE / task / "grf" / "short_pass.npz")
+    env = parallel_env(task=task)
+    n_left, n_right = env.sim.n_left, env.sim.n_right
+    ours = record_team(env, "short_pass", real.meta["carrier"], 5, real.meta["seed_base"], n_left, n_right, {})
+    rows = {r["statistic"]: r for r in compare(ours, real, real.meta["carrier"])}
+    assert rows["length"]["agrees"] and not rows["pass_delay"]["agrees"]  # v1's pass leaves on the press
