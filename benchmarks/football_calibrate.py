@@ -34,10 +34,11 @@ import numpy as np
 from domains.football.traces import Trace, agreement, interval, per_episode, record_single, record_team
 from hypo_bench import provenance
 
-MEASURED = {"kick_delay": 4, "kick_hold": 5, "start_loose": 2}
+MEASURED = {"kick_delay": 4, "kick_hold": 5, "start_loose": 2, "mates_onside": True}
 """Knobs read off the engine directly, not searched (docs/football.md, "Calibrating the stand-in"): a short pass
 pressed on 1, 2, 3, 4, 5 and 7 consecutive steps leaves the foot (2 m away) 4.5, 5.5, 7, 8, 9.7 and 9.7 steps
-after the first press; the ball is nobody's for the first two frames of an episode and the left team still."""
+after the first press; the ball is nobody's for the first two frames of an episode and the left team still;
+GRF's AI teammates keep onside (on 3v1 they drop back as the last defender steps up)."""
 KNOBS: tuple[tuple[str, float, float, bool], ...] = (
     ("ball_offset", 0.3, 1.0, False),
     ("ball_radius", 0.0, 0.2, False),
@@ -50,6 +51,10 @@ KNOBS: tuple[tuple[str, float, float, bool], ...] = (
     ("chase_radius", 0.0, 30.0, False),
     ("defender_speed", 2.0, 7.0, False),
     ("mate_ahead", -15.0, 10.0, False),
+    ("onside_margin", 0.0, 5.0, False),
+    ("line_depth", 0.0, 40.0, False),
+    ("line_shift", 0.0, 1.0, False),
+    ("keeper_depth", 0.0, 80.0, False),
     ("mate_width", 0.0, 1.0, False),
     ("keeper_line", 0.5, 4.0, False),
     ("carrier_speed_factor", 0.7, 1.1, False),

@@ -166,6 +166,43 @@ def test_teammates_formation_width_pulls_toward_the_ball():
     assert mate.x == pytest.approx(5.0, abs=0.1) and mate.y == pytest.approx(0.5 * mate.home_y, abs=0.1)
 
 
+def _hold_ball(sim: S.FootballSim, x: float, steps: int) -> None:
+    """Step with the ball held at rest at (x, 0), nobody's; the keeper and the carrier idle, the others scripted."""
+    for _ in range(steps):
+        sim.set_ball(x, 0.0)
+        sim.step([S.IDLE, S.IDLE] + [None] * (sim.n_left - 2))
+
+
+def test_the_line_steps_up_to_line_depth_from_a_ball_far_away():
+    sim = S.FootballSim(make_config(task="breakthrough", tackle_prob=0.0, keeper_speed=0.0, line_depth=15.0,
+                                    line_shift=0.0, chase_radius=1.0, mark_radius=0.0))
+    sim.reset(0)
+    _hold_ball(sim, -20.0, 120)
+    assert [q.x for q in sim.right[1:]] == pytest.approx([-5.0] * 4, abs=0.05)
+    held = S.FootballSim(make_config(task="breakthrough", tackle_prob=0.0, keeper_speed=0.0, chase_radius=1.0,
+                                     mark_radius=0.0, line_shift=0.0))
+    held.reset(0)
+    _hold_ball(held, -20.0, 120)
+    assert [q.x for q in held.right[1:]] == pytest.approx([q.home_x for q in held.right[1:]], abs=0.05)
+
+
+def test_the_keeper_comes_off_its_line_to_keeper_depth_from_the_ball():
+    sim = S.FootballSim(make_config(task="breakthrough", tackle_prob=0.0, defender_speed=0.0, keeper_depth=60.0))
+    sim.reset(0)
+    _hold_ball(sim, -20.0, 120)
+    assert sim.right[0].x == pytest.approx(-20.0 + 60.0, abs=0.05)  # d = 74.4 from goal: 14.4 off the line
+    _hold_ball(sim, 30.0, 120)
+    assert sim.right[0].x == pytest.approx(S.HALF_LENGTH - 3.0, abs=0.05)  # nearer than keeper_depth: keeper_line
+
+
+def test_onside_teammates_stay_behind_the_second_last_opponent():
+    sim = sim_of(**FROZEN, mates_onside=True, onside_margin=1.0, mate_ahead=20.0, mate_width=1.0)
+    line = sim.right[1].x  # 3v1: the keeper is last, the defender second-last
+    _hold_ball(sim, 20.0, 100)
+    assert sim.left[2].x == pytest.approx(line - 1.0, abs=0.05) and sim.left[3].x == pytest.approx(line - 1.0,
+                                                                                                    abs=0.05)
+
+
 # ------------------------------------------------------------------------------------------- presets
 def test_the_calibrated_preset_fills_the_knobs_not_given(tmp_path, monkeypatch):
     path = tmp_path / "calibrated.json"

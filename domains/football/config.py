@@ -152,6 +152,16 @@ class FootballConfig:
     chase_radius: float = setting(0.0, low=0)
     """The nearest defender goes for a loose ball only within this distance (m) of it, else holds its slot (0:
     always)."""
+    line_depth: float = setting(0.0, low=0)
+    """The defensive line steps up to this far (m) goal-side of the ball when the ball is further away (0: it
+    holds its start)."""
+    keeper_depth: float = setting(0.0, low=0)
+    """The keeper comes off its line to stay this far (m) from the ball on the ball-goal line, never closer to
+    goal than ``keeper_line`` (0: it holds ``keeper_line``)."""
+    mates_onside: bool = False
+    """Scripted teammates stay ``onside_margin`` behind the second-last opponent (GRF's AI keeps onside)."""
+    onside_margin: float = setting(1.0, low=0)
+    """Metres behind the offside line at which ``mates_onside`` holds the teammates."""
     mate_ahead: float = setting(6.0, low=-60, high=60)
     """Scripted teammates without the ball run to this far (m) ahead of the ball (negative: behind it)."""
     mate_width: float = setting(1.0, low=0, high=1)
@@ -167,6 +177,8 @@ class FootballConfig:
                 raise DomainError(f"scenario={self.scenario!r} needs backend=grf (the stand-in runs its tasks only)")
             if not isinstance(self.scenario, str) or not self.scenario.startswith("academy_"):
                 raise DomainError(f"scenario must name a GRF academy scenario (academy_...), got {self.scenario!r}")
+        if not isinstance(self.mates_onside, bool):
+            raise DomainError(f"mates_onside must be true or false, got {self.mates_onside!r}")
         if self.dynamics not in DYNAMICS:
             raise DomainError(f"unknown football dynamics {self.dynamics!r} (valid: {', '.join(DYNAMICS)})")
         for name in ("kick_delay", "kick_hold", "start_loose"):
@@ -191,7 +203,7 @@ class FootballConfig:
             "keeper_save_zero_speed", "ball_friction", "shot_noise", "shot_noise_per_m", "shot_clean_distance",
             "pass_noise", "sprint_shot_noise_factor", "dribble_tackle_factor", "carrier_speed_factor",
             "ball_offset", "ball_radius", "control_height", "tackle_knock_speed", "tackle_knock_vz", "press_distance",
-            "chase_radius",
+            "chase_radius", "line_depth", "keeper_depth", "onside_margin",
         ):
             _check_number(name, getattr(self, name), positive=False)
         for name in ("tackle_prob", "keeper_save_prob", "line_shift", "mate_width"):

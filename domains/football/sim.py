@@ -445,6 +445,9 @@ class FootballSim:
             self._seek(p, self.bx + self.bvx * 0.3, self.by + self.bvy * 0.3, cfg.sprint_speed)
             return
         tx = min(self.bx + cfg.mate_ahead, HALF_LENGTH - 12.0)
+        if cfg.mates_onside and self.n_right >= 2:
+            line = sorted(q.x for q in self.right)[-2]  # GRF's offside line: the second-last opponent
+            tx = min(tx, max(line - cfg.onside_margin, self.bx))
         w = cfg.mate_width
         ty = p.home_y if w == 1.0 else p.home_y * w + self.by * (1.0 - w)
         # keep away from the nearest opponent around the target
@@ -481,6 +484,8 @@ class FootballSim:
                 self._seek(keeper, owner.x, owner.y, cfg.keeper_speed)
             elif d > 1e-6:
                 k = min(cfg.keeper_line, d)
+                if cfg.keeper_depth and d - cfg.keeper_depth > k:
+                    k = d - cfg.keeper_depth  # off the line, keeper_depth from the ball
                 self._seek(keeper, gx + dx / d * k, dy / d * k, cfg.keeper_speed)
             else:
                 self._seek(keeper, gx - cfg.keeper_line, 0.0, cfg.keeper_speed)
@@ -515,6 +520,8 @@ class FootballSim:
             sx = q.home_x
             if bx + cfg.line_gap > sx:
                 sx = min(bx + cfg.line_gap, HALF_LENGTH - 9.0)
+            elif cfg.line_depth and bx + cfg.line_depth < sx:
+                sx = bx + cfg.line_depth  # step up toward a ball far away
             sy = q.home_y + cfg.line_shift * (by - q.home_y)
             target = None
             best = cfg.mark_radius * cfg.mark_radius
