@@ -179,6 +179,7 @@ def main() -> None:
     first = {**v1, **json.loads(args.start.read_text())["knobs"]} if args.start else v1
     first = {k: v for k, v in first.items() if k not in MEASURED}
     best = (evaluate(first), first)
+    start_loss = best[0][0]
     print(f"start: loss {best[0][0]:.1f}, {best[0][1]}/{best[0][2]} rows agree")
     es = cma.CMAEvolutionStrategy(encode(first), args.sigma, {"bounds": [0.0, 1.0], "seed": args.seed,
                                                              "popsize": args.popsize, "verbose": -9})
@@ -196,8 +197,8 @@ def main() -> None:
     command = "python benchmarks/football_calibrate.py " + " ".join(
         f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items() if v is not None)
     record = {"knobs": {**MEASURED, **best[1]}, "measured": MEASURED, "loss": best[0][0], "rows_agree": best[0][1],
-              "rows": best[0][2],
-              "v1_loss": loss_of_v1[0], "v1_rows_agree": loss_of_v1[1], "tasks": tasks, "fit_policies": list(policies),
+              "rows": best[0][2], "start_loss": start_loss, "v1_loss": loss_of_v1[0], "v1_rows_agree": loss_of_v1[1],
+              "tasks": tasks, "fit_policies": list(policies),
               "search": {"optimizer": f"cma {cma.__version__}", "generations": args.generations,
                          "popsize": args.popsize, "sigma": args.sigma, "seed": args.seed,
                          "space": [list(k) for k in KNOBS]},
