@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from domains.football.traces import Trace, agreement, interval, per_episode, record_single, record_team
+from domains.football.traces import Trace, agreement, record_single, record_team, statistics
 from hypo_bench import provenance
 
 MEASURED = {"kick_delay": 4, "kick_hold": 5, "start_loose": 2, "mates_onside": True}
@@ -82,8 +82,7 @@ def real_statistics(traces: Path, task: str, policies: tuple[str, ...]) -> tuple
     for name in policies:
         trace = Trace.load(traces / task / "grf" / f"{name}.npz")
         carrier = int(trace.meta["carrier"])
-        stats[name] = {k: interval(v, binary=k in ("goal", "pass_success", "pass_released"))
-                       for k, v in per_episode(trace, carrier).items()}
+        stats[name] = statistics(trace, carrier)
         metas[name] = trace.meta
     return stats, metas
 
@@ -106,8 +105,7 @@ def standin_statistics(task: str, knobs: dict[str, Any], metas: dict[str, Any], 
         else:
             trace = record_team(env, name, carrier, n, meta["seed_base"], n_left, n_right, {})
         env.close()
-        out[name] = {k: interval(v, binary=k in ("goal", "pass_success", "pass_released"))
-                     for k, v in per_episode(trace, carrier).items()}
+        out[name] = statistics(trace, carrier)
     return out
 
 
