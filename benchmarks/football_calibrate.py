@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from domains.football.traces import Trace, agreement, record_single, record_team, statistics
+from domains.football.traces import Trace, agreement, record_policy, statistics
 from hypo_bench import provenance
 
 MEASURED = {"kick_delay": 4, "kick_hold": 5, "start_loose": 2, "mates_onside": True}
@@ -90,23 +90,12 @@ def real_statistics(traces: Path, task: str, policies: tuple[str, ...]) -> tuple
 def standin_statistics(task: str, knobs: dict[str, Any], metas: dict[str, Any], episodes: int | None
                        ) -> dict[str, dict[str, dict[str, float]]]:
     """The stand-in's statistics under ``knobs``, each policy on its real trace's seeds."""
-    from domains.football import DOMAIN, make_env, parallel_env
+    from domains.football import DOMAIN
 
     settings = {**DOMAIN.task(task).kwargs, **knobs}
-    out = {}
-    for name, meta in metas.items():
-        n = min(episodes or meta["episodes"], meta["episodes"])
-        carrier = int(meta["carrier"])
-        env = parallel_env(**settings) if name != "random" else make_env(**settings)
-        n_left, n_right = env.sim.n_left, env.sim.n_right
-        if name == "random":
-            trace = record_single(env, lambda obs, rng: int(rng.integers(19)), n, meta["seed_base"], n_left, n_right,
-                                  {})
-        else:
-            trace = record_team(env, name, carrier, n, meta["seed_base"], n_left, n_right, {})
-        env.close()
-        out[name] = statistics(trace, carrier)
-    return out
+    return {name: statistics(record_policy(settings, name, min(episodes or meta["episodes"], meta["episodes"]),
+                                           meta["seed_base"], {}), int(meta["carrier"]))
+            for name, meta in metas.items()}
 
 
 def loss(ours: dict[str, dict[str, dict[str, float]]], real: dict[str, dict[str, dict[str, float]]]

@@ -21,9 +21,10 @@ import json
 from pathlib import Path
 from typing import Any
 
-import numpy as np
+from football_fidelity import policy_actor  # the sibling script (benchmarks/ is on sys.path when run)
 
-from domains.football.traces import TEAM_POLICIES, Trace, compare, record_single, record_team
+from domains.football.config import make_config
+from domains.football.traces import TEAM_POLICIES, Trace, compare, random_action, record_policy
 from hypo_bench import provenance
 
 DEFAULT_POLICIES = ("random", "builtin", "run_at_defender", "short_pass", "expert", "partial_expert")
@@ -47,46 +48,17 @@ def folder_name(backend: str, dynamics: str) -> str:
     return backend if backend == "grf" or dynamics == "v1" else f"{backend}-{dynamics}"
 
 
-def layout_counts(task: str) -> tuple[int, int, int]:
-    """Left players, right players and the carrier's index of the task."""
-    from domains.football.config import make_config
-
-    layout = make_config(task=task).layout()
-    return len(layout.left), len(layout.right), layout.carrier
-
-
-def greedy(path: Path):
-    """The greedy action of a policy file or checkpoint."""
-    from hypo_bench.policies import load_policy
-
-    policy = load_policy(path)
-    return lambda obs, rng: int(np.asarray(policy.act(obs[None], deterministic=True).actions).reshape(-1)[0])
-
-
 def record(task: str, backend: str, name: str, path: Path | None, episodes: int, command: str,
            dynamics: str = "v1") -> Trace:
     """One policy's trace on one backend."""
-    from domains.football import make_env, parallel_env
-
-    n_left, n_right, carrier = layout_counts(task)
     settings = task_settings(task, backend, dynamics)
     seed_base = SEED_BASES.get(name, 500_000)
     shown = None if path is None else str(path.relative_to(ROOT) if path.is_relative_to(ROOT) else path)
     meta = {"task": task, "backend": backend, "policy": name, "policy_path": shown,
-            "episodes": episodes, "seed_base": seed_base, "settings": settings, "carrier": carrier,
-            "command": command, "versions": provenance.versions()}
-    if name in TEAM_POLICIES:
-        env = parallel_env(**settings)
-        try:
-            return record_team(env, name, carrier, episodes, seed_base, n_left, n_right, meta)
-        finally:
-            env.close()
-    act = (lambda obs, rng: int(rng.integers(19))) if name == "random" else greedy(path)
-    env = make_env(**settings)
-    try:
-        return record_single(env, act, episodes, seed_base, n_left, n_right, meta)
-    finally:
-        env.close()
+            "episodes": episodes, "seed_base": seed_base, "settings": settings,
+            "carrier": make_config(task=task).layout().carrier, "command": command, "versions": provenance.versions()}
+    act = random_action if path is None else policy_actor(path)
+    return record_policy(settings, name, episodes, seed_base, meta, act)
 
 
 def policies_of(task: str, items: list[str]) -> dict[str, Path | None]:
@@ -136,7 +108,15 @@ def main() -> None:
     args = p.parse_args()
     if args.command == "sample":
         for path in sorted(args.traces.glob("*/*/*.npz")):
-            Trace.load(path).head(args.episodes).save(args.out / path.relative_to(args.traces))
+            sample = Trace.load(path).head(args.episodes)
+            shown = sample.meta.get("policy_path")
+            if shown and "hypo_bench/" in shown:  # a checkout's absolute path: the repository-relative one
+                sample.meta["policy_path"] = shown[shown.index("hypo_bench/"):]
+            words = sample.meta.get("command", "").split()
+            if "--out" in words and Path(words[words.index("--out") + 1]).is_absolute():  # a machine's folder
+                words[words.index("--out") + 1] = "runs/" + Path(words[words.index("--out") + 1]).name
+                sample.meta["command"] = " ".join(words)
+            sample.save(args.out / path.relative_to(args.traces))
         return
     if args.command == "record":
         if args.backend == "grf" and args.dynamics != "v1":
@@ -150,12 +130,12 @@ def main() -> None:
                   f"{int(trace.goal.sum())} goals")
         return
     folder = args.traces / args.task
-    carrier = layout_counts(args.task)[2]
     report = {}
     for real_path in sorted((folder / "grf").glob("*.npz")):
         standin_path = folder / args.standin / real_path.name
         if standin_path.exists():
-            report[real_path.stem] = compare(Trace.load(standin_path), Trace.load(real_path), carrier)
+            real = Trace.load(real_path)
+            report[real_path.stem] = compare(Trace.load(standin_path), real, int(real.meta["carrier"]))
     if not report:
         raise SystemExit(f"football_traces: no policy traced on both backends under {folder}")
     print(markdown(args.task, report))

@@ -7,6 +7,7 @@ Positions are in GRF's normalized units (x in [-1, 1] toward the opponent goal, 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 from dataclasses import dataclass, fields
@@ -289,12 +290,22 @@ def dynamics_preset(name: str) -> dict[str, Any]:
     if name != "calibrated":
         raise DomainError(f"unknown football dynamics {name!r} (valid: {', '.join(DYNAMICS)})")
     try:
-        knobs = json.loads(CALIBRATED_FILE.read_text())["knobs"]
-    except (OSError, ValueError, KeyError) as exc:
+        stat = CALIBRATED_FILE.stat()
+        return dict(_read_knobs(CALIBRATED_FILE, stat.st_mtime_ns, stat.st_size))
+    except OSError as exc:
         raise DomainError(f"{CALIBRATED_FILE}: the calibrated knobs cannot be read ({exc})") from exc
+
+
+@functools.lru_cache(maxsize=4)
+def _read_knobs(path: Path, mtime_ns: int, size: int) -> dict[str, Any]:
+    """The knobs of a calibration file, read once per version of the file (every env construction asks)."""
+    try:
+        knobs = json.loads(path.read_text())["knobs"]
+    except (OSError, ValueError, KeyError) as exc:
+        raise DomainError(f"{path}: the calibrated knobs cannot be read ({exc})") from exc
     known = {f.name for f in fields(FootballConfig)}
     if not isinstance(knobs, dict) or set(knobs) - known:
-        raise DomainError(f"{CALIBRATED_FILE}: knobs must name FootballConfig fields")
+        raise DomainError(f"{path}: knobs must name FootballConfig fields")
     return knobs
 
 

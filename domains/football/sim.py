@@ -222,7 +222,14 @@ class FootballSim:
 
         if self.steps <= self.cfg.start_loose:
             self._start_step()
-            return
+        else:
+            self._play(actions)
+        if not self.terminated and self.steps >= self.cfg.max_steps:
+            self.truncated = True
+            self.end_reason = "time_limit"
+
+    def _play(self, actions: Sequence[int | None]) -> None:
+        """The step's play: actions, movement, the ball, and the academy's ends (goal, out, possession)."""
         for i, p in enumerate(self.left):
             a = actions[i]
             if a is not None and a != IDLE:
@@ -244,9 +251,6 @@ class FootballSim:
                     self.terminated = True
                     self.end_reason = "possession_change"
                 self.prev_owner_team = self.owner_team
-        if not self.terminated and self.steps >= self.cfg.max_steps:
-            self.truncated = True
-            self.end_reason = "time_limit"
 
     def _start_step(self) -> None:
         """One of the first ``start_loose`` steps: the right team moves, the left team waits, then the carrier
@@ -254,9 +258,6 @@ class FootballSim:
         self._move_right()
         if self.steps == self.cfg.start_loose:
             self._gain(self.left[self.layout.carrier])
-        if self.steps >= self.cfg.max_steps:
-            self.truncated = True
-            self.end_reason = "time_limit"
 
     def _apply_action(self, p: Player, a: int) -> None:
         if a <= BOTTOM_LEFT:
@@ -305,12 +306,7 @@ class FootballSim:
             dx, dy = DIRECTIONS[p.direction]
         else:
             dx, dy = p.fx, p.fy
-        self.owner = None
-        self.owner_team = -1
-        self.last_touch_team = p.team
-        p.cooldown = KICK_COOLDOWN
-        self.receiver = None
-        self.shot = False
+        self._release(p, p)
         bx, by = self.bx, self.by
         if a == SHOT:
             keeper = self.right[0] if self.right else None
@@ -570,15 +566,20 @@ class FootballSim:
         """A tackle that knocks the ball off the carrier's foot: loose, in a random direction, bouncing up."""
         angle = self.rng.uniform(-math.pi, math.pi)
         speed = self.cfg.tackle_knock_speed
-        self.owner = None
-        self.owner_team = -1
-        self.last_touch_team = tackler.team
-        self.receiver = None
-        self.shot = False
-        carrier.cooldown = KICK_COOLDOWN
+        self._release(carrier, tackler)
         self.bvx = carrier.vx + speed * math.cos(angle)
         self.bvy = carrier.vy + speed * math.sin(angle)
         self.bvz = self.cfg.tackle_knock_vz
+
+    def _release(self, carrier: Player, toucher: Player) -> None:
+        """The ball leaves ``carrier``'s foot (kicked, or knocked off by ``toucher``): nobody's, and not the
+        carrier's again for KICK_COOLDOWN steps."""
+        self.owner = None
+        self.owner_team = -1
+        self.last_touch_team = toucher.team
+        carrier.cooldown = KICK_COOLDOWN
+        self.receiver = None
+        self.shot = False
 
     def _gain(self, p: Player) -> None:
         self.owner = p

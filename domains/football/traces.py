@@ -212,6 +212,31 @@ def record_team(env: Any, policy: str, carrier: int, episodes: int, seed_base: i
     return rec.trace(meta)
 
 
+def random_action(obs: np.ndarray, rng: np.random.Generator) -> int:
+    """The uniform-random policy over GRF's 19 actions."""
+    return int(rng.integers(19))
+
+
+def record_policy(settings: dict[str, Any], name: str, episodes: int, seed_base: int, meta: dict[str, Any],
+                  act: Callable[[np.ndarray, np.random.Generator], int] = random_action) -> Trace:
+    """``episodes`` episodes of the football env ``settings`` build (either backend): a team policy
+    (:data:`TEAM_POLICIES`) through the multi-agent view, any other through the single-agent view driven by
+    ``act``."""
+    from domains.football import make_env, parallel_env
+    from domains.football.config import make_config
+
+    layout = make_config(**settings).layout()
+    n_left, n_right = len(layout.left), len(layout.right)
+    team = name in TEAM_POLICIES
+    env = parallel_env(**settings) if team else make_env(**settings)
+    try:
+        if team:
+            return record_team(env, name, layout.carrier, episodes, seed_base, n_left, n_right, meta)
+        return record_single(env, act, episodes, seed_base, n_left, n_right, meta)
+    finally:
+        env.close()
+
+
 # ---------------------------------------------------------------------------------------------- statistics
 def _metres(xy: np.ndarray) -> np.ndarray:
     return xy * np.array([X_SCALE, Y_SCALE], dtype=np.float64)
