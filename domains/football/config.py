@@ -10,6 +10,7 @@ import dataclasses
 import functools
 import json
 import math
+import random
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -21,6 +22,12 @@ BACKENDS = ("standin", "grf")
 DYNAMICS = ("v1", "calibrated")
 CALIBRATED_FILE = Path(__file__).with_name("calibrated.json")
 """The knobs fitted to the real GRF engine (written by benchmarks/football_calibrate.py)."""
+RANDOMIZED = ("dribble_speed", "run_speed", "sprint_speed", "carrier_speed_factor", "accel_time", "defender_speed",
+              "keeper_speed", "tackle_radius", "tackle_prob", "control_radius", "ball_friction", "pass_noise",
+              "shot_noise", "press_distance", "chase_radius", "ball_offset", "mate_ahead", "line_shift",
+              "keeper_line", "tackle_knock_speed")
+"""The knobs ``randomize`` draws afresh each episode (the movement, tackling, ball and positioning ones)."""
+PROBABILITIES = ("tackle_prob", "keeper_save_prob", "line_shift", "mate_width")
 GRF_SCENARIOS = {"breakthrough": "breakthrough", "3v1": "academy_3_vs_1_with_keeper"}
 """The GRF scenario each task runs on the grf backend (``breakthrough`` ships in domains/football/grf_scenarios)."""
 MAX_PLAYERS = 11
@@ -167,6 +174,9 @@ class FootballConfig:
     """Scripted teammates without the ball run to this far (m) ahead of the ball (negative: behind it)."""
     mate_width: float = setting(1.0, low=0, high=1)
     """Scripted teammates' target y as a fraction of their start y, the rest taken toward the ball's y."""
+    randomize: float = setting(0.0, low=0, high=0.9)
+    """Domain randomization: each episode scales every knob in ``RANDOMIZED`` by its own factor drawn uniformly
+    from [1 - randomize, 1 + randomize] (probabilities capped at 1; 0: the knobs as set)."""
 
     def __post_init__(self) -> None:
         if self.task not in TASKS:
@@ -207,7 +217,10 @@ class FootballConfig:
             "chase_radius", "line_depth", "keeper_depth", "onside_margin",
         ):
             _check_number(name, getattr(self, name), positive=False)
-        for name in ("tackle_prob", "keeper_save_prob", "line_shift", "mate_width"):
+        _check_number("randomize", self.randomize, positive=False)
+        if self.randomize > 0.9:
+            raise DomainError(f"randomize must be in [0, 0.9] (a knob's relative spread), got {self.randomize!r}")
+        for name in PROBABILITIES:
             value = getattr(self, name)
             _check_number(name, value, positive=False)
             if value > 1:
@@ -242,6 +255,14 @@ class FootballConfig:
         if self.right_positions is not None:
             right = tuple((float(x), float(y)) for x, y in self.right_positions)
         return Layout(left=left, right=right, carrier=1 if len(left) > 1 else 0)
+
+    def drawn(self, rng: random.Random) -> FootballConfig:
+        """This config with the ``RANDOMIZED`` knobs scaled by one episode's draw from ``rng`` (itself if
+        ``randomize`` is 0; ``randomize`` stays, so the draw's spread is on record)."""
+        if not self.randomize:
+            return self
+        changes = {k: getattr(self, k) * rng.uniform(1.0 - self.randomize, 1.0 + self.randomize) for k in RANDOMIZED}
+        return dataclasses.replace(self, **{k: min(v, 1.0) if k in PROBABILITIES else v for k, v in changes.items()})
 
     def grf_scenario(self) -> str:
         """The GRF scenario the grf backend runs: ``scenario`` if set, else the task's own."""

@@ -12,11 +12,12 @@ A handful of players makes plain Python faster than numpy here (see benchmarks/f
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import random
 from collections.abc import Sequence
 
-from domains.football.config import FootballConfig
+from domains.football.config import RANDOMIZED, FootballConfig
 
 DT = 0.1
 """Seconds per env step (GRF: 10 engine steps of 10 ms)."""
@@ -107,13 +108,12 @@ class FootballSim:
     """The simulator state and one 0.1 s step. Index 0 of each team is its keeper."""
 
     def __init__(self, config: FootballConfig) -> None:
-        self.cfg = config
+        self.base_cfg = config
         self.layout = config.layout()
         self.n_left = len(self.layout.left)
         self.n_right = len(self.layout.right)
         self.rng = random.Random(0)
-        self._alpha = 1.0 - math.exp(-DT / config.accel_time)
-        self._decay = math.exp(-config.ball_friction * DT)
+        self._use(config)
         self._air_decay = math.exp(-AIR_DRAG * DT)
         self.left: list[Player] = []
         self.right: list[Player] = []
@@ -123,6 +123,7 @@ class FootballSim:
     def reset(self, seed: int) -> None:
         """Put every player at the scenario's start; the carrier has the ball."""
         self.rng.seed(seed)
+        self._draw_knobs()
         self.left = [Player(0, i, x * X_SCALE, y * Y_SCALE) for i, (x, y) in enumerate(self.layout.left)]
         self.right = [Player(1, i, x * X_SCALE, y * Y_SCALE) for i, (x, y) in enumerate(self.layout.right)]
         carrier = self.left[self.layout.carrier]
@@ -149,12 +150,22 @@ class FootballSim:
         self.kick_player = -1  # a pressed kick waiting for kick_delay: who, which, first and last press, kicks at
         self.kick_action = self.kick_start = self.kick_pressed = self.kick_at = 0
 
+    def _draw_knobs(self) -> None:
+        """This episode's knobs (``randomize``: the shared RNG's first draws after the seed) and what derives
+        from them."""
+        self._use(self.base_cfg.drawn(self.rng))
+
+    def _use(self, cfg: FootballConfig) -> None:
+        self.cfg = cfg
+        self._alpha = 1.0 - math.exp(-DT / cfg.accel_time)
+        self._decay = math.exp(-cfg.ball_friction * DT)
+
     # Everything a step or reset changes, as plain data (the harness's exact resume saves it in a
     # checkpoint); the rest (config, layout, derived constants) comes from the config alone.
     _BALL_AND_MATCH = ("owner_team", "prev_owner_team", "last_touch_team", "bx", "by", "bz", "bvx", "bvy", "bvz",
                        "shot", "keeper_cooldown", "steps", "game_mode", "scored", "terminated", "truncated",
                        "end_reason", "kick_player", "kick_action", "kick_start", "kick_pressed", "kick_at")
-    _FROM_CONFIG = frozenset({"cfg", "layout", "n_left", "n_right", "_alpha", "_decay", "_air_decay"})
+    _FROM_CONFIG = frozenset({"base_cfg", "cfg", "layout", "n_left", "n_right", "_alpha", "_decay", "_air_decay"})
 
     def get_state(self) -> dict:
         """The match as plain data: players' slots, the ball and match fields, owner and receiver as
@@ -170,6 +181,7 @@ class FootballSim:
             "receiver": None if self.receiver is None else [self.receiver.team, self.receiver.index],
             "fields": {k: getattr(self, k) for k in self._BALL_AND_MATCH},
             "rng": [version, list(internal), gauss],
+            "knobs": {k: getattr(self.cfg, k) for k in RANDOMIZED} if self.base_cfg.randomize else {},
         }
 
     def set_state(self, state: dict) -> None:
@@ -195,6 +207,10 @@ class FootballSim:
             setattr(self, k, state["fields"][k])
         version, internal, gauss = state["rng"]
         self.rng.setstate((version, tuple(internal), gauss))
+        knobs = state.get("knobs", {})
+        if bool(knobs) != bool(self.base_cfg.randomize) or set(knobs) - set(RANDOMIZED):
+            raise ValueError("a state whose randomized knobs do not fit this config's randomize setting")
+        self._use(dataclasses.replace(self.base_cfg, **knobs) if knobs else self.base_cfg)
 
     def set_ball(self, x: float, y: float, z: float = 0.0, vx: float = 0.0, vy: float = 0.0,
                  vz: float = 0.0, owner: Player | None = None) -> None:
