@@ -256,3 +256,57 @@ def test_v1_dynamics_reproduce_the_stand_in_before_calibration_to_the_bit(task):
         team.step({})
         digest.update(team.state().tobytes())
     assert (steps, digest.hexdigest()) == V1_HASHES[task]
+
+
+# ---------------------------------------------------------------------------------------- randomization
+def test_randomize_draws_each_episodes_knobs_inside_the_spread_and_caps_probabilities():
+    # catches: one draw for the whole run (no variety between episodes), a factor outside [1 - r, 1 + r],
+    # a probability scaled above 1, a draw that moves a knob not listed
+    base = make_config(task="3v1", tackle_prob=0.95, randomize=0.5)
+    sim = S.FootballSim(base)
+    seen, tackle = [], []
+    for seed in range(20):
+        sim.reset(seed)
+        for name in config.RANDOMIZED:
+            value, set_value = getattr(sim.cfg, name), getattr(base, name)
+            assert 0.5 * set_value - 1e-9 <= value <= 1.5 * set_value + 1e-9, name
+            if name in config.PROBABILITIES:
+                assert value <= 1.0, name
+        assert sim.cfg.replace(**{k: getattr(base, k) for k in config.RANDOMIZED}) == base
+        seen.append(sim.cfg.sprint_speed)
+        tackle.append(sim.cfg.tackle_prob)
+    assert len(set(seen)) == 20 and min(seen) < 0.8 * base.sprint_speed and max(seen) > 1.2 * base.sprint_speed
+    assert 1.0 in tackle and min(tackle) < 0.95  # capped draws and uncapped ones
+    sim.reset(3)
+    first = sim.cfg
+    sim.reset(3)
+    assert sim.cfg == first  # the same seed, the same knobs
+
+
+def test_randomize_zero_leaves_the_config_itself():
+    base = make_config(task="3v1", dynamics="calibrated")
+    sim = S.FootballSim(base)
+    sim.reset(11)
+    assert sim.cfg is base and sim.get_state()["knobs"] == {}
+
+
+def test_a_saved_state_carries_its_episodes_drawn_knobs():
+    # catches: the drawn knobs left out of the state (a resumed episode would go on with the set values)
+    cfg = make_config(task="3v1", dynamics="calibrated", randomize=0.4)
+    sim = S.FootballSim(cfg)
+    sim.reset(5)
+    for _ in range(4):
+        step_carrier(sim, 5)
+    state, drawn = sim.get_state(), sim.cfg
+    for _ in range(15):
+        step_carrier(sim, 5)
+    after = (sim.bx, sim.by, [(p.x, p.y) for p in sim.left + sim.right])
+    other = S.FootballSim(cfg)
+    other.reset(99)
+    other.set_state(state)
+    assert other.cfg == drawn and other._alpha == sim._alpha
+    for _ in range(15):
+        step_carrier(other, 5)
+    assert (other.bx, other.by, [(p.x, p.y) for p in other.left + other.right]) == after
+    with pytest.raises(ValueError, match="randomized knobs"):
+        S.FootballSim(make_config(task="3v1", dynamics="calibrated")).set_state(state)
