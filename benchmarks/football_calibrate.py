@@ -34,11 +34,12 @@ import numpy as np
 from domains.football.traces import Trace, agreement, record_policy, statistics
 from hypo_bench import provenance
 
-MEASURED = {"kick_delay": 4, "kick_hold": 5, "start_loose": 2, "mates_onside": True}
+MEASURED = {"kick_delay": 4, "kick_hold": 5, "start_loose": 2, "mates_onside": True, "keeper_active_at_reset": True}
 """Knobs read off the engine directly, not searched (docs/football.md, "Calibrating the stand-in"): a short pass
 pressed on 1, 2, 3, 4, 5 and 7 consecutive steps leaves the foot (2 m away) 4.5, 5.5, 7, 8, 9.7 and 9.7 steps
 after the first press; the ball is nobody's for the first two frames of an episode and the left team still;
-GRF's AI teammates keep onside (on 3v1 they drop back as the last defender steps up)."""
+GRF's AI teammates keep onside (on 3v1 they drop back as the last defender steps up); the reset's active player is
+the keeper (every engine trace, both tasks), the carrier from the first step on."""
 KNOBS: tuple[tuple[str, float, float, bool], ...] = (
     ("ball_offset", 0.3, 1.0, False),
     ("ball_radius", 0.0, 0.2, False),

@@ -310,3 +310,19 @@ def test_a_saved_state_carries_its_episodes_drawn_knobs():
     assert (other.bx, other.by, [(p.x, p.y) for p in other.left + other.right]) == after
     with pytest.raises(ValueError, match="randomized knobs"):
         S.FootballSim(make_config(task="3v1", dynamics="calibrated")).set_state(state)
+
+
+def test_the_keeper_is_active_at_reset_and_the_carrier_after_the_first_step():
+    # catches: the reset observation naming the carrier (GRF's names the keeper), the first action driving the
+    # carrier instead of the keeper, the controller staying on the keeper after the first step
+    from domains.football import make_env
+
+    env = make_env(task="3v1", keeper_active_at_reset=True, **FROZEN)
+    obs, info = env.reset(seed=0)
+    active = obs[S.OBS_ACTIVE:S.OBS_ACTIVE + 11]
+    assert info["active"] == 0 and active[0] == 1.0 and active.sum() == 1.0
+    keeper_x = env.unwrapped.sim.left[0].x
+    obs, *_ , info = env.step(5)  # right: the keeper moves, not the carrier's controller
+    assert env.unwrapped.sim.left[0].x > keeper_x and info["active"] == 1 and obs[S.OBS_ACTIVE + 1] == 1.0
+    plain = make_env(task="3v1", **FROZEN)
+    assert plain.reset(seed=0)[1]["active"] == 1

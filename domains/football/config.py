@@ -174,6 +174,9 @@ class FootballConfig:
     """Scripted teammates without the ball run to this far (m) ahead of the ball (negative: behind it)."""
     mate_width: float = setting(1.0, low=0, high=1)
     """Scripted teammates' target y as a fraction of their start y, the rest taken toward the ball's y."""
+    keeper_active_at_reset: bool = False
+    """The reset's observation names the keeper as the active player, as GRF's does: the first action drives the
+    keeper, and the carrier plays its first step without the controller."""
     randomize: float = setting(0.0, low=0, high=0.9)
     """Domain randomization: each episode scales every knob in ``RANDOMIZED`` by its own factor drawn uniformly
     from [1 - randomize, 1 + randomize] (probabilities capped at 1; 0: the knobs as set)."""
@@ -188,8 +191,9 @@ class FootballConfig:
                 raise DomainError(f"scenario={self.scenario!r} needs backend=grf (the stand-in runs its tasks only)")
             if not isinstance(self.scenario, str) or not self.scenario.startswith("academy_"):
                 raise DomainError(f"scenario must name a GRF academy scenario (academy_...), got {self.scenario!r}")
-        if not isinstance(self.mates_onside, bool):
-            raise DomainError(f"mates_onside must be true or false, got {self.mates_onside!r}")
+        for name in ("mates_onside", "keeper_active_at_reset", "sticky_actions_obs"):
+            if not isinstance(getattr(self, name), bool):
+                raise DomainError(f"{name} must be true or false, got {getattr(self, name)!r}")
         if self.dynamics not in DYNAMICS:
             raise DomainError(f"unknown football dynamics {self.dynamics!r} (valid: {', '.join(DYNAMICS)})")
         for name in ("kick_delay", "kick_hold", "start_loose"):

@@ -67,7 +67,7 @@ class FootballEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self.sim.reset(int(self.np_random.integers(0, 2**62)))
-        self.active = self._pick_active()
+        self.active = 0 if self.config.keeper_active_at_reset else self._pick_active()
         self._collected = 0
         obs = build_obs(self.sim, self.sim.observation_base(), self.active, self._sticky, self._low, self._high)
         return obs, {"active": self.active}
