@@ -27,7 +27,7 @@ RANDOMIZED = ("dribble_speed", "run_speed", "sprint_speed", "carrier_speed_facto
               "shot_noise", "press_distance", "chase_radius", "ball_offset", "mate_ahead", "line_shift",
               "keeper_line", "tackle_knock_speed")
 """The knobs ``randomize`` draws afresh each episode (the movement, tackling, ball and positioning ones)."""
-PROBABILITIES = ("tackle_prob", "keeper_save_prob", "line_shift", "mate_width")
+PROBABILITIES = ("tackle_prob", "keeper_save_prob", "line_shift", "mate_width", "touch_prob")
 GRF_SCENARIOS = {"breakthrough": "breakthrough", "3v1": "academy_3_vs_1_with_keeper"}
 """The GRF scenario each task runs on the grf backend (``breakthrough`` ships in domains/football/grf_scenarios)."""
 MAX_PLAYERS = 11
@@ -174,6 +174,14 @@ class FootballConfig:
     """Scripted teammates without the ball run to this far (m) ahead of the ball (negative: behind it)."""
     mate_width: float = setting(1.0, low=0, high=1)
     """Scripted teammates' target y as a fraction of their start y, the rest taken toward the ball's y."""
+    touch_prob: float = setting(0.0, low=0, high=1)
+    """Each step the ball is owned, the chance the carrier's touch pushes it off the foot (GRF's dribble is a
+    run of touches): nobody's for at least ``touch_steps``, rolling at ``touch_push`` times the carrier's
+    velocity (0: the ball stays at the foot)."""
+    touch_steps: int = setting(1, low=1, high=30)
+    """Steps after a touch before the toucher can take the ball again."""
+    touch_push: float = setting(1.0, low=0)
+    """The touched ball's velocity as a multiple of the carrier's."""
     keeper_active_at_reset: bool = False
     """The reset's observation names the keeper as the active player, as GRF's does: the first action drives the
     keeper, and the carrier plays its first step without the controller."""
@@ -196,10 +204,10 @@ class FootballConfig:
                 raise DomainError(f"{name} must be true or false, got {getattr(self, name)!r}")
         if self.dynamics not in DYNAMICS:
             raise DomainError(f"unknown football dynamics {self.dynamics!r} (valid: {', '.join(DYNAMICS)})")
-        for name in ("kick_delay", "kick_hold", "start_loose"):
+        for name, low in (("kick_delay", 0), ("kick_hold", 0), ("start_loose", 0), ("touch_steps", 1)):
             value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 30:
-                raise DomainError(f"{name} must be an integer in [0, 30] (steps), got {value!r}")
+            if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= 30:
+                raise DomainError(f"{name} must be an integer in [{low}, 30] (steps), got {value!r}")
         _check_number("mate_ahead", self.mate_ahead, positive=False, allow_negative=True)
         if not -60 <= self.mate_ahead <= 60:
             raise DomainError(f"mate_ahead must be in [-60, 60] (m), got {self.mate_ahead!r}")
@@ -218,7 +226,7 @@ class FootballConfig:
             "keeper_save_zero_speed", "ball_friction", "shot_noise", "shot_noise_per_m", "shot_clean_distance",
             "pass_noise", "sprint_shot_noise_factor", "dribble_tackle_factor", "carrier_speed_factor",
             "ball_offset", "ball_radius", "control_height", "tackle_knock_speed", "tackle_knock_vz", "press_distance",
-            "chase_radius", "line_depth", "keeper_depth", "onside_margin",
+            "chase_radius", "line_depth", "keeper_depth", "onside_margin", "touch_push",
         ):
             _check_number(name, getattr(self, name), positive=False)
         _check_number("randomize", self.randomize, positive=False)

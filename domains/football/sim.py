@@ -256,7 +256,10 @@ class FootballSim:
         self._move_left(actions)
         self._move_right()
         x0, y0 = self.bx, self.by
-        if self.owner is not None:
+        if self.owner is not None and self.cfg.touch_prob and self.rng.random() < self.cfg.touch_prob:
+            self._touch(self.owner)
+            self._ball_flight(x0, y0)
+        elif self.owner is not None:
             self._carry()
             self._tackles()
         else:
@@ -596,6 +599,14 @@ class FootballSim:
         carrier.cooldown = KICK_COOLDOWN
         self.receiver = None
         self.shot = False
+
+    def _touch(self, carrier: Player) -> None:
+        """A dribbling touch: the ball leaves the foot, rolling on with the carrier."""
+        self._carry()
+        self._release(carrier, carrier)
+        carrier.cooldown = self.cfg.touch_steps
+        push = self.cfg.touch_push
+        self.bvx, self.bvy = carrier.vx * push, carrier.vy * push
 
     def _gain(self, p: Player) -> None:
         self.owner = p
