@@ -58,8 +58,11 @@ KNOBS: tuple[tuple[str, float, float, bool], ...] = (
     ("keeper_depth", 0.0, 80.0, False),
     ("mate_width", 0.0, 1.0, False),
     ("keeper_line", 0.5, 4.0, False),
-    ("carrier_speed_factor", 0.7, 1.1, False),
-    ("accel_time", 0.1, 0.6, False),
+    ("carrier_speed_factor", 0.7, 1.3, False),
+    ("accel_time", 0.1, 1.5, False),
+    ("touch_prob", 0.0, 0.4, False),
+    ("touch_push", 0.5, 2.0, False),
+    ("touch_steps", 1, 4, True),
 )
 """(knob, low, high, integer): the search space (FootballConfig fields)."""
 FIT_POLICIES = ("random", "run_at_defender", "short_pass")
