@@ -38,7 +38,7 @@ def test_loss_by_hand(calibrate):
 
 
 def test_encode_decode_round_trip_and_bounds(calibrate):
-    knobs = {name: (low + high) / 2 for name, low, high, _ in calibrate.KNOBS}
+    knobs = {name: (low + high) // 2 if integer else (low + high) / 2 for name, low, high, integer in calibrate.KNOBS}
     back = calibrate.decode(calibrate.encode(knobs))
     assert back == pytest.approx(knobs, abs=1e-4)
     low = calibrate.decode(np.full(len(calibrate.KNOBS), -3.0))  # outside the cube: clipped to the bounds
