@@ -24,7 +24,7 @@ from typing import Any
 from football_fidelity import policy_actor  # the sibling script (benchmarks/ is on sys.path when run)
 
 from domains.football.config import make_config
-from domains.football.traces import TEAM_POLICIES, Trace, compare, random_action, record_policy
+from domains.football.traces import POSITION_FLOOR, TEAM_POLICIES, Trace, compare, random_action, record_policy
 from hypo_bench import provenance
 
 DEFAULT_POLICIES = ("random", "builtin", "run_at_defender", "short_pass", "expert", "partial_expert")
@@ -81,8 +81,12 @@ def markdown(task: str, report: dict[str, list[dict[str, Any]]]) -> str:
     for policy, rows in report.items():
         for r in rows:
             s, g = r["standin"], r["real"]
+            verdict = "yes" if r["agrees"] else "near" if r["near"] else "**no**"
             lines.append(f"| {policy} | {r['statistic']} | {s['mean']:.3f} (n {s['n']}) | {g['mean']:.3f} "
-                         f"[{g['low']:.3f}, {g['high']:.3f}] (n {g['n']}) | {'yes' if r['agrees'] else '**no**'} |")
+                         f"[{g['low']:.3f}, {g['high']:.3f}] (n {g['n']}) | {verdict} |")
+    rows = [r for policy_rows in report.values() for r in policy_rows]
+    lines.append(f"\n{sum(r['agrees'] for r in rows)} of {len(rows)} rows agree; {sum(r['near'] for r in rows)} "
+                 f"with position changes within {POSITION_FLOOR} units counted as near.")
     return "\n".join(lines)
 
 

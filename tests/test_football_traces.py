@@ -110,12 +110,22 @@ def test_intervals() -> None:
 
 def test_agreement_inside_the_interval_or_within_15_percent() -> None:
     real = {"mean": 1.0, "low": 0.99, "high": 1.01}
-    assert agreement({"mean": 1.005}, real) == {"inside": True, "agrees": True}
-    assert agreement({"mean": 1.14}, real) == {"inside": False, "agrees": True}
-    assert agreement({"mean": 0.84}, real) == {"inside": False, "agrees": False}
+    assert agreement({"mean": 1.005}, real) == {"inside": True, "agrees": True, "near": True}
+    assert agreement({"mean": 1.14}, real) == {"inside": False, "agrees": True, "near": True}
+    assert agreement({"mean": 0.84}, real) == {"inside": False, "agrees": False, "near": False}
     assert agreement({"mean": 1.2}, {"mean": 1.0, "low": 0.5, "high": 1.5})["inside"]
     lone = interval([1.0])  # one episode: no interval, the 15% rule alone decides
-    assert np.isnan(lone["low"]) and agreement({"mean": 1.1}, lone) == {"inside": False, "agrees": True}
+    assert np.isnan(lone["low"]) and agreement({"mean": 1.1}, lone) == {"inside": False, "agrees": True, "near": True}
+
+
+def test_near_counts_a_position_change_within_the_floor_and_nothing_else() -> None:
+    # catches: the floor applied to every statistic (an episode length 0.004 off a tight interval is not near),
+    # or to none
+    tight = {"mean": 0.010, "low": 0.009, "high": 0.011}
+    assert agreement({"mean": 0.014}, tight, "mates_dx_20") == {"inside": False, "agrees": False, "near": True}
+    assert agreement({"mean": 0.014}, tight, "defenders_dabsy_10")["near"]
+    assert not agreement({"mean": 0.016}, tight, "mates_dx_20")["near"]
+    assert not agreement({"mean": 0.014}, tight, "ball_height")["near"]
 
 
 def test_compare_a_trace_with_itself() -> None:

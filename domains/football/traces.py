@@ -323,6 +323,9 @@ def interval(values: list[float], binary: bool = False, z: float = 1.96) -> dict
 BINARY = frozenset({"goal", "pass_success", "pass_released"})
 RELATIVE_TOLERANCE = 0.15
 """A statistic also agrees when the stand-in is within this fraction of the real value (issue 39)."""
+POSITION_FLOOR = 0.005
+"""GRF units (0.27 m along x, 0.42 m across): a position change this close to the real one is reported as
+``near`` even where the engine's interval is narrower (the second criterion, reported beside ``agrees``)."""
 
 
 def statistics(trace: Trace, carrier: int) -> dict[str, dict[str, float]]:
@@ -330,17 +333,24 @@ def statistics(trace: Trace, carrier: int) -> dict[str, dict[str, float]]:
     return {k: interval(v, binary=k in BINARY) for k, v in per_episode(trace, carrier).items()}
 
 
-def agreement(standin: dict[str, float], real: dict[str, float]) -> dict[str, bool]:
-    """Whether the stand-in's mean is inside the real interval, and whether it agrees (inside, or within
-    RELATIVE_TOLERANCE of the real mean)."""
+def is_position_change(name: str) -> bool:
+    """A players' displacement statistic (``*_dx_T``, ``*_dabsy_T``)."""
+    return "_dx_" in name or "_dabsy_" in name
+
+
+def agreement(standin: dict[str, float], real: dict[str, float], name: str = "") -> dict[str, bool]:
+    """Whether the stand-in's mean is inside the real interval; whether it agrees (inside, or within
+    RELATIVE_TOLERANCE of the real mean); and whether it is near (agrees, or is a position change within
+    POSITION_FLOOR of the real mean)."""
     inside = bool(real["low"] <= standin["mean"] <= real["high"])
-    close = abs(standin["mean"] - real["mean"]) <= RELATIVE_TOLERANCE * abs(real["mean"])
-    return {"inside": inside, "agrees": bool(inside or close)}
+    agrees = bool(inside or abs(standin["mean"] - real["mean"]) <= RELATIVE_TOLERANCE * abs(real["mean"]))
+    near = agrees or (is_position_change(name) and abs(standin["mean"] - real["mean"]) <= POSITION_FLOOR)
+    return {"inside": inside, "agrees": agrees, "near": bool(near)}
 
 
 def compare(standin: Trace, real: Trace, carrier: int) -> list[dict[str, Any]]:
     """One row per statistic defined on both traces: the stand-in's value, the real one's interval, and
     :func:`agreement`."""
     ours, theirs = statistics(standin, carrier), statistics(real, carrier)
-    return [{"statistic": name, "standin": ours[name], "real": r, **agreement(ours[name], r)}
+    return [{"statistic": name, "standin": ours[name], "real": r, **agreement(ours[name], r, name)}
             for name, r in theirs.items() if name in ours]
