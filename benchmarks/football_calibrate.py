@@ -34,12 +34,17 @@ import numpy as np
 from domains.football.traces import Trace, agreement, record_policy, statistics
 from hypo_bench import provenance
 
-MEASURED = {"kick_delay": 4, "kick_hold": 5, "start_loose": 2, "mates_onside": True, "keeper_active_at_reset": True}
+MEASURED = {"kick_delay": 4, "kick_hold": 5, "start_loose": 2, "mates_onside": True, "keeper_active_at_reset": True,
+            "touch_prob": 0.25}
 """Knobs read off the engine directly, not searched (docs/football.md, "Calibrating the stand-in"): a short pass
 pressed on 1, 2, 3, 4, 5 and 7 consecutive steps leaves the foot (2 m away) 4.5, 5.5, 7, 8, 9.7 and 9.7 steps
 after the first press; the ball is nobody's for the first two frames of an episode and the left team still;
 GRF's AI teammates keep onside (on 3v1 they drop back as the last defender steps up); the reset's active player is
-the keeper (every engine trace, both tasks), the carrier from the first step on."""
+the keeper (every engine trace, both tasks), the carrier from the first step on; a turn on the ball loses it for a
+frame at the rate that puts the random policy's ``owned_to_loose`` inside the engine's interval on both tasks
+(touch_prob 0, 0.2, 0.25, 0.4, 0.6: 0.119, 0.147, 0.170, 0.207, 0.241 on 3v1 against the engine's 0.160 [0.147,
+0.174]; 0.120, 0.165, 0.181, 0.223, 0.279 on breakthrough against 0.183 [0.158, 0.207]), straight runs and the
+scripted carrier unchanged."""
 KNOBS: tuple[tuple[str, float, float, bool], ...] = (
     ("ball_offset", 0.3, 1.0, False),
     ("ball_radius", 0.0, 0.2, False),
@@ -60,7 +65,6 @@ KNOBS: tuple[tuple[str, float, float, bool], ...] = (
     ("keeper_line", 0.5, 4.0, False),
     ("carrier_speed_factor", 0.7, 1.3, False),
     ("accel_time", 0.1, 1.5, False),
-    ("touch_prob", 0.0, 0.4, False),
     ("touch_push", 0.5, 2.0, False),
     ("touch_steps", 1, 4, True),
 )

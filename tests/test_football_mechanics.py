@@ -118,20 +118,23 @@ def test_ownership_during_a_dribble_and_the_ball_radius():
 
 
 def test_a_touch_leaves_the_ball_nobodys_for_touch_steps_rolling_with_the_carrier():
-    # catches: a touch that keeps the owner (no flicker), a ball that stops dead instead of rolling on, the
-    # toucher taking it back before touch_steps, or never
+    # catches: a touch that keeps the owner (no flicker), a touch on a straight run, a ball that stops dead
+    # instead of rolling on, the toucher taking it back before touch_steps, or never
     sim = sim_of(**FROZEN, ball_offset=0.5)
     for _ in range(6):
         step_carrier(sim, S.RIGHT)  # up to speed, still owned
     carrier = sim.left[1]
     sim.cfg = sim.cfg.replace(touch_prob=1.0, touch_steps=2, touch_push=1.2)
-    step_carrier(sim, S.RIGHT)
+    for _ in range(3):
+        step_carrier(sim, S.RIGHT)  # running straight on is not a turn: the ball stays at the foot
+        assert sim.owner is carrier
+    step_carrier(sim, S.BOTTOM)  # 90 degrees off its velocity: a turn
     assert sim.owner is None and sim.owner_team == -1 and sim.prev_owner_team == 0
     assert sim.bvx == pytest.approx(1.2 * carrier.vx * math.exp(-sim.cfg.ball_friction * S.DT)) and sim.bvx > 0
     sim.cfg = sim.cfg.replace(touch_prob=0.0)
-    step_carrier(sim, S.RIGHT)
+    step_carrier(sim, S.BOTTOM)
     assert sim.owner is None  # still inside touch_steps
-    step_carrier(sim, S.RIGHT)
+    step_carrier(sim, S.BOTTOM)
     assert sim.owner is carrier and not sim.terminated  # back at the foot: not a possession change
 
 

@@ -80,6 +80,8 @@ def test_statistics_of_a_synthetic_trace_are_the_hand_computed_ones() -> None:
     # A: near the ball at frames 0-2 (z 0.1) and 7-11 (z 0.2), nobody owns it at frame 8 of those 8
     assert v["ball_height_near"] == pytest.approx([(3 * 0.1 + 5 * 0.2) / 8, 0.0], abs=1e-6)
     assert v["nobody_owns_near"] == pytest.approx([1 / 8, 0.0])
+    # A: owned at frames 0, 1, 2, 7, 9 (with a next frame); nobody's next after 2 (the pass) and 7; B: never
+    assert v["owned_to_loose"] == pytest.approx([2 / 5, 0.0])
     # teammates 2 and 3 (not the carrier): x +0.01 each by step 10; |y| -0.02 and 0
     assert v["teammates_dx_10"] == pytest.approx([0.01], abs=1e-6)
     assert v["teammates_dabsy_10"] == pytest.approx([-0.01], abs=1e-6)

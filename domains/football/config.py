@@ -175,9 +175,9 @@ class FootballConfig:
     mate_width: float = setting(1.0, low=0, high=1)
     """Scripted teammates' target y as a fraction of their start y, the rest taken toward the ball's y."""
     touch_prob: float = setting(0.0, low=0, high=1)
-    """Each step the ball is owned, the chance the carrier's touch pushes it off the foot (GRF's dribble is a
-    run of touches): nobody's for at least ``touch_steps``, rolling at ``touch_push`` times the carrier's
-    velocity (0: the ball stays at the foot)."""
+    """Each step the controlled carrier turns (moving at 1 m/s or more, told to go more than 45 degrees off its
+    velocity or to stop), the chance its touch pushes the ball off the foot (GRF's turns on the ball): nobody's
+    for at least ``touch_steps``, rolling at ``touch_push`` times the carrier's velocity (0: at the foot)."""
     touch_steps: int = setting(1, low=1, high=30)
     """Steps after a touch before the toucher can take the ball again."""
     touch_push: float = setting(1.0, low=0)

@@ -37,6 +37,10 @@ KICKS = frozenset({9, 10, 11, 12})
 PLAYER_MARGIN = 2.0
 """Players may stand this far (m) outside the lines."""
 KICK_COOLDOWN = 3
+TOUCH_MIN_SPEED = 1.0
+"""m/s: a slower carrier turns with the ball at its foot (``touch_prob``)."""
+TOUCH_COS = math.cos(math.radians(45.0))
+"""A commanded direction more than 45 degrees off the carrier's velocity is a turn (``touch_prob``)."""
 """Steps after a kick during which the kicker cannot regain the ball."""
 SLIDE_STEPS = 8
 """Steps a sliding player stays down."""
@@ -253,11 +257,14 @@ class FootballSim:
         if self.kick_player >= 0:
             self._pending_kick()
 
+        owner = self.owner  # touches are the controller's: a scripted carrier stands for GRF's own AI
+        turning = (owner is not None and owner.team == 0 and actions[owner.index] is not None
+                   and self.cfg.touch_prob and self._turning(owner))
         self._move_left(actions)
         self._move_right()
         x0, y0 = self.bx, self.by
-        if self.owner is not None and self.cfg.touch_prob and self.rng.random() < self.cfg.touch_prob:
-            self._touch(self.owner)
+        if turning and self.rng.random() < self.cfg.touch_prob:
+            self._touch(owner)
             self._ball_flight(x0, y0)
         elif self.owner is not None:
             self._carry()
@@ -599,6 +606,16 @@ class FootballSim:
         carrier.cooldown = KICK_COOLDOWN
         self.receiver = None
         self.shot = False
+
+    @staticmethod
+    def _turning(p: Player) -> bool:
+        """Whether ``p`` moves (TOUCH_MIN_SPEED or faster) and is told to go more than 45 degrees off its
+        velocity (or to stop)."""
+        speed = math.hypot(p.vx, p.vy)
+        if speed < TOUCH_MIN_SPEED:
+            return False
+        dx, dy = DIRECTIONS[p.direction]
+        return (dx * p.vx + dy * p.vy) < TOUCH_COS * speed * math.hypot(dx, dy) or not p.direction
 
     def _touch(self, carrier: Player) -> None:
         """A dribbling touch: the ball leaves the foot, rolling on with the carrier."""

@@ -271,7 +271,7 @@ def per_episode(trace: Trace, carrier: int) -> dict[str, list[float]]:
     """Each statistic's per-episode values (episodes where a statistic is undefined are left out)."""
     values: dict[str, list[float]] = {"length": [], "goal": [], "first_loss": [], "pass_delay": [],
                                       "pass_success": [], "pass_released": [], "ball_height_near": [],
-                                      "nobody_owns_near": []}
+                                      "nobody_owns_near": [], "owned_to_loose": []}
     groups = {"teammates": [i for i in range(1, trace.left.shape[1]) if i != carrier],
               "defenders": list(range(1, trace.right.shape[1])), "keeper": [0]}
     for t in POSITION_STEPS:
@@ -294,6 +294,9 @@ def per_episode(trace: Trace, carrier: int) -> dict[str, list[float]]:
         if near.any():
             values["ball_height_near"].append(float(ep["ball"][near, 2].mean()))
             values["nobody_owns_near"].append(float((ep["owner"][near] == -1).mean()))
+        owned = (ep["owner"][:-1] == 0) & (ep["mode"][:-1] == 0)
+        if owned.any():  # GRF's dribble: an owned ball is nobody's in the next frame (touches, kicks, tackles)
+            values["owned_to_loose"].append(float((ep["owner"][1:][owned] == -1).mean()))
         for t in POSITION_STEPS:
             if len(ep["owner"]) <= t:
                 continue
