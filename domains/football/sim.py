@@ -37,11 +37,11 @@ KICKS = frozenset({9, 10, 11, 12})
 PLAYER_MARGIN = 2.0
 """Players may stand this far (m) outside the lines."""
 KICK_COOLDOWN = 3
+"""Steps after a kick during which the kicker cannot regain the ball."""
 TOUCH_MIN_SPEED = 1.0
 """m/s: a slower carrier turns with the ball at its foot (``touch_prob``)."""
 TOUCH_COS = math.cos(math.radians(45.0))
 """A commanded direction more than 45 degrees off the carrier's velocity is a turn (``touch_prob``)."""
-"""Steps after a kick during which the kicker cannot regain the ball."""
 SLIDE_STEPS = 8
 """Steps a sliding player stays down."""
 RECEIVE_RADIUS_BONUS = 0.5
@@ -127,7 +127,7 @@ class FootballSim:
     def reset(self, seed: int) -> None:
         """Put every player at the scenario's start; the carrier has the ball."""
         self.rng.seed(seed)
-        self._draw_knobs()
+        self._use(self.base_cfg.drawn(self.rng))  # randomize: the RNG's first draws after the seed
         self.left = [Player(0, i, x * X_SCALE, y * Y_SCALE) for i, (x, y) in enumerate(self.layout.left)]
         self.right = [Player(1, i, x * X_SCALE, y * Y_SCALE) for i, (x, y) in enumerate(self.layout.right)]
         carrier = self.left[self.layout.carrier]
@@ -154,12 +154,8 @@ class FootballSim:
         self.kick_player = -1  # a pressed kick waiting for kick_delay: who, which, first and last press, kicks at
         self.kick_action = self.kick_start = self.kick_pressed = self.kick_at = 0
 
-    def _draw_knobs(self) -> None:
-        """This episode's knobs (``randomize``: the shared RNG's first draws after the seed) and what derives
-        from them."""
-        self._use(self.base_cfg.drawn(self.rng))
-
     def _use(self, cfg: FootballConfig) -> None:
+        """Play with ``cfg`` (this episode's knobs) and the constants derived from it."""
         self.cfg = cfg
         self._alpha = 1.0 - math.exp(-DT / cfg.accel_time)
         self._decay = math.exp(-cfg.ball_friction * DT)
