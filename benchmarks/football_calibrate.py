@@ -35,7 +35,7 @@ from domains.football.traces import Trace, agreement, record_policy, statistics
 from hypo_bench import provenance
 
 MEASURED = {"kick_delay": 4, "kick_hold": 5, "start_loose": 2, "mates_onside": True, "keeper_active_at_reset": True,
-            "touch_prob": 0.25}
+            "touch_prob": 0.25, "reset_x_scale": 1.011, "reset_y_scale": 1.0163}
 """Knobs read off the engine directly, not searched (docs/football.md, "Calibrating the stand-in"): a short pass
 pressed on 1, 2, 3, 4, 5 and 7 consecutive steps leaves the foot (2 m away) 4.5, 5.5, 7, 8, 9.7 and 9.7 steps
 after the first press; the ball is nobody's for the first two frames of an episode and the left team still;
@@ -44,7 +44,8 @@ the keeper (every engine trace, both tasks), the carrier from the first step on;
 frame at the rate that puts the random policy's ``owned_to_loose`` inside the engine's interval on both tasks
 (touch_prob 0, 0.2, 0.25, 0.4, 0.6: 0.119, 0.147, 0.170, 0.207, 0.241 on 3v1 against the engine's 0.160 [0.147,
 0.174]; 0.120, 0.165, 0.181, 0.223, 0.279 on breakthrough against 0.183 [0.158, 0.207]), straight runs and the
-scripted carrier unchanged."""
+scripted carrier unchanged; the engine places every player at the scenario's position times 1.011 along x and
+1.0163 across (the first frame of every engine trace, both tasks, identical in all episodes), the ball unscaled."""
 KNOBS: tuple[tuple[str, float, float, bool], ...] = (
     ("ball_offset", 0.3, 1.0, False),
     ("ball_radius", 0.0, 0.2, False),

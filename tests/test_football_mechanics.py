@@ -138,6 +138,14 @@ def test_a_touch_leaves_the_ball_nobodys_for_touch_steps_rolling_with_the_carrie
     assert sim.owner is carrier and not sim.terminated  # back at the foot: not a possession change
 
 
+def test_the_players_start_at_the_scaled_layout_and_the_ball_ahead_of_the_carrier():
+    # catches: the scale applied to one axis or team only, or the ball left at the unscaled carrier
+    plain, scaled = sim_of(), sim_of(reset_x_scale=1.011, reset_y_scale=1.0163)
+    for a, b in zip(plain.left + plain.right, scaled.left + scaled.right, strict=True):
+        assert (b.x, b.y) == pytest.approx((a.x * 1.011, a.y * 1.0163))
+    assert scaled.bx - scaled.left[1].x == pytest.approx(plain.bx - plain.left[1].x)
+
+
 def test_the_ball_is_nobodys_for_the_first_start_loose_steps():
     sim = sim_of(start_loose=2)
     carrier, start = sim.left[1], (sim.left[1].x, sim.left[1].y)

@@ -182,6 +182,11 @@ class FootballConfig:
     """Steps after a touch before the toucher can take the ball again."""
     touch_push: float = setting(1.0, low=0)
     """The touched ball's velocity as a multiple of the carrier's."""
+    reset_x_scale: float = setting(1.0, low=0.9, high=1.1)
+    """The players start at the scenario's x times this (GRF's engine places them at 1.011 x, the ball where the
+    scenario says)."""
+    reset_y_scale: float = setting(1.0, low=0.9, high=1.1)
+    """The players start at the scenario's y times this (GRF: 1.0163)."""
     keeper_active_at_reset: bool = False
     """The reset's observation names the keeper as the active player, as GRF's does: the first action drives the
     keeper, and the carrier plays its first step without the controller."""
@@ -229,6 +234,10 @@ class FootballConfig:
             "chase_radius", "line_depth", "keeper_depth", "onside_margin", "touch_push",
         ):
             _check_number(name, getattr(self, name), positive=False)
+        for name in ("reset_x_scale", "reset_y_scale"):
+            _check_number(name, getattr(self, name), positive=True)
+            if not 0.9 <= getattr(self, name) <= 1.1:
+                raise DomainError(f"{name} must be in [0.9, 1.1], got {getattr(self, name)!r}")
         _check_number("randomize", self.randomize, positive=False)
         if self.randomize > 0.9:
             raise DomainError(f"randomize must be in [0, 0.9] (a knob's relative spread), got {self.randomize!r}")

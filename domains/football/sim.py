@@ -128,8 +128,9 @@ class FootballSim:
         """Put every player at the scenario's start; the carrier has the ball."""
         self.rng.seed(seed)
         self._use(self.base_cfg.drawn(self.rng))  # randomize: the RNG's first draws after the seed
-        self.left = [Player(0, i, x * X_SCALE, y * Y_SCALE) for i, (x, y) in enumerate(self.layout.left)]
-        self.right = [Player(1, i, x * X_SCALE, y * Y_SCALE) for i, (x, y) in enumerate(self.layout.right)]
+        sx, sy = X_SCALE * self.cfg.reset_x_scale, Y_SCALE * self.cfg.reset_y_scale
+        self.left = [Player(0, i, x * sx, y * sy) for i, (x, y) in enumerate(self.layout.left)]
+        self.right = [Player(1, i, x * sx, y * sy) for i, (x, y) in enumerate(self.layout.right)]
         carrier = self.left[self.layout.carrier]
         self.owner: Player | None = carrier
         self.owner_team = 0
