@@ -239,6 +239,11 @@ def resume_plan(folder: RunFolder | Path | str, steps: int | None = None,
         domain_name, task_name, algo_name = record["domain"], record["task"], record["algo"]
         saved_train, saved_algo = record["train"], record["algo_config"]
         demos = record.get("demos") or {}
+        if not isinstance(demos, dict):
+            raise TypeError(f"demos is a {type(demos).__name__}, not an object")
+        for key, kinds in (("path", (str, type(None))), ("episodes_used", (int, type(None)))):
+            if not isinstance(demos.get(key), kinds) or isinstance(demos.get(key), bool):
+                raise TypeError(f"demos.{key} is {demos.get(key)!r}")
     except (KeyError, TypeError) as exc:
         raise HarnessError(f"{cfg_path} is not a valid run config ({type(exc).__name__}: {exc})") from exc
     state = load_checkpoint(folder.last_checkpoint)

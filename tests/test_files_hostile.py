@@ -363,6 +363,8 @@ def _config_variants(tiny_run: Path) -> st.SearchStrategy:
 @example(content=json_case(lambda r: [r]))  # found: AttributeError, a list where the record is (report)
 @example(content=json_case(lambda r: {**r, "algo": [r["algo"]]}))  # found: unhashable type (resume)
 @example(content=json_case(lambda r: {**r, "train": {**r["train"], "env_config": [1]}}))  # renormalize reads it
+@example(content=json_case(lambda r: {**r, "demos": {**(r.get("demos") or {}), "path": [None]}}))  # found: TypeError
+@example(content=json_case(lambda r: {**r, "demos": "x"}))  # (resume)
 def test_hostile_config_json(tiny_run, scratch, content):
     """config.json, read by ``run --resume`` and ``report``."""
     from hypo_bench.report.cli import main as report_main
