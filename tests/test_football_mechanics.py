@@ -310,6 +310,10 @@ def test_randomize_draws_each_episodes_knobs_inside_the_spread_and_caps_probabil
     first = sim.cfg
     sim.reset(3)
     assert sim.cfg == first  # the same seed, the same knobs
+    edge = S.FootballSim(make_config(task="3v1", mate_ahead=55.0, randomize=0.9))
+    for seed in range(20):  # a draw past a knob's valid range is held at its edge, not an error mid-training
+        edge.reset(seed)
+        assert -60.0 <= edge.cfg.mate_ahead <= 60.0
 
 
 def test_randomize_zero_leaves_the_config_itself():

@@ -283,7 +283,9 @@ class FootballConfig:
         if not self.randomize:
             return self
         changes = {k: getattr(self, k) * rng.uniform(1.0 - self.randomize, 1.0 + self.randomize) for k in RANDOMIZED}
-        return dataclasses.replace(self, **{k: min(v, 1.0) if k in PROBABILITIES else v for k, v in changes.items()})
+        changes = {k: min(v, 1.0) if k in PROBABILITIES else v for k, v in changes.items()}
+        changes["mate_ahead"] = max(-60.0, min(60.0, changes["mate_ahead"]))  # its valid range
+        return dataclasses.replace(self, **changes)
 
     def grf_scenario(self) -> str:
         """The GRF scenario the grf backend runs: ``scenario`` if set, else the task's own."""
