@@ -117,7 +117,6 @@ class FootballSim:
         self.n_left = len(self.layout.left)
         self.n_right = len(self.layout.right)
         self.rng = random.Random(0)
-        self._use(config)
         self._air_decay = math.exp(-AIR_DRAG * DT)
         self.left: list[Player] = []
         self.right: list[Player] = []
