@@ -96,18 +96,12 @@ def _replay(task: str, core: str | None) -> tuple[str, float, float]:
     return out[0], float(out[1]), float(out[2])
 
 
-# Only the kernels this CPU can run (an x86-64 CPU without AVX-512 replays Ant's alone).
+# Only the kernels this CPU can run (an x86-64 CPU without AVX-512 replays Ant's alone). An expert made under
+# the harness's own pin is replayed without being told it: the harness must pin it by itself (without the pin
+# an AVX-512 CPU takes SkylakeX's kernels, and Ant's expert runs 4,943.88, not 4,845.57).
 @pytest.mark.parametrize("task", [t for t, core in MADE_UNDER.items() if kernels.can_run(core)])
 def test_a_shipped_expert_replays_its_recorded_score_under_the_kernels_it_was_made_with(task):
-    core, replayed, recorded = _replay(task, MADE_UNDER[task])
+    told = None if MADE_UNDER[task] == _expected_core() else MADE_UNDER[task]
+    core, replayed, recorded = _replay(task, told)
     assert core == MADE_UNDER[task]
-    assert replayed == recorded
-
-
-def test_the_harness_replays_ants_expert_under_the_pin_without_being_told():
-    # Without the pin an AVX-512 CPU takes SkylakeX's kernels, and Ant's expert runs 4,943.88, not 4,845.57.
-    if _expected_core() is None:  # nothing is pinned here (tests/test_kernels.py's first test: the rule)
-        return
-    core, replayed, recorded = _replay("ant", None)
-    assert core == kernels.PINNED_CORE
     assert replayed == recorded

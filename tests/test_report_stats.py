@@ -7,8 +7,27 @@ import json
 
 import numpy as np
 import pytest
+from hypothesis import example, given
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
 
 from hypo_bench import report
+from hypo_bench.report.stats import aggregate_iqm
+
+SCORES = hnp.arrays(np.float64, hnp.array_shapes(min_dims=1, max_dims=2, max_side=12),
+                    elements=st.one_of(st.floats(-1e6, 1e6), st.sampled_from([0.0, 1.5, 100.0])))
+
+
+@given(SCORES)
+@example(np.array([[80, 70], [85, 72], [90, 74], [95, 76]], float))
+@example(np.array([1.0, float("nan"), 3.0]))
+@example(np.array([0.1, 0.2, 0.3, 0.7, 0.9]))
+def test_our_iqm_is_rliables_to_the_bit(scores):
+    # Ours replaces rliable's inside every bootstrap (the report's time): any difference would move a table's digits.
+    from rliable import metrics
+
+    expected, ours = metrics.aggregate_iqm(scores), aggregate_iqm(scores)
+    assert (np.isnan(expected) and np.isnan(ours)) or ours == expected, (ours, expected)
 
 
 def test_iqm_is_the_mean_of_the_middle_half():

@@ -13,14 +13,25 @@ IMPROVEMENT_COLUMNS = ["task", "algo", "P(hypo > algo)", "low", "high"]
 """The columns of improvement.csv, one row per task and baseline."""
 
 
+def aggregate_iqm(scores: np.ndarray) -> float:
+    """rliable's IQM (``metrics.aggregate_iqm``: scipy's 25% ``trim_mean`` of all scores) by the same numpy
+    operations, so the same bits, without scipy's per-call argument handling, which is most of a
+    bootstrap's time (thousands of calls per interval)."""
+    flat = np.ravel(np.asarray(scores, dtype=float))
+    if flat.size == 0 or np.isnan(flat).any():
+        return float("nan")
+    low = int(0.25 * flat.size)
+    high = flat.size - low
+    return np.mean(np.partition(flat, (low, high - 1))[low:high])
+
+
 def iqm_interval(scores: np.ndarray, reps: int = 2000, seed: int = 0) -> tuple[float, float, float]:
     """IQM of ``scores`` (one per run) with rliable's 95% stratified-bootstrap interval."""
     from rliable import library as rly
-    from rliable import metrics
 
     np.random.seed(seed)  # rliable's bootstrap draws from numpy's global generator
     point, interval = rly.get_interval_estimates({"x": np.asarray(scores, float)[:, None]},
-                                                 lambda x: np.array([metrics.aggregate_iqm(x)]), reps=reps)
+                                                 lambda x: np.array([aggregate_iqm(x)]), reps=reps)
     return float(point["x"][0]), float(interval["x"][0, 0]), float(interval["x"][1, 0])
 
 
@@ -39,7 +50,7 @@ def curve_band(stack: np.ndarray, reps: int = 500) -> tuple[np.ndarray, np.ndarr
 def _aggregates() -> dict[str, Any]:
     from rliable import metrics
 
-    return {"IQM": metrics.aggregate_iqm, "median": metrics.aggregate_median, "mean": metrics.aggregate_mean}
+    return {"IQM": aggregate_iqm, "median": metrics.aggregate_median, "mean": metrics.aggregate_mean}
 
 
 def last_scores(runs: list[dict[str, Any]]) -> np.ndarray:
