@@ -153,8 +153,10 @@ def test_a_resume_continues_the_same_episodes_and_says_when_it_cannot(tmp_path, 
     from hypo_bench.files import load_state, save_state
     from hypo_bench.report import provenance_lines
 
+    # 512-step iterations (2 envs x 256) keep 2,048 an iteration's end and HYPO's per-iteration updates few.
     args = ["--domain", domain, "--algo", algo, "--reward", reward, "--steps", "4096", "--seed", "1", *TINY,
-            "--set", "train.eval_every=512", "--set", "train.snapshot_policies=true"]
+            "--set", "rollout_steps=256", "--set", "train.eval_every=512", "--set", "train.snapshot_policies=true",
+            *(["--set", "guider_pretrain_steps=200"] if algo == "hypo" else [])]
     full = tmp_path / "full"
     assert run_cli(*args, "--out", str(full)).returncode == 0
     full_dir = only_run_dir(full)
