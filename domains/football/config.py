@@ -15,7 +15,7 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
-from domains.base import DomainError, setting
+from domains.base import RANGE, DomainError, setting
 
 TASKS = ("breakthrough", "3v1")
 BACKENDS = ("standin", "grf")
@@ -282,9 +282,16 @@ class FootballConfig:
         ``randomize`` is 0; ``randomize`` stays, so the draw's spread is on record)."""
         if not self.randomize:
             return self
-        changes = {k: getattr(self, k) * rng.uniform(1.0 - self.randomize, 1.0 + self.randomize) for k in RANDOMIZED}
-        changes = {k: min(v, 1.0) if k in PROBABILITIES else v for k, v in changes.items()}
-        changes["mate_ahead"] = max(-60.0, min(60.0, changes["mate_ahead"]))  # its valid range
+        ranges = {f.name: f.metadata[RANGE] for f in dataclasses.fields(self) if f.name in RANDOMIZED}
+        changes = {}
+        for name in RANDOMIZED:  # a draw past a knob's declared bound is held at it (probabilities at 1)
+            value = getattr(self, name) * rng.uniform(1.0 - self.randomize, 1.0 + self.randomize)
+            low, high = ranges[name].get("low"), ranges[name].get("high")
+            if high is not None:
+                value = min(value, float(high))
+            if low is not None and not ranges[name].get("low_open"):
+                value = max(value, float(low))
+            changes[name] = value
         return dataclasses.replace(self, **changes)
 
     def grf_scenario(self) -> str:
