@@ -16,6 +16,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from forkserver import ForkServer
 from hypothesis import HealthCheck, settings
 
 import hypo_bench  # noqa: F401  (pins numpy's BLAS kernels before any test module loads numpy: hypo_bench/kernels.py)
@@ -55,14 +56,24 @@ def free_port() -> int:
     return port
 
 
+_FORK_SERVER = ForkServer()
+
+
 def run_cli(*args: str, module: str = "hypo_bench.run", timeout: float = 300, cwd: Path | None = None,
-            env: dict | None = None) -> subprocess.CompletedProcess:
-    """Run ``python -m <module> args`` and return the completed process (text output)."""
+            env: dict | None = None, fresh: bool = False) -> subprocess.CompletedProcess:
+    """Run ``python -m <module> args`` and return the completed process (text output).
+
+    By default in a fork of a server that has imported the harness (tests/forkserver.py: the same run, without
+    4 s of imports); ``fresh=True`` (or ``HYPO_TEST_FRESH_PROCESSES=1``) starts a new interpreter, as tests
+    comparing two processes' numbers need (a fork shares the hash seed).
+    """
     full_env = {**os.environ, "PYTHONWARNINGS": "ignore", **(env or {})}
-    return subprocess.run(
-        [sys.executable, "-m", module, *args], capture_output=True, text=True, timeout=timeout,
-        cwd=str(cwd or ROOT), env=full_env,
-    )
+    if fresh or env or os.environ.get("HYPO_TEST_FRESH_PROCESSES") == "1":
+        return subprocess.run(
+            [sys.executable, "-m", module, *args], capture_output=True, text=True, timeout=timeout,
+            cwd=str(cwd or ROOT), env=full_env,
+        )
+    return _FORK_SERVER.run(module, list(args), str(cwd or ROOT), full_env, timeout)
 
 
 def only_run_dir(out: Path) -> Path:
@@ -164,6 +175,7 @@ def _unexpected_skips(config) -> list[tuple[str, str]]:
 
 
 def pytest_sessionfinish(session, exitstatus):
+    _FORK_SERVER.close()
     if _unexpected_skips(session.config) and exitstatus in (pytest.ExitCode.OK, pytest.ExitCode.NO_TESTS_COLLECTED):
         session.exitstatus = pytest.ExitCode.TESTS_FAILED
 

@@ -53,7 +53,7 @@ def test_same_seed_same_numbers(tmp_path):
     for k in range(2):
         out = tmp_path / f"r{k}"
         proc = run_cli("--domain", "mujoco", "--algo", "ppo", "--steps", "512", "--seed", "3", "--out", str(out),
-                       *TINY)
+                       *TINY, fresh=True)  # two interpreters: a fork would share the hash seed
         assert proc.returncode == 0, proc.stderr[-2000:]
         outs.append(_rows(only_run_dir(out)))
     strip = [_untimed(rows) for rows in outs]
@@ -172,7 +172,7 @@ def test_a_resume_continues_the_same_episodes_and_says_when_it_cannot(tmp_path, 
         if drop_states:
             state["sim_states"] = None
         save_state(state, run_dir / "checkpoints" / "last.pt")
-        proc = run_cli("--resume", str(run_dir), "--no-progress")
+        proc = run_cli("--resume", str(run_dir), "--no-progress", fresh=not drop_states)  # exact: a new interpreter
         assert proc.returncode == 0, proc.stderr[-2000:]
         return run_dir, _untimed(_rows(run_dir)), json.loads((run_dir / "summary.json").read_text())
 

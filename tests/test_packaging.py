@@ -15,7 +15,7 @@ from pathlib import Path
 
 from conftest import ROOT
 
-FIRST_PARTY = {"hypo_bench", "domains", "agents", "conftest"}
+FIRST_PARTY = {"hypo_bench", "domains", "agents"} | {p.stem for p in Path(__file__).parent.glob("*.py")}
 OUTSIDE_TEST_EXTRA = {"gfootball": "grf"}
 """Modules the tests import only with ``importorskip`` although the test extra does not install them, and
 the extra that does: the real GRF engine builds from its source against system packages
