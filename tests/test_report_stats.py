@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from hypo_bench import report
-from hypo_bench.report.stats import aggregate_iqm
+from hypo_bench.report.stats import aggregate_iqm, probability_of_improvement
 
 SCORES = hnp.arrays(np.float64, hnp.array_shapes(min_dims=1, max_dims=2, max_side=12),
                     elements=st.one_of(st.floats(-1e6, 1e6), st.sampled_from([0.0, 1.5, 100.0])))
@@ -28,6 +28,22 @@ def test_our_iqm_is_rliables_to_the_bit(scores):
 
     expected, ours = metrics.aggregate_iqm(scores), aggregate_iqm(scores)
     assert (np.isnan(expected) and np.isnan(ours)) or ours == expected, (ours, expected)
+
+
+RUNS_BY_TASKS = st.tuples(st.integers(1, 10), st.integers(1, 10), st.integers(1, 3)).flatmap(
+    lambda n: st.tuples(*(hnp.arrays(np.float64, (runs, n[2]), elements=st.sampled_from([0.0, 1.0, 2.5, 90.0, 1e-3]))
+                          for runs in n[:2])))
+
+
+@given(RUNS_BY_TASKS)
+@example((np.array([[80.0], [85], [90], [95]]), np.array([[0.0], [1], [2], [90]])))
+@example((np.array([[1.0, 2.0]]), np.array([[1.0, 2.0]])))
+def test_our_probability_of_improvement_is_rliables_to_the_bit(xy):
+    # Ours replaces rliable's (scipy's mannwhitneyu) inside every bootstrap: ties, equal columns, unequal run counts.
+    from rliable import metrics
+
+    x, y = xy
+    assert probability_of_improvement(x, y) == metrics.probability_of_improvement(x, y)
 
 
 def test_iqm_is_the_mean_of_the_middle_half():

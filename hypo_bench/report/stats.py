@@ -25,6 +25,22 @@ def aggregate_iqm(scores: np.ndarray) -> float:
     return np.mean(np.partition(flat, (low, high - 1))[low:high])
 
 
+def probability_of_improvement(scores_x: np.ndarray, scores_y: np.ndarray) -> float:
+    """rliable's ``metrics.probability_of_improvement`` (per task the Mann-Whitney U of x over y divided by the
+    pairs, averaged over tasks) with U counted directly (x wins a pair, half a tie): the same bits as scipy's
+    rank sums for any realistic number of runs, without ``mannwhitneyu``'s per-call cost."""
+    per_task = []
+    for task in range(scores_x.shape[1]):
+        x, y = scores_x[:, task], scores_y[:, task]
+        if np.array_equal(x, y):
+            per_task.append(0.5)
+            continue
+        diff = x[:, None] - y[None, :]
+        wins = np.count_nonzero(diff > 0) + 0.5 * np.count_nonzero(diff == 0)
+        per_task.append(wins / (x.size * y.size) if not np.isnan(diff).any() else float("nan"))
+    return np.mean(per_task)
+
+
 def iqm_interval(scores: np.ndarray, reps: int = 2000, seed: int = 0) -> tuple[float, float, float]:
     """IQM of ``scores`` (one per run) with rliable's 95% stratified-bootstrap interval."""
     from rliable import library as rly
@@ -107,11 +123,10 @@ def improvement_rows(groups: Groups, reference: str = "hypo", reps: int = 2000, 
     """The probability that ``reference`` improves on each other algorithm (rliable), per task and across
     tasks, with 95% stratified-bootstrap intervals."""
     from rliable import library as rly
-    from rliable import metrics
 
     def row(task: str, algo: str, x: np.ndarray, y: np.ndarray) -> dict[str, Any]:
         np.random.seed(seed)
-        point, interval = rly.get_interval_estimates({"p": (x, y)}, metrics.probability_of_improvement, reps=reps)
+        point, interval = rly.get_interval_estimates({"p": (x, y)}, probability_of_improvement, reps=reps)
         values = (task, algo, float(point["p"]), float(np.ravel(interval["p"])[0]), float(np.ravel(interval["p"])[1]))
         return dict(zip(IMPROVEMENT_COLUMNS, values, strict=True))
 
