@@ -49,9 +49,9 @@ def folder_name(backend: str, dynamics: str) -> str:
 
 
 def record(task: str, backend: str, name: str, path: Path | None, episodes: int, command: str,
-           dynamics: str = "v1") -> Trace:
-    """One policy's trace on one backend."""
-    settings = task_settings(task, backend, dynamics)
+           dynamics: str = "v1", knobs: dict[str, Any] | None = None) -> Trace:
+    """One policy's trace on one backend (``knobs``: stand-in settings over the dynamics preset's)."""
+    settings = {**task_settings(task, backend, dynamics), **(knobs or {})}
     seed_base = SEED_BASES.get(name, 500_000)
     shown = None if path is None else str(path.relative_to(ROOT) if path.is_relative_to(ROOT) else path)
     meta = {"task": task, "backend": backend, "policy": name, "policy_path": shown,
@@ -99,6 +99,8 @@ def main() -> None:
     rec.add_argument("--policies", default=",".join(DEFAULT_POLICIES))
     rec.add_argument("--episodes", type=int, default=100)
     rec.add_argument("--dynamics", default="v1", choices=("v1", "calibrated"), help="the stand-in's (standin only)")
+    rec.add_argument("--set", action="append", default=[], metavar="KNOB=VALUE",
+                     help="a stand-in knob over the preset's (standin only; repeatable)")
     rec.add_argument("--out", type=Path, required=True)
     rep = sub.add_parser("report", help="the stand-in's traces against the real engine's")
     rep.add_argument("--task", default="3v1", choices=("3v1", "breakthrough"))
@@ -123,12 +125,19 @@ def main() -> None:
             sample.save(args.out / path.relative_to(args.traces))
         return
     if args.command == "record":
-        if args.backend == "grf" and args.dynamics != "v1":
-            p.error("--dynamics is the stand-in's")
+        if args.backend == "grf" and (args.dynamics != "v1" or args.set):
+            p.error("--dynamics and --set are the stand-in's")
+        knobs = {}
+        for item in args.set:
+            key, sep, value = item.partition("=")
+            if not sep:
+                p.error(f"--set takes KNOB=VALUE, got {item!r}")
+            knobs[key] = json.loads(value)
         command = (f"python benchmarks/football_traces.py record --task {args.task} --backend {args.backend} "
-                   f"--dynamics {args.dynamics} --policies {args.policies} --episodes {args.episodes} --out {args.out}")
+                   f"--dynamics {args.dynamics} --policies {args.policies} --episodes {args.episodes}"
+                   + "".join(f" --set {item}" for item in args.set) + f" --out {args.out}")
         for name, path in policies_of(args.task, args.policies.split(",")).items():
-            trace = record(args.task, args.backend, name, path, args.episodes, command, args.dynamics)
+            trace = record(args.task, args.backend, name, path, args.episodes, command, args.dynamics, knobs)
             trace.save(args.out / args.task / folder_name(args.backend, args.dynamics) / f"{name}.npz")
             print(f"{args.backend} {name}: {trace.episodes} episodes, {len(trace.action)} steps, "
                   f"{int(trace.goal.sum())} goals")

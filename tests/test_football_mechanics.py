@@ -195,6 +195,39 @@ def test_teammates_formation_width_pulls_toward_the_ball():
     assert mate.x == pytest.approx(5.0, abs=0.1) and mate.y == pytest.approx(0.5 * mate.home_y, abs=0.1)
 
 
+def _peak_speed(player: S.Player, sim: S.FootballSim, ball: tuple[float, float], steps: int = 30) -> float:
+    """The player's top speed (m/s) over ``steps`` steps with the ball held at rest at ``ball``, nobody's."""
+    peak = 0.0
+    for _ in range(steps):
+        sim.set_ball(*ball)
+        sim.step([S.IDLE, S.IDLE] + [None] * (sim.n_left - 2))
+        peak = max(peak, math.hypot(player.vx, player.vy))
+    return peak
+
+
+def test_a_defender_sprints_only_once_the_ball_is_past_it():
+    # catches: the sprint everywhere (ball in front), never, or on the wrong side (x grows toward the right goal)
+    def peak(sprint: float, ahead: float) -> float:
+        sim = sim_of(tackle_prob=0.0, keeper_speed=0.0, defender_speed=5.0, defender_sprint_speed=sprint)
+        d = sim.right[1]
+        return _peak_speed(d, sim, (d.x + ahead, d.y + 15.0))
+
+    assert peak(7.8, ahead=8.0) == pytest.approx(7.8, abs=0.05)  # the ball behind it, toward its goal
+    assert peak(0.0, ahead=8.0) == pytest.approx(5.0, abs=0.05)  # off: defender_speed
+    assert peak(7.8, ahead=-8.0) == pytest.approx(5.0, abs=0.05)  # the ball in front: defender_speed
+
+
+def test_teammates_sprint_only_to_a_target_beyond_the_sprint_radius():
+    def peak(radius: float) -> float:
+        sim = sim_of(**FROZEN, mate_ahead=-20.0, mate_sprint_radius=radius)
+        mate = sim.left[2]
+        return _peak_speed(mate, sim, (mate.x + 5.0, 0.0))  # its target 15 m behind it
+
+    assert peak(0.0) == pytest.approx(8.0, abs=0.05)  # sprint_speed
+    assert peak(100.0) == pytest.approx(5.0, abs=0.05)  # run_speed
+    assert 5.05 < peak(10.0) < 8.0  # sprints the first 5 m, then runs
+
+
 def _hold_ball(sim: S.FootballSim, x: float, steps: int) -> None:
     """Step with the ball held at rest at (x, 0), nobody's; the keeper and the carrier idle, the others scripted."""
     for _ in range(steps):

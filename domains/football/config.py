@@ -96,6 +96,9 @@ class FootballConfig:
     """Time constant (s) of every player's first-order velocity response (turning, accelerating)."""
     defender_speed: float = setting(5.5, low=0)
     """Top speed (m/s) of the scripted defenders (pressing, holding the line, marking)."""
+    defender_sprint_speed: float = setting(0.0, low=0)
+    """Top speed (m/s) of a defender once the ball is past it (nearer its goal than it is: GRF's recovery
+    sprint); 0: ``defender_speed`` always."""
     keeper_speed: float = setting(5.5, low=0)
     """Top speed (m/s) of the scripted keeper."""
     tackle_radius: float = setting(1.2, low=0)
@@ -172,6 +175,8 @@ class FootballConfig:
     """Metres behind the offside line at which ``mates_onside`` holds the teammates."""
     mate_ahead: float = setting(6.0, low=-60, high=60)
     """Scripted teammates without the ball run to this far (m) ahead of the ball (negative: behind it)."""
+    mate_sprint_radius: float = setting(8.0, low=0)
+    """Scripted teammates sprint to a target farther than this (m), else run (0: they always sprint)."""
     mate_width: float = setting(1.0, low=0, high=1)
     """Scripted teammates' target y as a fraction of their start y, the rest taken toward the ball's y."""
     touch_prob: float = setting(0.0, low=0, high=1)
@@ -231,7 +236,8 @@ class FootballConfig:
             "keeper_save_zero_speed", "ball_friction", "shot_noise", "shot_noise_per_m", "shot_clean_distance",
             "pass_noise", "sprint_shot_noise_factor", "dribble_tackle_factor", "carrier_speed_factor",
             "ball_offset", "ball_radius", "control_height", "tackle_knock_speed", "tackle_knock_vz", "press_distance",
-            "chase_radius", "line_depth", "keeper_depth", "onside_margin", "touch_push",
+            "chase_radius", "line_depth", "keeper_depth", "onside_margin", "touch_push", "defender_sprint_speed",
+            "mate_sprint_radius",
         ):
             _check_number(name, getattr(self, name), positive=False)
         for name in ("reset_x_scale", "reset_y_scale"):

@@ -477,7 +477,7 @@ class FootballSim:
         if best_d2 < 36.0:
             d = math.sqrt(best_d2)
             ty += (6.0 - d) * (1.0 if ty >= oy else -1.0)
-        far = (tx - p.x) ** 2 + (ty - p.y) ** 2 > 64.0
+        far = (tx - p.x) ** 2 + (ty - p.y) ** 2 > cfg.mate_sprint_radius * cfg.mate_sprint_radius
         self._seek(p, tx, ty, cfg.sprint_speed if far else cfg.run_speed)
 
     def _move_right(self) -> None:
@@ -518,12 +518,12 @@ class FootballSim:
                 best, presser = d2, q
         if owner is None and cfg.chase_radius and best > cfg.chase_radius * cfg.chase_radius:
             presser = None  # a loose ball out of reach: everyone holds the line
-        speed = cfg.defender_speed
         marked: list[Player] = []
         for q in self.right[1:]:
             if q.down:
                 self._integrate(q, 0.0, 0.0)
                 continue
+            speed = cfg.defender_sprint_speed if cfg.defender_sprint_speed and bx > q.x else cfg.defender_speed
             if q is presser:
                 if owner is not None and owner.team == 0 and cfg.press_distance:
                     gx, gy = HALF_LENGTH - owner.x, -owner.y  # hold goal-side of the carrier
