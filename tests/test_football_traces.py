@@ -195,6 +195,13 @@ def test_cli_records_and_reports(tmp_path: Path) -> None:
     out = subprocess.run([sys.executable, script, "report", "--task", "3v1", "--traces", str(tmp_path)],
                          check=True, capture_output=True, text=True, cwd=ROOT).stdout
     assert "| short_pass | pass_delay |" in out and "**no**" not in out
+    # a stand-in knob set for the recording: a defender that cannot move stays where it started
+    subprocess.run([sys.executable, script, "record", "--task", "3v1", "--backend", "standin", "--policies", "random",
+                    "--episodes", "1", "--set", "defender_speed=0", "--out", str(tmp_path / "frozen")], check=True,
+                   cwd=ROOT)
+    frozen = Trace.load(tmp_path / "frozen" / "3v1" / "standin" / "random.npz")
+    assert frozen.meta["settings"]["defender_speed"] == 0 and "--set defender_speed=0" in frozen.meta["command"]
+    assert np.all(frozen.right[:, 1] == frozen.right[0, 1])
 
 
 SAMPLE = ROOT / "results" / "football-traces" / "sample"
