@@ -23,6 +23,7 @@ command, the versions and the search settings.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import time
@@ -31,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from domains.football.traces import Trace, agreement, record_policy, statistics
+from domains.football.traces import Trace, agreement, random_action, record_policy, statistics
 from hypo_bench import provenance
 
 MEASURED = {"kick_delay": 4, "kick_hold": 5, "start_loose": 2, "mates_onside": True, "keeper_active_at_reset": True,
@@ -68,6 +69,8 @@ KNOBS: tuple[tuple[str, float, float, bool], ...] = (
     ("accel_time", 0.1, 1.5, False),
     ("touch_push", 0.5, 2.0, False),
     ("touch_steps", 1, 4, True),
+    ("defender_sprint_speed", 0.0, 9.0, False),
+    ("mate_sprint_radius", 0.0, 12.0, False),
 )
 """(knob, low, high, integer): the search space (FootballConfig fields)."""
 FIT_POLICIES = ("random", "run_at_defender", "short_pass")
@@ -103,8 +106,24 @@ def standin_statistics(task: str, knobs: dict[str, Any], metas: dict[str, Any], 
 
     settings = {**DOMAIN.task(task).kwargs, **knobs}
     return {name: statistics(record_policy(settings, name, min(episodes or meta["episodes"], meta["episodes"]),
-                                           meta["seed_base"], {}), int(meta["carrier"]))
+                                           meta["seed_base"], {}, _actor(meta)), int(meta["carrier"]))
             for name, meta in metas.items()}
+
+
+@functools.cache
+def _policy(path: str) -> Any:
+    from hypo_bench.policies import load_policy
+
+    return load_policy(Path(path))
+
+
+def _actor(meta: dict[str, Any]) -> Any:
+    """The trace's driver replayed on the stand-in: its greedy policy file if it names one (a fit on a
+    trained policy's own states), else the random policy (the probes and ``builtin`` are team policies)."""
+    if not meta.get("policy_path"):
+        return random_action
+    policy = _policy(meta["policy_path"])
+    return lambda obs, rng: int(np.asarray(policy.act(obs[None], deterministic=True).actions).reshape(-1)[0])
 
 
 def loss(ours: dict[str, dict[str, dict[str, float]]], real: dict[str, dict[str, dict[str, float]]]
