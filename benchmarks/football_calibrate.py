@@ -174,6 +174,11 @@ def main() -> None:
     p.add_argument("--start", type=Path, help="a previous fit's file: start from its knobs (default: v1's)")
     p.add_argument("--out", type=Path, required=True)
     args = p.parse_args()
+    try:  # before the search, not after it: a folder that cannot take the result fails in a second
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.touch()
+    except OSError as exc:
+        p.error(f"cannot write --out {args.out}: {exc.strerror}")
     import cma  # the calibrate extra
 
     from domains.football.config import FootballConfig

@@ -48,7 +48,7 @@ def test_encode_decode_round_trip_and_bounds(calibrate):
 
 def test_one_generation_on_the_shipped_sample(tmp_path):
     pytest.importorskip("cma")
-    out = tmp_path / "calibrated.json"
+    out = tmp_path / "fits" / "calibrated.json"  # a folder not made yet: the script makes it
     subprocess.run([sys.executable, str(SCRIPT), "--traces", str(ROOT / "results" / "football-traces" / "sample"),
                     "--tasks", "3v1", "--generations", "1", "--popsize", "3", "--out", str(out)],
                    check=True, capture_output=True, cwd=ROOT)
@@ -58,3 +58,11 @@ def test_one_generation_on_the_shipped_sample(tmp_path):
     from domains.football.config import FootballConfig
 
     FootballConfig(**{**record["knobs"], "dynamics": "calibrated"})  # every knob is a valid field value
+
+
+def test_an_output_that_cannot_be_written_fails_before_the_search(tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    done = subprocess.run([sys.executable, str(SCRIPT), "--traces", str(tmp_path), "--out", str(blocker / "x.json")],
+                          capture_output=True, text=True, cwd=ROOT, timeout=60)
+    assert done.returncode == 2 and "cannot write --out" in done.stderr.splitlines()[-1]
