@@ -8,6 +8,7 @@ returning one); ``[project.entry-points."hypo_bench.algorithms"]`` maps a name t
 from __future__ import annotations
 
 import functools
+import hashlib
 import json
 from dataclasses import dataclass, field
 from importlib import metadata
@@ -128,11 +129,26 @@ def get_algorithm(name: str) -> type[Algorithm]:
     return _lookup("algorithm", name, registry().algorithms)
 
 
+VARIANT_NAME_MAX = 120
+"""Characters of a variant folder's name at most (a file system takes 255 bytes a name; paths go under it)."""
+
+
 def variant_name(env_config: dict[str, Any] | None) -> str | None:
-    """A folder name for a data-changing environment config (``backend=kinematic``), or None."""
+    """A folder name for a data-changing environment config (``backend=kinematic``), or None. A config too
+    long to name in full keeps the settings that fit and ends in a digest of all of them (``...,+3f2a...``)."""
     if not env_config:
         return None
-    return ",".join(f"{k}={env_config[k]}" for k in sorted(env_config))
+    items = [f"{k}={env_config[k]}" for k in sorted(env_config)]
+    name = ",".join(items)
+    if len(name.encode()) <= VARIANT_NAME_MAX:
+        return name
+    digest = "+" + hashlib.sha256(name.encode()).hexdigest()[:16]
+    kept: list[str] = []
+    for item in items:
+        if len(",".join([*kept, item, digest]).encode()) > VARIANT_NAME_MAX:
+            break
+        kept.append(item)
+    return ",".join([*kept, digest])
 
 
 def task_data_dir(domain: str, task: Task, env_config: dict[str, Any] | None = None,

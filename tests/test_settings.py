@@ -112,6 +112,23 @@ def test_a_sparse_reward_setting_keeps_the_shipped_data(capsys):
 
 
 
+def test_a_long_environment_config_names_a_folder_a_file_system_takes():
+    # 30 football knobs named in full are about 800 characters (the file system's limit is 255 a name)
+    from hypo_bench.registry import VARIANT_NAME_MAX, variant_name
+
+    many = {f"knob_{i:02d}": 0.123456 * i for i in range(30)}
+    name = variant_name(many)
+    assert len(name.encode()) <= VARIANT_NAME_MAX and name.startswith("knob_00=0.0,knob_01=0.123456")
+    assert name == variant_name(dict(reversed(list(many.items()))))  # the same config, the same folder
+    assert name != variant_name({**many, "knob_29": 0.0})  # a change past the named part, another folder
+    assert variant_name({"backend": "kinematic"}) == "backend=kinematic"  # short names stay as they were
+    from domains.football.config import RANDOMIZED, FootballConfig
+
+    knobs = {f"env.{k}": round(getattr(FootballConfig(), k) * 0.9, 4) for k in RANDOMIZED}  # a 400-character name
+    plan = make_plan("football", "3v1", "hypo", settings=knobs, demos=str(DATA_DIR / "football" / "3v1" / "demos"))
+    assert plan.train.env_config["tackle_prob"] == knobs["env.tackle_prob"]  # (references looked up by that name)
+
+
 @pytest.mark.parametrize("domain,task,setting,other", [
     ("football", "3v1", "env.backend=standin", "env.max_steps=200"),
     ("uav", "corridor", "env.backend=jsbsim", "env.max_steps=50"),
