@@ -111,19 +111,16 @@ def standin_statistics(task: str, knobs: dict[str, Any], metas: dict[str, Any], 
 
 
 @functools.cache
-def _policy(path: str) -> Any:
-    from hypo_bench.policies import load_policy
+def _actor_of(path: str) -> Any:
+    from football_fidelity import policy_actor  # the sibling script (benchmarks/ is on sys.path when run)
 
-    return load_policy(Path(path))
+    return policy_actor(Path(path))
 
 
 def _actor(meta: dict[str, Any]) -> Any:
     """The trace's driver replayed on the stand-in: its greedy policy file if it names one (a fit on a
     trained policy's own states), else the random policy (the probes and ``builtin`` are team policies)."""
-    if not meta.get("policy_path"):
-        return random_action
-    policy = _policy(meta["policy_path"])
-    return lambda obs, rng: int(np.asarray(policy.act(obs[None], deterministic=True).actions).reshape(-1)[0])
+    return _actor_of(meta["policy_path"]) if meta.get("policy_path") else random_action
 
 
 def loss(ours: dict[str, dict[str, dict[str, float]]], real: dict[str, dict[str, dict[str, float]]]

@@ -26,6 +26,8 @@ from football_fidelity import policy_actor  # the sibling script (benchmarks/ is
 from domains.football.config import make_config
 from domains.football.traces import POSITION_FLOOR, TEAM_POLICIES, Trace, compare, random_action, record_policy
 from hypo_bench import provenance
+from hypo_bench.config import env_settings, parse_pairs
+from hypo_bench.registry import HarnessError
 
 DEFAULT_POLICIES = ("random", "builtin", "run_at_defender", "short_pass", "expert", "partial_expert")
 SEED_BASES = {"random": 100_000, "builtin": 600_000, "run_at_defender": 400_000, "short_pass": 420_000,
@@ -127,12 +129,12 @@ def main() -> None:
     if args.command == "record":
         if args.backend == "grf" and (args.dynamics != "v1" or args.set):
             p.error("--dynamics and --set are the stand-in's")
-        knobs = {}
-        for item in args.set:
-            key, sep, value = item.partition("=")
-            if not sep:
-                p.error(f"--set takes KNOB=VALUE, got {item!r}")
-            knobs[key] = json.loads(value)
+        from domains.football import DOMAIN
+
+        try:  # typed and checked as the harness's own --set env.KNOB=VALUE is
+            knobs = env_settings(DOMAIN.task(args.task), parse_pairs(args.set), "--set")
+        except HarnessError as exc:
+            p.error(str(exc))
         command = (f"python benchmarks/football_traces.py record --task {args.task} --backend {args.backend} "
                    f"--dynamics {args.dynamics} --policies {args.policies} --episodes {args.episodes}"
                    + "".join(f" --set {item}" for item in args.set) + f" --out {args.out}")

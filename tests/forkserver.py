@@ -35,7 +35,7 @@ def _child(request: dict, conn: socket.socket) -> None:
         null = os.open(os.devnull, os.O_RDONLY)
         os.dup2(null, 0)
         for fd, path in ((1, request["stdout"]), (2, request["stderr"])):
-            target = os.open(path, os.O_WRONLY | os.O_TRUNC)
+            target = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC)
             os.dup2(target, fd)
             os.close(target)
         os.chdir(request["cwd"])
@@ -136,8 +136,6 @@ class ForkServer:
         argv = [sys.executable, "-m", module, *args]
         with tempfile.TemporaryDirectory(prefix="forkserver-") as tmp:
             out, err = Path(tmp, "stdout"), Path(tmp, "stderr")
-            out.touch()
-            err.touch()
             request = {"module": module, "args": list(args), "cwd": cwd, "env": env,
                        "stdout": str(out), "stderr": str(err)}
             self._conn.settimeout(None)
