@@ -46,7 +46,7 @@ class ActorAlgorithm(Algorithm):
         self.obs_normalizer = ObsNormalizer((self.obs_dim,), enabled=config.normalize_obs)
         self.actor = self.make_actor()
         # Offline learners are never asked for V(s): they have no critic.
-        self.critic = Critic(self.obs_dim, config.hidden, config.activation) if self.online else None
+        self.critic = self.make_critic() if self.online else None
         self.act_rng = np.random.default_rng(int(seed) % 2**63)
         self._frozen: dict[str, Any] | None = None
         self.demo_obs: torch.Tensor | None = None
@@ -61,6 +61,10 @@ class ActorAlgorithm(Algorithm):
         """A fresh actor with the config's net settings."""
         c = self.config
         return Actor(self.obs_dim, self.action_space, c.hidden, c.activation, c.log_std_init, c.tanh_mean)
+
+    def make_critic(self) -> Critic:
+        """A fresh critic with the config's net settings."""
+        return Critic(self.obs_dim, self.config.hidden, self.config.activation)
 
     def require_demos(self) -> tuple[torch.Tensor, torch.Tensor]:
         """``(demo_obs, demo_actions)``, or AlgorithmError if the algorithm was built without demos."""

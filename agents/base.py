@@ -69,6 +69,30 @@ def setting(default: Any = dataclasses.MISSING, *, low: float | None = None, hig
     return dataclasses.field(default=default, default_factory=default_factory, metadata={RANGE: spec})
 
 
+class AgentLayout(NamedTuple):
+    """How a multi-agent task's joint observation is laid out: ``[n_agents, obs_dim + n_agents + state_dim]``,
+    row ``i`` being agent ``i``'s own observation, its one-hot id, and the global state (the same in every row).
+    Actions are ``[n_agents]`` (one Discrete action each)."""
+
+    n_agents: int
+    obs_dim: int
+    state_dim: int
+
+    @property
+    def actor_columns(self) -> slice:
+        """What a decentralized actor reads of a row: the agent's observation and its id."""
+        return slice(0, self.obs_dim + self.n_agents)
+
+    @property
+    def critic_columns(self) -> slice:
+        """What a centralized critic reads of a row: the agent's id and the state."""
+        return slice(self.obs_dim, self.obs_dim + self.n_agents + self.state_dim)
+
+    @property
+    def row_width(self) -> int:
+        return self.obs_dim + self.n_agents + self.state_dim
+
+
 class PolicyStep(NamedTuple):
     """What ``act`` returns for a batch of ``N`` observations."""
 
@@ -98,6 +122,11 @@ class Algorithm:
     """True if the algorithm needs demonstrations (the harness loads the task's default set)."""
     online: ClassVar[bool] = True
     """False for offline learners (BC): the loop then calls ``update(None)`` without collecting."""
+    multi_agent: ClassVar[bool] = False
+    """True for algorithms of multi-agent tasks: the harness then passes ``layout`` (an :class:`AgentLayout`)
+    to ``__init__`` (the exported policy keeps it), observations are joint (``[N, n_agents, row]``), actions
+    ``[N, n_agents]``, and ``rollout.extras["could_act"]`` holds each agent's flag ``[T, N, n_agents]`` (False
+    where the step moved the agent regardless of its action). A single-agent algorithm never sees such a task."""
     metric_names: ClassVar[tuple[str, ...]] = ()
     """Every metric ``update`` returns, in the order they appear as ``metrics.csv`` columns."""
     undefined_metrics: ClassVar[tuple[str, ...]] = ()

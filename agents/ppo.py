@@ -252,7 +252,7 @@ class PPO(PPOHooks, ActorAlgorithm):
         adv = minibatch["advantages"]
         if c.norm_adv and adv.numel() > 1:
             adv = (adv - adv.mean()) / (adv.std() + 1e-8)
-        new_values = self.critic(minibatch["obs"])
+        new_values = self.critic(minibatch.get("critic_obs", minibatch["obs"]))
         if self.fused_loss:
             loss, pg_loss, v_loss, entropy, log_ratio, clipfrac = GaussianPPOLoss.apply(
                 dist.mean, dist.log_std, new_values, minibatch["actions"], minibatch["old_log_probs"], adv,

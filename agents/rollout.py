@@ -156,11 +156,13 @@ class Rollout:
         self._arrays["final_obs"].fill(0.0)
 
     def next_values_of(self, values: torch.Tensor, value_fn) -> torch.Tensor:
-        """``V(s_{t+1})`` ``[T, N]`` for another critic, given its values ``[T, N]`` at the stored
-        observations and ``value_fn`` (raw observations ``[B, *obs]`` -> ``[B]``): the next step's value,
-        ``V(final_obs)`` where truncated, ``V(last_obs)`` after the last step (0 where terminated)."""
+        """``V(s_{t+1})`` ``[T, N, ...]`` for another critic, given its values ``[T, N, ...]`` at the stored
+        observations and ``value_fn`` (raw observations ``[B, *obs]`` -> ``[B, ...]``; the trailing axes are, e.g.,
+        a multi-agent task's agents): the next step's value, ``V(final_obs)`` where truncated, ``V(last_obs)``
+        after the last step (0 where terminated)."""
         following = torch.cat([values[1:], torch.as_tensor(value_fn(self.last_obs), dtype=torch.float32)[None]], 0)
-        result = torch.where(self.ended.bool(), torch.zeros_like(values), following)
+        ended = self.ended.bool().reshape(*self.ended.shape, *([1] * (values.dim() - 2)))
+        result = torch.where(ended, torch.zeros_like(values), following)
         trunc = (self.truncated.bool() & ~self.terminated.bool())
         if trunc.any():
             result[trunc] = torch.as_tensor(value_fn(self.final_obs[trunc]), dtype=torch.float32)

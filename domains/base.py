@@ -18,6 +18,7 @@ This module imports nothing from ``agents`` or ``hypo_bench``: an adapter knows 
 
 from __future__ import annotations
 
+import importlib
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import MISSING, dataclass, field, fields, is_dataclass
@@ -137,6 +138,11 @@ class Task:
     config_class: type | None = None
     """The dataclass of the environment's settings (typed fields, one doc line each): ``--set env.X``
     values are parsed by its types and ``--show-config`` lists it. None: values pass through untyped."""
+    multi_agent: bool = False
+    """True: ``entry_point`` builds a PettingZoo ``ParallelEnv`` (built with :meth:`make_parallel`, never
+    registered with Gymnasium), whose agents share one observation and one action space, all end their episode
+    on the same step, and whose ``info`` per agent carries ``sparse_reward``, ``dense_reward`` and ``could_act``
+    (False on a step that moved the agent regardless of its action); ``state()`` is the global view."""
 
     @property
     def gym_id(self) -> str:
@@ -171,8 +177,8 @@ class Task:
                 if k not in neutral and not (k in defaults and _same_setting(v, defaults[k]))}
 
     def register(self) -> None:
-        """Register with Gymnasium (idempotent)."""
-        if self.gym_id in gym.registry:
+        """Register with Gymnasium (idempotent; a multi-agent task is not a Gymnasium env)."""
+        if self.multi_agent or self.gym_id in gym.registry:
             return
         gym.register(
             id=self.gym_id,
@@ -184,8 +190,22 @@ class Task:
     def make(self, reward: str = "sparse", **config: Any) -> gym.Env:
         """Build the environment. ``config`` overrides the task's defaults."""
         check_reward_setting(reward)
+        if self.multi_agent:
+            raise DomainError(f"{self.name} is a multi-agent task (a PettingZoo ParallelEnv): build it with "
+                              "make_parallel")
         self.register()
         return gym.make(self.gym_id, reward=reward, **config)
+
+    def make_parallel(self, reward: str = "sparse", **config: Any) -> Any:
+        """Build a multi-agent task's PettingZoo ``ParallelEnv``. ``config`` overrides the task's defaults."""
+        check_reward_setting(reward)
+        if not self.multi_agent:
+            raise DomainError(f"{self.name} is a single-agent task (a Gymnasium env): build it with make")
+        entry = self.entry_point
+        if isinstance(entry, str):
+            module, _, name = entry.partition(":")
+            entry = getattr(importlib.import_module(module), name)
+        return entry(reward=reward, **{**self.kwargs, **config})
 
 
 @dataclass

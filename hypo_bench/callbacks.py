@@ -33,6 +33,7 @@ import numpy as np
 
 from hypo_bench.curve import save_frames
 from hypo_bench.evaluation import EvalResult, normalized, run_episodes
+from hypo_bench.multiagent import make_task_env
 from hypo_bench.rundir import BASE_COLUMNS, RunFolder
 
 if TYPE_CHECKING:
@@ -116,7 +117,7 @@ class EvalCallback(Callback):
         if self.envs is None:  # made at the first evaluation, as the loop's envs are made first
             ctx, env_config = self.trainer.ctx, self.trainer.config.env_config
             render = {"render_mode": "rgb_array"} if self.render_to is not None else {}
-            self.envs = [ctx.task.make(reward="dense", **env_config, **(render if i == 0 else {}))
+            self.envs = [make_task_env(ctx.task, reward="dense", **env_config, **(render if i == 0 else {}))
                          for i in range(self.episodes)]
         return self.envs
 

@@ -67,9 +67,11 @@ def normalized(ref: ReferenceScores | None, dense_return: float) -> float:
 
 
 def clip_actions(actions: np.ndarray, space: gym.Space) -> np.ndarray:
-    """Clip Box actions to their bounds (what the env executes); Discrete actions as ints."""
+    """Clip Box actions to their bounds (what the env executes); Discrete and MultiDiscrete actions as ints."""
     if isinstance(space, gym.spaces.Box):
         return np.clip(actions, space.low, space.high).astype(space.dtype, copy=False)
+    if isinstance(space, gym.spaces.MultiDiscrete):  # a multi-agent task's joint action: [N, n_agents]
+        return np.asarray(actions).astype(np.int64).reshape(-1, *space.shape)
     return np.asarray(actions).astype(np.int64).reshape(-1)
 
 

@@ -40,6 +40,7 @@ from hypo_bench.config import (
 from hypo_bench.curve import plot_curve
 from hypo_bench.datasets import load_demos_for_run
 from hypo_bench.limits import check_fits
+from hypo_bench.multiagent import make_task_env
 from hypo_bench.ranges import check_constraints
 from hypo_bench.registry import HarnessError
 from hypo_bench.rundir import RunFolder, folder_name, load_checkpoint, run_id, summary_record
@@ -151,8 +152,13 @@ def build_context(domain: Domain, task: Task, algo_name: str, algo_class: type, 
                   train: TrainConfig, demos: str | None, demo_episodes: int | None) -> tuple[RunContext, str | None]:
     """The environment checked, the settings checked together and against the machine's memory, the
     references and (if the algorithm uses them) the demos loaded."""
+    if algo_class.multi_agent != task.multi_agent:
+        kinds = {True: "a multi-agent", False: "a single-agent"}
+        fitting = sorted(name for name, cls in reg.registry().algorithms.items() if cls.multi_agent == task.multi_agent)
+        raise HarnessError(f"{algo_name} is {kinds[algo_class.multi_agent]} algorithm and {domain.name}/{task.name} "
+                           f"is {kinds[task.multi_agent]} task (algorithms for it: {', '.join(fitting) or 'none'})")
     try:  # building one env validates the environment settings (ranges, combinations) up front
-        env = task.make(reward=train.reward, **train.env_config)
+        env = make_task_env(task, reward=train.reward, **train.env_config)
     except (TypeError, DomainError) as exc:
         raise HarnessError(f"bad environment setting for {domain.name}/{task.name}: {exc}") from exc
     spaces = env.observation_space, env.action_space
@@ -209,7 +215,7 @@ def config_record(plan: Plan) -> dict[str, Any]:
     return {
         "domain": ctx.domain.name,
         "task": ctx.task.name,
-        "gym_id": ctx.task.gym_id,
+        "gym_id": None if ctx.task.multi_agent else ctx.task.gym_id,  # a multi-agent task is no Gymnasium env
         "algo": ctx.algo_name,
         "train": config_dict(plan.train),
         "algo_config": config_dict(ctx.algo_config),

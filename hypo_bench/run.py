@@ -70,8 +70,11 @@ def list_registered() -> str:
         lines.append(f"  {name:<10} {domain.description}" + ("" if origin == reg.PROJECT else f"  [from {origin}]"))
         for task_name, task in domain.tasks.items():
             mark = "*" if task_name == domain.default_task else " "
-            lines.append(f"    {mark} {task_name:<16} {task.gym_id:<34} {task.description}")
-        budgets = ", ".join(f"{a}={_budget(domain, a, expert=False):,}" for a in sorted(r.algorithms))
+            where = "PettingZoo: make_parallel" if task.multi_agent else task.gym_id
+            lines.append(f"    {mark} {task_name:<16} {where:<34} {task.description}")
+        default_ma = domain.task().multi_agent
+        budgets = ", ".join(f"{a}={_budget(domain, a, expert=False):,}" for a, cls in sorted(r.algorithms.items())
+                            if cls.multi_agent == default_ma)
         budgets += f"; dense expert={_budget(domain, 'ppo', expert=True):,}"
         for task in domain.tasks:
             learner = _budget(domain, "ppo", expert=False, task=task)
@@ -82,7 +85,8 @@ def list_registered() -> str:
     lines.append("algorithms:")
     for name, cls in sorted(r.algorithms.items()):
         doc = (cls.__doc__ or "").strip().splitlines()[0] if cls.__doc__ else ""
-        lines.append(f"  {name:<10} {doc}{'  [uses demos]' if cls.uses_demos else ''}")
+        marks = ("  [uses demos]" if cls.uses_demos else "") + ("  [multi-agent tasks]" if cls.multi_agent else "")
+        lines.append(f"  {name:<10} {doc}{marks}")
     if r.unavailable:
         lines.append("unavailable (broken or missing an extra):")
         for key, reason in sorted(r.unavailable.items()):

@@ -21,8 +21,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.utils.env_checker import check_env
 
-from domains.base import REWARD_SETTINGS, SIM_STATE_HOOKS, Domain
+from domains.base import REWARD_SETTINGS, SIM_STATE_HOOKS, Domain, Task
 from hypo_bench.files import load_state, save_state
+from hypo_bench.multiagent import make_task_env
 
 
 def _rollout(env, seed: int, steps: int) -> tuple[list[np.ndarray], list[float], int]:
@@ -55,11 +56,41 @@ def _check_step(env, obs: Any, reward: float, terminated: bool, truncated: bool,
         assert isinstance(info["is_success"], bool | np.bool_), "is_success must be a bool"
 
 
+def check_parallel(task: Task, reward: str, steps: int = 300, **config: Any) -> None:
+    """A multi-agent task's own ``ParallelEnv``: PettingZoo's ``parallel_api_test``, then the contract per agent
+    (both rewards and ``could_act`` in every agent's ``info``, the reward of the chosen setting, every agent's
+    episode ending on the same step)."""
+    from pettingzoo.test import parallel_api_test
+
+    parallel_api_test(task.make_parallel(reward=reward, **config), num_cycles=steps)
+    env = task.make_parallel(reward=reward, **config)
+    try:
+        env.reset(seed=5)
+        for agent in env.possible_agents:
+            env.action_space(agent).seed(5)
+        for _ in range(steps):
+            if not env.agents:
+                env.reset()
+            _, rewards, terms, truncs, infos = env.step({a: env.action_space(a).sample() for a in env.agents})
+            ends = {bool(terms[a] or truncs[a]) for a in rewards}
+            assert len(ends) == 1, "the agents' episodes must end on the same step"
+            for agent, info in infos.items():
+                for key in ("sparse_reward", "dense_reward"):
+                    assert math.isfinite(info[key]), f"{agent}: info[{key!r}] missing or not finite"
+                assert math.isclose(float(rewards[agent]), float(info[f"{reward}_reward"]), abs_tol=1e-9)
+                assert isinstance(info["could_act"], bool | np.bool_), f"{agent}: info['could_act'] must be a bool"
+    finally:
+        env.close()
+
+
 def check_task(domain: Domain, task_name: str, steps: int = 300, **config: Any) -> None:
-    """Check one task in both reward settings (raises AssertionError on a violation)."""
+    """Check one task in both reward settings (raises AssertionError on a violation); a multi-agent task's
+    ``ParallelEnv`` by :func:`check_parallel`, then its joint env as every task's env."""
     task = domain.task(task_name)
     for reward in REWARD_SETTINGS:
-        env = task.make(reward=reward, **config)
+        if task.multi_agent:
+            check_parallel(task, reward, steps, **config)
+        env = make_task_env(task, reward=reward, **config)
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # unbounded Box warnings are expected
@@ -76,7 +107,7 @@ def check_task(domain: Domain, task_name: str, steps: int = 300, **config: Any) 
 
 
 def _check_hooks_if_any(task: Any, steps: int, **config: Any) -> None:
-    original, fresh = task.make(**config), task.make(**config)
+    original, fresh = make_task_env(task, **config), make_task_env(task, **config)
     try:
         present = [callable(getattr(original.unwrapped, hook, None)) for hook in SIM_STATE_HOOKS]
         assert all(present) or not any(present), f"an env has both of {SIM_STATE_HOOKS} or neither"

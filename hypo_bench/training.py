@@ -34,6 +34,7 @@ from domains.base import SIM_STATE_HOOKS, Domain, ReferenceScores, Task
 from hypo_bench.callbacks import Callback
 from hypo_bench.config import TrainConfig, check_train
 from hypo_bench.evaluation import clip_actions
+from hypo_bench.multiagent import make_task_env
 from hypo_bench.registry import HarnessError
 from hypo_bench.rundir import BASE_COLUMNS
 from hypo_bench.seeding import RunSeeds
@@ -110,6 +111,7 @@ class Trainer:
         self.seeds = RunSeeds(config.seed)
         self.seeds.seed_globals()
         self.envs = self._make_vector_env()
+        layout = {"layout": self.envs.envs[0].unwrapped.layout} if ctx.task.multi_agent else {}
         self.algo = ctx.algo_class(
             self.envs.single_observation_space,
             self.envs.single_action_space,
@@ -117,6 +119,7 @@ class Trainer:
             demos=ctx.demos,
             total_steps=config.total_steps,
             seed=self.seeds.algorithm,
+            **layout,
         )
         self.update_size = self.algo.rollout_steps * (config.num_envs if ctx.algo_class.online else 1)
         """Steps one update counts: a rollout of all envs online, ``rollout_steps`` gradient steps offline."""
@@ -146,7 +149,7 @@ class Trainer:
         task, cfg = self.ctx.task, self.config
 
         def make() -> gym.Env:
-            return task.make(reward=cfg.reward, **cfg.env_config)
+            return make_task_env(task, reward=cfg.reward, **cfg.env_config)
 
         return gym.vector.SyncVectorEnv(
             [make for _ in range(cfg.num_envs)], autoreset_mode=gym.vector.AutoresetMode.SAME_STEP
@@ -284,7 +287,7 @@ class Trainer:
         if not self.ctx.algo_class.online:
             return None
         space = self.envs.single_action_space
-        act_shape = space.shape if isinstance(space, gym.spaces.Box) else ()
+        act_shape = space.shape if isinstance(space, gym.spaces.Box | gym.spaces.MultiDiscrete) else ()
         return Rollout(self.algo.rollout_steps, self.config.num_envs, self.envs.single_observation_space.shape,
                        act_shape)
 
@@ -295,6 +298,7 @@ class Trainer:
         space = self.envs.single_action_space
         rollout.reset()
         rollout.global_step = self.global_step
+        multi_agent = self.ctx.task.multi_agent
         obs = self.obs
         for _ in range(algo.rollout_steps):
             actions, log_probs, values, extras = algo.act(obs)
@@ -314,6 +318,8 @@ class Trainer:
                     self._check_obs(last, f"final observation, step {self.global_step}")
                     final_values[idx] = algo.value(last)
                     rollout.set_final_obs(idx, last)
+            if multi_agent:
+                extras = {**extras, "could_act": self._could_act(infos, ended)}
             rollout.add(obs, actions, env_actions, log_probs, values, rewards, terminated, truncated,
                         final_values, extras)
             self.ep_return += rewards
@@ -326,6 +332,15 @@ class Trainer:
             self.global_step += n
         self.obs = obs
         rollout.finish(algo.value(obs), obs)
+
+    @staticmethod
+    def _could_act(infos: dict[str, Any], ended: np.ndarray) -> np.ndarray:
+        """Each agent's ``could_act`` flag of the step, ``[N, n_agents]`` (of the final step where an episode
+        ended: the vector env's same-step autoreset moves the step's info to ``final_info``)."""
+        flags = np.array(infos["could_act"], dtype=bool)
+        for i in np.nonzero(ended)[0]:
+            flags[i] = infos["final_info"]["could_act"][i]
+        return flags
 
     def check_finite(self, metrics: dict[str, float]) -> None:
         """Raise :class:`Diverged` if an update's metric (but an undefined one's NaN) or the algorithm's state

@@ -58,7 +58,7 @@ def run_until_done(env, action=S.IDLE, limit=1000):
 def test_domain_contract():
     assert DOMAIN.name == "football"
     assert DOMAIN.default_task == "breakthrough"
-    assert set(DOMAIN.tasks) == {"breakthrough", "3v1"}
+    assert set(DOMAIN.tasks) == {"breakthrough", "3v1", "breakthrough-ma", "3v1-ma"}
     for task in DOMAIN.tasks.values():
         assert task.max_episode_steps is None
         assert task.entry_point.startswith("domains.football.")

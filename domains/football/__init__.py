@@ -37,17 +37,26 @@ __all__ = [
 ]
 
 
-def _task(name: str, env_name: str, description: str, **config) -> Task:
+def _task(name: str, env_name: str, description: str, *, multi_agent: bool = False, **config) -> Task:
     return Task(
         name=name,
         env_name=env_name,
-        entry_point="domains.football.env:make_env",
+        entry_point="domains.football.core:parallel_env" if multi_agent else "domains.football.env:make_env",
         description=description,
         max_episode_steps=None,  # the env applies GRF's 400-step limit itself
-        kwargs={"task": name, **config},
+        kwargs=config,
         references=None,  # measured references ship with the harness's data
         config_class=FootballConfig,
+        multi_agent=multi_agent,
     )
+
+
+BREAKTHROUGH = {"task": "breakthrough", "keeper_save_prob": 0.75, "attack_x": -0.3, "shot_noise_per_m": 0.02,
+                "shot_clean_distance": 8.0}
+THREE_V_ONE = {"task": "3v1", "keeper_save_prob": 1.0, "keeper_save_full_speed": 18.0,
+               "keeper_save_zero_speed": 30.0, "shot_noise_per_m": 0.01}
+ATTACKERS = (1, 2, 3)
+"""The multi-agent tasks' agents: the three attackers (the keeper is scripted)."""
 
 
 DOMAIN = Domain(
@@ -56,12 +65,18 @@ DOMAIN = Domain(
     tasks={
         "breakthrough": _task(
             "breakthrough", "FootballBreakthrough",
-            "3 attackers vs a line of 4 defenders and a keeper; GRF scoring reward",
-            keeper_save_prob=0.75, attack_x=-0.3, shot_noise_per_m=0.02, shot_clean_distance=8.0,
+            "3 attackers vs a line of 4 defenders and a keeper; GRF scoring reward", **BREAKTHROUGH,
         ),
-        "3v1": _task(
-            "3v1", "Football3v1", "academy_3_vs_1_with_keeper layout; GRF scoring reward",
-            keeper_save_prob=1.0, keeper_save_full_speed=18.0, keeper_save_zero_speed=30.0, shot_noise_per_m=0.01,
+        "3v1": _task("3v1", "Football3v1", "academy_3_vs_1_with_keeper layout; GRF scoring reward", **THREE_V_ONE),
+        "breakthrough-ma": _task(
+            "breakthrough-ma", "FootballBreakthroughMA",
+            "breakthrough with the three attackers as agents (PettingZoo); the team's scoring reward",
+            multi_agent=True, agent_players=ATTACKERS, **BREAKTHROUGH,
+        ),
+        "3v1-ma": _task(
+            "3v1-ma", "Football3v1MA",
+            "3v1 with the three attackers as agents (PettingZoo); the team's scoring reward",
+            multi_agent=True, agent_players=ATTACKERS, **THREE_V_ONE,
         ),
     },
     default_task="breakthrough",

@@ -71,6 +71,9 @@ class FootballConfig:
     """Episode length in 0.1 s steps (GRF academy: 400); the env truncates itself there."""
     sticky_actions_obs: bool = False
     """Append the 10 sticky-action bits (8 directions, sprint, dribble) to the 115 simple115v2 values."""
+    agent_players: tuple[int, ...] | None = setting(None, items={"low": 0, "high": MAX_PLAYERS - 1})
+    """The multi-agent view's agents: the left players (0 is the keeper) driven by agents, the others by the
+    scripted teammates (GRF's ``number_of_left_players_agent_controls``, by player); None: every left player."""
     line_defenders: int = setting(4, low=1, high=MAX_PLAYERS - 1)
     """``breakthrough`` only: defenders in the line in front of the keeper (1 to 10)."""
     line_x: float = setting(0.5, low=-1, high=1)
@@ -267,6 +270,13 @@ class FootballConfig:
             raise DomainError(f"attack_x must be in [-1, 0.95] (the wingers start 0.05 ahead), got {self.attack_x!r}")
         for side in ("left_positions", "right_positions"):
             _check_positions(side, getattr(self, side))
+        if self.agent_players is not None:
+            n_left = len(self.layout().left)
+            players = self.agent_players
+            if (not isinstance(players, tuple) or not players or len(set(players)) != len(players)
+                    or not all(isinstance(i, int) and not isinstance(i, bool) and 0 <= i < n_left for i in players)):
+                raise DomainError(f"agent_players must be distinct left-player indices in [0, {n_left - 1}] "
+                                  f"(0 is the keeper), got {players!r}")
 
     def layout(self) -> Layout:
         """The scenario's start positions, with the overrides applied."""
@@ -378,6 +388,8 @@ def make_config(**config: Any) -> FootballConfig:
         if config.get(side) is not None:
             _check_positions(side, config[side])
             config[side] = tuple((float(x), float(y)) for x, y in config[side])
+    if isinstance(config.get("agent_players"), list):  # as read from JSON
+        config["agent_players"] = tuple(config["agent_players"])
     return FootballConfig(**config)
 
 

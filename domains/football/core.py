@@ -1,10 +1,13 @@
 """The football core: a PettingZoo ``ParallelEnv`` with one agent per left-team player.
 
-Agent ``player_i`` drives left player i (``player_0`` is the keeper) with GRF's 19 actions. An agent
-missing from the actions dict is driven by the scripted teammate policy. Each agent observes
-simple115v2 with its own index in the active-player one-hot (plus its sticky bits if enabled);
-rewards are GRF's per controlled player: ``scoring`` (sparse) or ``scoring,checkpoints`` (dense,
-each agent collecting its own checkpoints while it holds the ball).
+Agent ``player_i`` drives left player i (``player_0`` is the keeper) with GRF's 19 actions; the
+agents are the players ``agent_players`` names (default: every left player), the others and an agent
+missing from the actions dict play the scripted teammate policy. Each agent observes simple115v2 with
+its own index in the active-player one-hot (plus its sticky bits if enabled); rewards are GRF's per
+controlled player: ``scoring`` (sparse, the team's) or ``scoring,checkpoints`` (dense, each agent
+collecting its own checkpoints while it holds the ball). ``info["could_act"]`` is False on the steps
+that moved the agent's player regardless of its action (the wait after the reset, down after a slide,
+running onto a pass in flight): what imitation should not learn from.
 """
 
 from __future__ import annotations
@@ -59,13 +62,17 @@ class FootballParallelEnv(ParallelEnv):
         self.reward_setting = reward
         self.render_mode = render_mode
         self.sim = FootballSim(config)
-        self.possible_agents = [f"player_{i}" for i in range(self.sim.n_left)]
+        self.players = list(config.agent_players) if config.agent_players is not None else list(range(self.sim.n_left))
+        """The left player each agent drives, in ``possible_agents`` order."""
+        self.possible_agents = [f"player_{i}" for i in self.players]
         self.agents: list[str] = []
         self._obs_space = observation_space(config)
         self._act_space = spaces.Discrete(N_ACTIONS)
         self._low, self._high = self._obs_space.low, self._obs_space.high
+        self.state_space = spaces.Box(self._low[:OBS_SIZE], self._high[:OBS_SIZE], dtype=np.float32)
+        """What :meth:`state` returns (PettingZoo's ``state_space``)."""
         self._np_random: np.random.Generator | None = None
-        self._collected = [0] * self.sim.n_left
+        self._collected = [0] * len(self.players)
 
     def observation_space(self, agent: str) -> spaces.Box:
         """The same Box object for every agent (PettingZoo requires the identical object)."""
@@ -83,9 +90,9 @@ class FootballParallelEnv(ParallelEnv):
     def reset(self, seed: int | None = None, options: dict | None = None):
         self._seed_sim(seed)
         self.agents = list(self.possible_agents)
-        self._collected = [0] * self.sim.n_left
+        self._collected = [0] * len(self.players)
         base = self.sim.observation_base()
-        obs = {a: self._obs(base, i) for i, a in enumerate(self.agents)}
+        obs = {a: self._obs(base, i) for a, i in zip(self.agents, self.players, strict=True)}
         infos: dict[str, dict] = {a: {} for a in self.agents}
         return obs, infos
 
@@ -94,20 +101,24 @@ class FootballParallelEnv(ParallelEnv):
 
     def step(self, actions: dict[str, Any]):
         sim = self.sim
-        acts = [None if a not in actions else int(actions[a]) for a in self.possible_agents]
+        acts: list[int | None] = [None] * sim.n_left
+        for a, i in zip(self.possible_agents, self.players, strict=True):
+            if a in actions:
+                acts[i] = int(actions[a])
         sim.step(acts)
         base = sim.observation_base()
         obs, rewards, terms, truncs, infos = {}, {}, {}, {}, {}
         done = sim.terminated or sim.truncated
-        for i, a in enumerate(self.agents):
+        for k, (a, i) in enumerate(zip(self.agents, self.players, strict=True)):
             sparse = float(sim.scored)
-            bonus, self._collected[i] = checkpoint_reward(sim, self._collected[i], i, sim.scored)
+            bonus, self._collected[k] = checkpoint_reward(sim, self._collected[k], i, sim.scored)
             dense = sparse + bonus
             obs[a] = self._obs(base, i)
             rewards[a] = dense if self.reward_setting == "dense" else sparse
             terms[a] = sim.terminated
             truncs[a] = sim.truncated
-            info = {"sparse_reward": sparse, "dense_reward": dense, "score_reward": sparse}
+            info = {"sparse_reward": sparse, "dense_reward": dense, "score_reward": sparse,
+                    "could_act": acts[i] is not None and not sim.uncontrolled[i]}
             if done:
                 info["is_success"] = bool(sim.scored == 1)
                 info["end_reason"] = sim.end_reason
@@ -128,6 +139,23 @@ class FootballParallelEnv(ParallelEnv):
 
     def close(self) -> None:
         pass
+
+    # The harness's optional exact-resume hook (domains.base.SIM_STATE_HOOKS), as plain data.
+    def get_sim_state(self) -> dict[str, Any]:
+        """The simulator's match state, the reset RNG, the live agents and the checkpoints each collected."""
+        rng = None if self._np_random is None else self._np_random.bit_generator.state
+        return {"sim": self.sim.get_state(), "rng": rng, "agents": list(self.agents),
+                "collected": list(self._collected)}
+
+    def set_sim_state(self, state: dict[str, Any]) -> None:
+        """Put back what :meth:`get_sim_state` returned."""
+        self.sim.set_state(state["sim"])
+        if state["rng"] is not None:
+            if self._np_random is None:
+                self._np_random, _ = seeding.np_random(0)
+            self._np_random.bit_generator.state = state["rng"]
+        self.agents = [str(a) for a in state["agents"]]
+        self._collected = [int(c) for c in state["collected"]]
 
 
 def parallel_env(task: str = "breakthrough", reward: str = "sparse", render_mode: str | None = None,

@@ -151,6 +151,9 @@ class FootballSim:
         if self.cfg.start_loose:
             self.owner = None
             self.owner_team = -1
+        self.uncontrolled = [False] * self.n_left
+        """Per left player: True where the last step moved it without regard to its action (the left team's
+        wait after the reset, down after a slide, running onto a pass in flight as GRF's automatic receive)."""
         self.kick_player = -1  # a pressed kick waiting for kick_delay: who, which, first and last press, kicks at
         self.kick_action = self.kick_start = self.kick_pressed = self.kick_at = 0
 
@@ -166,11 +169,13 @@ class FootballSim:
                        "shot", "keeper_cooldown", "steps", "game_mode", "scored", "terminated", "truncated",
                        "end_reason", "kick_player", "kick_action", "kick_start", "kick_pressed", "kick_at")
     _FROM_CONFIG = frozenset({"base_cfg", "cfg", "layout", "n_left", "n_right", "_alpha", "_decay", "_air_decay"})
+    _STEP_OUTPUTS = frozenset({"uncontrolled"})  # what the last step reports; the next step recomputes it
 
     def get_state(self) -> dict:
         """The match as plain data: players' slots, the ball and match fields, owner and receiver as
         ``[team, index]``, the RNG's state as lists."""
-        known = self._FROM_CONFIG | {"left", "right", "owner", "receiver", "rng", *self._BALL_AND_MATCH}
+        known = self._FROM_CONFIG | self._STEP_OUTPUTS | {"left", "right", "owner", "receiver", "rng",
+                                                          *self._BALL_AND_MATCH}
         unknown = sorted(set(vars(self)) - known)
         if unknown:  # a new field would be silently lost on resume
             raise RuntimeError(f"FootballSim.get_state does not save {', '.join(unknown)}")
@@ -236,6 +241,7 @@ class FootballSim:
         if self.keeper_cooldown:
             self.keeper_cooldown -= 1
 
+        self.uncontrolled = [False] * self.n_left
         if self.steps <= self.cfg.start_loose:
             self._start_step()
         else:
@@ -277,6 +283,7 @@ class FootballSim:
     def _start_step(self) -> None:
         """One of the first ``start_loose`` steps: the right team moves, the left team waits, then the carrier
         has the ball."""
+        self.uncontrolled = [True] * self.n_left
         self._move_right()
         if self.steps == self.cfg.start_loose:
             self._gain(self.left[self.layout.carrier])
@@ -431,10 +438,12 @@ class FootballSim:
         owner = self.owner
         for i, p in enumerate(self.left):
             if p.down:
+                self.uncontrolled[i] = True
                 self._integrate(p, 0.0, 0.0)
                 continue
-            if actions[i] is not None and not (p is self.receiver and owner is None):
-                # (a pass's receiver meets the ball by itself, as GRF's automatic receive)
+            if p is self.receiver and owner is None:  # meets the ball by itself, as GRF's automatic receive
+                self.uncontrolled[i] = True
+            elif actions[i] is not None:
                 if p.direction:
                     dx, dy = DIRECTIONS[p.direction]
                     if p is owner:
