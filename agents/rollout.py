@@ -188,10 +188,15 @@ class Demonstrations:
     """``[N, *action_shape]`` actions ``a_t`` (float32 for Box, int64 for Discrete)."""
     episode_starts: np.ndarray
     """``[N]`` bool, True at the first transition of each episode."""
+    could_act: np.ndarray | None = None
+    """A multi-agent task's ``[N, n_agents]`` bool flags: False where the agent's player moved regardless of
+    its action (imitation should not learn that action); None for a single-agent task."""
 
     def __post_init__(self) -> None:
         if len(self.observations) != len(self.actions) or len(self.actions) != len(self.episode_starts):
             raise ValueError("demonstration arrays differ in length")
+        if self.could_act is not None and np.shape(self.could_act) != np.shape(self.actions):
+            raise ValueError("could_act must have one flag per agent and transition")
 
     def __len__(self) -> int:
         return len(self.observations)

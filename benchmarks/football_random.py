@@ -2,7 +2,8 @@
 
     python benchmarks/football_random.py --task breakthrough --episodes 3000 [--set KEY=VALUE ...]
 
-One env, seeds 0..episodes-1, actions uniform over GRF's 19; prints the goal rate, its binomial
+One env, seeds 0..episodes-1, actions uniform over GRF's 19 (on a multi-agent task, ``breakthrough-ma``
+or ``3v1-ma``, one for each agent: the random joint policy); prints the goal rate, its binomial
 standard error and the mean episode length. ``--set`` overrides a FootballConfig field
 (e.g. ``--set attack_x=-0.1``) to compare difficulty settings.
 """
@@ -19,14 +20,17 @@ from hypo_bench.config import env_settings, split_overrides
 
 def goal_rate(task: str, episodes: int, **config) -> tuple[float, float]:
     from domains.football import DOMAIN
+    from hypo_bench.multiagent import make_task_env
 
-    env = DOMAIN.make(task, reward="sparse", **config)
+    env = make_task_env(DOMAIN.task(task), reward="sparse", **config)
+    shape = env.action_space.shape  # () or (n_agents,)
     rng = np.random.default_rng(0)
     goals, steps = 0, 0
     for episode in range(episodes):
         env.reset(seed=episode)
         while True:
-            _, _, terminated, truncated, info = env.step(int(rng.integers(19)))
+            action = rng.integers(19, size=shape) if shape else int(rng.integers(19))
+            _, _, terminated, truncated, info = env.step(action)
             steps += 1
             if terminated or truncated:
                 break

@@ -21,6 +21,7 @@ import numpy as np
 from agents.rollout import Demonstrations
 from domains.base import Domain, ReferenceScores, Task
 from hypo_bench import registry as reg
+from hypo_bench.multiagent import make_task_env
 from hypo_bench.registry import HarnessError
 
 DATASET_NAMESPACE = "hypo_bench"
@@ -47,7 +48,8 @@ def write_dataset(
             rewards=list(ep["rewards"]),
             terminations=list(ep["terminations"]),
             truncations=list(ep["truncations"]),
-            infos={},
+            # a multi-agent episode's could_act flags, one row per action
+            infos={"could_act": list(ep["could_act"])} if "could_act" in ep else {},
         )
         for i, ep in enumerate(episodes)
     ]
@@ -119,6 +121,8 @@ def dataset_metadata(path: Path) -> dict[str, Any]:
 def _spaces_match(a: gym.Space, b: gym.Space) -> bool:
     if isinstance(a, gym.spaces.Discrete) and isinstance(b, gym.spaces.Discrete):
         return a.n == b.n
+    if isinstance(a, gym.spaces.MultiDiscrete) and isinstance(b, gym.spaces.MultiDiscrete):
+        return a.nvec.tolist() == b.nvec.tolist()
     if isinstance(a, gym.spaces.Box) and isinstance(b, gym.spaces.Box):
         return a.shape == b.shape
     return False
@@ -142,7 +146,8 @@ def load_demos(
     if episodes is not None and not 1 <= episodes <= total:
         raise HarnessError(f"--demo-episodes {episodes} is outside 1..{total} (episodes in {path})")
     n = total if episodes is None else episodes
-    obs, acts, starts, returns = [], [], [], []
+    multi_agent = isinstance(action_space, gym.spaces.MultiDiscrete)
+    obs, acts, starts, returns, could_act = [], [], [], [], []
     try:
         for ep in dataset.iterate_episodes(list(range(n))):
             o = np.asarray(ep.observations, dtype=np.float32)[:-1]  # Minari keeps T+1 observations
@@ -153,6 +158,12 @@ def load_demos(
                 raise HarnessError(f"demo dataset {path}: episode {ep.id} has observations of shape {o.shape[1:]} "
                                    f"and actions of shape {a.shape[1:]}, the task {observation_space.shape} and "
                                    f"{action_space.shape}")
+            if multi_agent:
+                flags = np.asarray((ep.infos or {}).get("could_act", ()))
+                if flags.shape != a.shape or flags.dtype != np.bool_:
+                    raise HarnessError(f"demo dataset {path}: episode {ep.id} has no could_act flag per agent and "
+                                       "step (a multi-agent task's demos hold them)")
+                could_act.append(flags)
             obs.append(o)
             acts.append(a.astype(np.float32 if isinstance(action_space, gym.spaces.Box) else np.int64))
             s = np.zeros(len(a), dtype=bool)
@@ -186,7 +197,8 @@ def load_demos(
         "source": extra.get("source_checkpoint"),
         "versions": extra.get("versions"),
     }
-    return Demonstrations(observations, actions, np.concatenate(starts)), info
+    flags = np.concatenate(could_act) if multi_agent else None
+    return Demonstrations(observations, actions, np.concatenate(starts), could_act=flags), info
 
 
 def default_dataset_path(domain: str, task: Task, env_config: dict[str, Any] | None = None) -> Path:
@@ -208,7 +220,7 @@ def load_demos_for_run(
         )
     if not dataset_path.exists():
         raise HarnessError(f"demo dataset {dataset_path} does not exist")
-    env = task.make(reward="sparse", **(env_config or {}))
+    env = make_task_env(task, reward="sparse", **(env_config or {}))
     try:
         demos, info = load_demos(dataset_path, env.observation_space, env.action_space, episodes)
     finally:

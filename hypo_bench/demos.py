@@ -45,6 +45,7 @@ from hypo_bench.config import env_settings, split_overrides
 from hypo_bench.datasets import write_dataset
 from hypo_bench.evaluation import EvalResult, clip_actions, random_policy, run_episodes
 from hypo_bench.files import atomic_write_text, load_state
+from hypo_bench.multiagent import make_task_env
 from hypo_bench.plan import create_folder, execute, make_plan
 from hypo_bench.policies import export_policy, greedy, load_policy, noisy
 from hypo_bench.registry import HarnessError
@@ -60,7 +61,7 @@ def evaluate_fixed(task: Task, policy_fn, seed: int, episodes: int, env_config: 
 
     A fixed count, not "until the standard error is small": stopping on the data biases the mean.
     """
-    envs = [task.make(reward="dense", **(env_config or {})) for _ in range(min(batch, episodes))]
+    envs = [make_task_env(task, reward="dense", **(env_config or {})) for _ in range(min(batch, episodes))]
     try:
         results: list[EvalResult] = []
         done = 0
@@ -119,11 +120,11 @@ def collect(task: Task, policy_fn, episodes: int, seed: int, env_config: dict | 
     """Roll a batched policy out for ``episodes`` episodes, one env per episode; keep each
     episode apart (no mixing of one episode's end with the next's start)."""
     out = []
-    env = task.make(reward="dense", **(env_config or {}))
+    env = make_task_env(task, reward="dense", **(env_config or {}))
     try:
         for k in range(episodes):
             obs, _ = env.reset(seed=seed + k)
-            o, a, r, term, trunc = [obs], [], [], [], []
+            o, a, r, term, trunc, could_act = [obs], [], [], [], [], []
             while True:
                 action = clip_actions(policy_fn(np.asarray(obs)[None]), env.action_space)[0]
                 obs, _, terminated, truncated, info = env.step(action)
@@ -132,10 +133,15 @@ def collect(task: Task, policy_fn, episodes: int, seed: int, env_config: dict | 
                 r.append(info["dense_reward"])
                 term.append(bool(terminated))
                 trunc.append(bool(truncated))
+                if task.multi_agent:
+                    could_act.append(np.asarray(info["could_act"], dtype=bool))
                 if terminated or truncated:
                     break
-            out.append({"observations": np.asarray(o), "actions": np.asarray(a), "rewards": np.asarray(r),
-                        "terminations": np.asarray(term), "truncations": np.asarray(trunc)})
+            episode = {"observations": np.asarray(o), "actions": np.asarray(a), "rewards": np.asarray(r),
+                       "terminations": np.asarray(term), "truncations": np.asarray(trunc)}
+            if task.multi_agent:
+                episode["could_act"] = np.asarray(could_act)
+            out.append(episode)
     finally:
         env.close()
     return out
@@ -175,10 +181,15 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def expert_algorithm(task: Task) -> str:
+    """The dense expert's trainer: PPO, or MAPPO on a multi-agent task."""
+    return "mappo" if task.multi_agent else "ppo"
+
+
 def train_expert(domain: Domain, task: Task, steps: int | None, seed: int, out: Path, early_until: int,
                  early_every: int, every: int, env_config: dict) -> Path:
-    """Dense PPO with a policy snapshot at every evaluation (``steps`` None: the expert's preset budget);
-    returns its run folder."""
+    """Dense PPO (MAPPO on a multi-agent task) with a policy snapshot at every evaluation (``steps`` None: the
+    expert's preset budget); returns its run folder."""
     settings: dict[str, Any] = {
         "train.reward": "dense", "train.seed": seed,
         "train.snapshot_policies": True, "train.eval_every": every,
@@ -186,7 +197,7 @@ def train_expert(domain: Domain, task: Task, steps: int | None, seed: int, out: 
         **({"train.total_steps": steps} if steps is not None else {}),
         **{f"env.{k}": v for k, v in env_config.items()},
     }
-    plan = make_plan(domain.name, task.name, "ppo", settings=settings)
+    plan = make_plan(domain.name, task.name, expert_algorithm(task), settings=settings)
     folder = create_folder(plan, out)
     execute(plan, folder)
     return folder.path
@@ -233,7 +244,7 @@ def setup(args: argparse.Namespace) -> Setup:
     env_text = split_overrides(["env." + pair.removeprefix("env.") for pair in args.env_overrides])[2]
     env_config = env_settings(task, env_text)
     data_root = Path(args.out) if args.out else reg.DATA_DIR
-    env = task.make(reward="dense", **env_config)
+    env = make_task_env(task, reward="dense", **env_config)
     space = env.action_space
     env.close()
     command = "python -m hypo_bench.demos " + shlex.join(sys.argv[1:]) if sys.argv[1:] else None
@@ -360,7 +371,7 @@ def write_outputs(s: Setup, args: argparse.Namespace, chosen: Chosen, refs: Refe
         "env_config": s.env_config, "seeds": {"noise": s.seeds["noise"], "episodes": s.seeds["demos"]},
         "command": s.command, "versions": s.versions,
     }
-    env = s.task.make(reward="dense", **s.env_config)
+    env = make_task_env(s.task, reward="dense", **s.env_config)
     try:
         write_dataset(s.task_dir / "demos", f"{s.domain.name}-{s.task.name}-demos-v0", episodes, env, refs, meta)
     finally:

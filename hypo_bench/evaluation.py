@@ -125,6 +125,8 @@ def random_policy(space: gym.Space, seed: int) -> Policy:
         n = len(obs)
         if isinstance(space, gym.spaces.Box):
             return rng.uniform(space.low, space.high, size=(n, *space.shape)).astype(space.dtype)
+        if isinstance(space, gym.spaces.MultiDiscrete):  # a multi-agent task: every agent uniform
+            return space.start + rng.integers(0, space.nvec, size=(n, *space.shape))
         return rng.integers(0, space.n, size=n)
 
     return act

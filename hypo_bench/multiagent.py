@@ -69,7 +69,8 @@ class JointEnv(gym.Env):
 
     def step(self, action: Any):
         array = np.asarray(action)
-        if array.shape != self.action_space.shape or not self.action_space.contains(array.astype(np.int64)):
+        if (array.dtype.kind not in "iu" or array.shape != self.action_space.shape
+                or not self.action_space.contains(array.astype(np.int64))):
             raise DomainError(f"{self.task_name}: joint action {action!r} is not one action per agent in "
                               f"{self.action_space}")
         obs, rewards, terms, truncs, infos = self.parallel.step(

@@ -70,7 +70,7 @@ def greedy(policy: ActingPolicy):
 
 def noisy(policy: ActingPolicy, space: gym.Space, noise: float, seed: int):
     """Deterministic action plus Gaussian noise (``noise`` x half-range), clipped; or
-    epsilon-greedy with epsilon ``noise`` for Discrete."""
+    epsilon-greedy with epsilon ``noise`` for Discrete (per agent for MultiDiscrete)."""
     rng = np.random.default_rng(seed)
 
     def act(obs: np.ndarray) -> np.ndarray:
@@ -78,6 +78,9 @@ def noisy(policy: ActingPolicy, space: gym.Space, noise: float, seed: int):
         if isinstance(space, gym.spaces.Box):
             half = (space.high - space.low) / 2.0
             return np.clip(action + noise * half * rng.standard_normal(action.shape), space.low, space.high)
+        if isinstance(space, gym.spaces.MultiDiscrete):  # each agent's action epsilon-greedy on its own
+            random_actions = space.start + rng.integers(0, space.nvec, size=action.shape)
+            return np.where(rng.random(action.shape) < noise, random_actions, action)
         random_actions = rng.integers(0, space.n, size=len(action))
         return np.where(rng.random(len(action)) < noise, random_actions, action)
 

@@ -337,10 +337,8 @@ class Trainer:
     def _could_act(infos: dict[str, Any], ended: np.ndarray) -> np.ndarray:
         """Each agent's ``could_act`` flag of the step, ``[N, n_agents]`` (of the final step where an episode
         ended: the vector env's same-step autoreset moves the step's info to ``final_info``)."""
-        flags = np.array(infos["could_act"], dtype=bool)
-        for i in np.nonzero(ended)[0]:
-            flags[i] = infos["final_info"]["could_act"][i]
-        return flags
+        return np.stack([np.asarray((infos["final_info"] if ended[i] else infos)["could_act"][i], dtype=bool)
+                         for i in range(len(ended))])
 
     def check_finite(self, metrics: dict[str, float]) -> None:
         """Raise :class:`Diverged` if an update's metric (but an undefined one's NaN) or the algorithm's state

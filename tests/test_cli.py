@@ -146,7 +146,7 @@ def _untimed(rows):
 
 # The dense reward makes the episode-return column depend on the restored partial returns.
 @pytest.mark.parametrize("domain,algo,reward", [("mujoco", "ppo", "dense"), ("mujoco", "hypo", "sparse"),
-                                                ("football", "ppo", "dense")])
+                                                ("football", "ppo", "dense"), ("football/3v1-ma", "mappo", "dense")])
 def test_a_resume_continues_the_same_episodes_and_says_when_it_cannot(tmp_path, domain, algo, reward):
     """A run resumed from a mid-run checkpoint gives the uninterrupted run's rows; one whose checkpoint
     holds no simulator states (a domain without the hooks, an older checkpoint) reseeds, and says so."""
@@ -154,7 +154,9 @@ def test_a_resume_continues_the_same_episodes_and_says_when_it_cannot(tmp_path, 
     from hypo_bench.report import provenance_lines
 
     # 512-step iterations (2 envs x 256) keep 2,048 an iteration's end and HYPO's per-iteration updates few.
-    args = ["--domain", domain, "--algo", algo, "--reward", reward, "--steps", "4096", "--seed", "1", *TINY,
+    domain, _, task = domain.partition("/")
+    args = ["--domain", domain, *(["--task", task] if task else []), "--algo", algo, "--reward", reward,
+            "--steps", "4096", "--seed", "1", *TINY,
             "--set", "rollout_steps=256", "--set", "train.eval_every=512", "--set", "train.snapshot_policies=true",
             *(["--set", "guider_pretrain_steps=200"] if algo == "hypo" else [])]
     full = tmp_path / "full"

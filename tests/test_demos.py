@@ -50,7 +50,9 @@ def test_minari_round_trip_with_metadata_and_no_rewards(tmp_path):
     assert meta["hypo_bench"]["collection_noise"] == 0.01
     demos, info = load_demos(path, env.observation_space, env.action_space)
     assert isinstance(demos, Demonstrations)
-    assert {f.name for f in dataclasses.fields(demos)} == {"observations", "actions", "episode_starts"}
+    # no rewards reach a learner: observations, actions, episode starts (and a multi-agent task's flags)
+    assert {f.name for f in dataclasses.fields(demos)} == {"observations", "actions", "episode_starts", "could_act"}
+    assert demos.could_act is None
     assert len(demos) == 5 + 6 + 7 and demos.num_episodes == 3
     np.testing.assert_array_equal(demos.observations[:5], _episodes(3)[0]["observations"][:5])
     assert info["dense_return"] == pytest.approx(np.mean([10.0, 12.0, 14.0]))

@@ -241,7 +241,6 @@ class FootballSim:
         if self.keeper_cooldown:
             self.keeper_cooldown -= 1
 
-        self.uncontrolled = [False] * self.n_left
         if self.steps <= self.cfg.start_loose:
             self._start_step()
         else:
@@ -252,6 +251,7 @@ class FootballSim:
 
     def _play(self, actions: Sequence[int | None]) -> None:
         """The step's play: actions, movement, the ball, and the academy's ends (goal, out, possession)."""
+        self.uncontrolled = [p.down > 0 for p in self.left]  # down from an earlier slide (this step's starts one)
         for i, p in enumerate(self.left):
             a = actions[i]
             if a is not None and a != IDLE:
@@ -438,7 +438,6 @@ class FootballSim:
         owner = self.owner
         for i, p in enumerate(self.left):
             if p.down:
-                self.uncontrolled[i] = True
                 self._integrate(p, 0.0, 0.0)
                 continue
             if p is self.receiver and owner is None:  # meets the ball by itself, as GRF's automatic receive
