@@ -53,14 +53,28 @@ class ActorAlgorithm(Algorithm):
         self.demo_actions: torch.Tensor | None = None
         if demos is not None:
             try:
-                self.demo_obs, self.demo_actions = demos.tensors(self.obs_dim)
+                self.demo_obs, self.demo_actions = self.demo_tensors(demos)
             except ValueError as exc:
                 raise AlgorithmError(f"{self.name}: {exc}") from exc
+
+    @property
+    def actor_input_dim(self) -> int:
+        """Width of what the actor (and any net on the actor's input: a guider, a discriminator) reads."""
+        return self.obs_dim
+
+    def actor_view(self, normalized: Any) -> Any:
+        """The actor's input from normalized observations ``[B, obs_dim]`` (numpy or torch): all of them here;
+        a multi-agent algorithm's agent rows hold the state too (:class:`agents.mappo.TeamCore`)."""
+        return normalized
+
+    def demo_tensors(self, demos: Demonstrations) -> tuple[torch.Tensor, torch.Tensor]:
+        """``(demo_obs, demo_actions)`` as the algorithm samples them (raw observations, float actions)."""
+        return demos.tensors(self.obs_dim)
 
     def make_actor(self) -> Actor:
         """A fresh actor with the config's net settings."""
         c = self.config
-        return Actor(self.obs_dim, self.action_space, c.hidden, c.activation, c.log_std_init, c.tanh_mean)
+        return Actor(self.actor_input_dim, self.action_space, c.hidden, c.activation, c.log_std_init, c.tanh_mean)
 
     def make_critic(self) -> Critic:
         """A fresh critic with the config's net settings."""

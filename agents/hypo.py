@@ -231,7 +231,7 @@ class HYPO(PPO):
         self.require_demos()
         c = config
         self.guider = self.make_actor()
-        self.disc = Discriminator(self.obs_dim, action_space, c.disc_hidden)
+        self.disc = Discriminator(self.actor_input_dim, self.action_space, c.disc_hidden)
         self.disc_optimizer = FlatAdam(list(self.disc.parameters()), c.disc_lr)
         self.eta = eta_schedule(0, c)
         self.kl_coef_now = kl_coef_schedule(0, c)
@@ -260,24 +260,32 @@ class HYPO(PPO):
     # ---------------------------------------------------------------- data
     def _demo_batch(self, n: int) -> tuple[torch.Tensor, torch.Tensor]:
         idx = torch.randint(0, len(self.demo_obs), (n,))
-        return self.obs_normalizer(self.demo_obs[idx]), self.demo_actions[idx]
+        return self.actor_view(self.obs_normalizer(self.demo_obs[idx])), self.demo_actions[idx]
 
     def _agent_batch(self, n: int) -> tuple[torch.Tensor, torch.Tensor]:
         idx = torch.randint(0, self.buffer_size, (n,))
-        return self.obs_normalizer(self.buffer_obs[idx]), self.buffer_actions[idx]
+        return self.actor_view(self.obs_normalizer(self.buffer_obs[idx])), self.buffer_actions[idx]
+
+    def agent_transitions(self, rollout: Rollout) -> tuple[torch.Tensor, torch.Tensor, int]:
+        """A rollout's transitions for the unlabeled buffer (raw observations, executed actions) and the most
+        one rollout can give (the buffer holds ``agent_buffer_rollouts`` of that)."""
+        return rollout.flat("obs"), rollout.flat("env_actions"), rollout.num_steps * rollout.num_envs
 
     def _store(self, rollout: Rollout) -> None:
-        obs, actions = rollout.flat("obs"), rollout.flat("env_actions")
+        obs, actions, per_rollout = self.agent_transitions(rollout)
         n = obs.shape[0]
-        capacity = n * self.config.agent_buffer_rollouts
+        capacity = per_rollout * self.config.agent_buffer_rollouts
         if self.buffer_obs is None:
             self.buffer_obs = torch.zeros((capacity, obs.shape[1]))
             self.buffer_actions = torch.zeros((capacity, *actions.shape[1:]))
-        # Every rollout has n transitions and capacity is a multiple of n, so a slot never wraps.
-        end = self.buffer_pos + n
-        self.buffer_obs[self.buffer_pos : end] = obs
-        self.buffer_actions[self.buffer_pos : end] = actions
-        self.buffer_pos = end % capacity
+        if self.buffer_pos + n <= capacity:
+            self.buffer_obs[self.buffer_pos : self.buffer_pos + n] = obs
+            self.buffer_actions[self.buffer_pos : self.buffer_pos + n] = actions
+        else:  # fewer rows than a full rollout's (a multi-agent rollout's could-act rows) wrap around the ring
+            idx = (self.buffer_pos + torch.arange(n)) % capacity
+            self.buffer_obs[idx] = obs
+            self.buffer_actions[idx] = actions
+        self.buffer_pos = (self.buffer_pos + n) % capacity
         self.buffer_size = min(capacity, self.buffer_size + n)
 
     def _actions_for_dist(self, actions: torch.Tensor) -> torch.Tensor:
@@ -311,7 +319,7 @@ class HYPO(PPO):
         rollout stores and extra_loss reads back from the minibatch."""
         if self.config.kl_target != "collection":
             return {}
-        params = self.frozen()["guider"].params(x)
+        params = self.frozen()["guider"].params(self.actor_view(x))
         return {f"guider_{key}": np.ascontiguousarray(value, dtype=np.float32) for key, value in params.items()}
 
     # ---------------------------------------------------------------- the PPO core's hooks

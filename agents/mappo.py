@@ -2,7 +2,8 @@
 
 The multi-agent PPO of Yu et al. (2022) with parameter sharing, on the single-agent PPO core
 (:mod:`agents.ppo`) and its settings (``PPOConfig``), so that the fair-control rule of the single-agent
-learners holds here too:
+learners holds here too. :class:`TeamCore` is the part any algorithm on the PPO core takes to a team
+(multi-agent HYPO is ``TeamCore`` + HYPO):
 
 * the actor reads each agent's own observation and its one-hot id (decentralized execution);
 * the critic reads the agent's id and the global state (``AgentLayout.critic_columns``);
@@ -17,7 +18,6 @@ policy acts on joint observations and keeps its layout.
 
 from __future__ import annotations
 
-from dataclasses import asdict
 from dataclasses import fields as dataclass_fields
 from typing import Any, ClassVar
 
@@ -26,7 +26,7 @@ import numpy as np
 import torch
 
 from agents.base import AgentLayout, AlgorithmError, PolicyStep
-from agents.nets import Actor, Critic
+from agents.nets import Critic
 from agents.ppo import PPO, PPOConfig
 from agents.rollout import Demonstrations, Rollout, compute_gae
 
@@ -46,19 +46,21 @@ def check_layout(observation_space: gym.Space, action_space: gym.Space, layout: 
                              f"got {action_space}")
 
 
-class MAPPO(PPO):
-    """Multi-agent PPO: a shared decentralized actor, a centralized critic, the team's reward."""
+class TeamCore:
+    """An algorithm on the PPO core made multi-agent: put it first among the bases (``class X(TeamCore, HYPO)``).
 
-    name: ClassVar[str] = "mappo"
-    config_class: ClassVar[type] = PPOConfig
+    Its nets see one agent's row: the actor (and a guider or discriminator on the actor's input) the agent's
+    observation and id, the critic the id and the state. Every agent's transition is one row of the update; the
+    rows that could not act are left out of the update, of the demos and of an agent buffer."""
+
     multi_agent: ClassVar[bool] = True
-    metric_names: ClassVar[tuple[str, ...]] = (*PPO.metric_names, "charts/could_act")
+    layout: AgentLayout
 
     def __init__(
         self,
         observation_space: gym.Space,
         action_space: gym.Space,
-        config: PPOConfig | None = None,
+        config: Any = None,
         demos: Demonstrations | None = None,
         total_steps: int = 1,
         seed: int = 0,
@@ -73,12 +75,36 @@ class MAPPO(PPO):
         agent_actions = gym.spaces.Discrete(int(action_space.nvec[0]), start=int(action_space.start[0]))
         super().__init__(row, agent_actions, config, demos, total_steps, seed)
 
-    def make_actor(self) -> Actor:
-        c, width = self.config, self.layout.obs_dim + self.layout.n_agents
-        return Actor(width, self.action_space, c.hidden, c.activation, c.log_std_init, c.tanh_mean)
+    @property
+    def actor_input_dim(self) -> int:
+        return self.layout.obs_dim + self.layout.n_agents
+
+    def actor_view(self, normalized: Any) -> Any:
+        return normalized[..., self.layout.actor_columns]
 
     def make_critic(self) -> Critic:
         return Critic(self.layout.n_agents + self.layout.state_dim, self.config.hidden, self.config.activation)
+
+    def demo_tensors(self, demos: Demonstrations) -> tuple[torch.Tensor, torch.Tensor]:
+        """Every agent's demo transitions that could act, as rows (the joint steps flattened)."""
+        k, width = self.layout.n_agents, self.layout.row_width
+        if demos.observations.shape[1:] != (k, width) or demos.actions.shape[1:] != (k,):
+            raise ValueError(f"multi-agent demos must hold [N, {k}, {width}] observations and [N, {k}] actions, got "
+                             f"{list(demos.observations.shape)} and {list(demos.actions.shape)}")
+        if demos.could_act is None:
+            raise ValueError("multi-agent demos must say which agents could act (could_act)")
+        keep = np.asarray(demos.could_act, dtype=bool).reshape(-1)
+        if not keep.any():
+            raise ValueError("no agent could act in any demo step")
+        obs = torch.as_tensor(demos.observations, dtype=torch.float32).reshape(-1, width)[keep]
+        return obs, torch.as_tensor(demos.actions, dtype=torch.float32).reshape(-1)[keep]
+
+    def agent_transitions(self, rollout: Rollout) -> tuple[torch.Tensor, torch.Tensor, int]:
+        """Every agent's transitions that could act, as rows; a rollout gives at most ``T * N * n_agents``."""
+        width, k = self.layout.row_width, self.layout.n_agents
+        keep = rollout.extras[COULD_ACT].reshape(-1) > 0.5
+        rows = rollout.obs.reshape(-1, width)[keep]
+        return rows, rollout.env_actions.reshape(-1)[keep], rollout.num_steps * rollout.num_envs * k
 
     # ---------------------------------------------------------------- acting
     def _rows(self, obs: np.ndarray) -> tuple[np.ndarray, int]:
@@ -91,13 +117,14 @@ class MAPPO(PPO):
     def act(self, obs: np.ndarray, deterministic: bool = False) -> PolicyStep:
         x, n = self._rows(obs)
         k, frozen = self.layout.n_agents, self.frozen()
-        action, log_prob = frozen["actor"].act(x[:, self.layout.actor_columns], self.act_rng, deterministic)
+        action, log_prob = frozen["actor"].act(self.actor_view(x), self.act_rng, deterministic)
         actions = np.asarray(action).reshape(n, k)
         if deterministic:
             return PolicyStep(actions, None, None, {})
         log_probs = np.asarray(log_prob, dtype=np.float32).reshape(n, k)
         values = frozen["critic"](x[:, self.layout.critic_columns])[:, 0].reshape(n, k)
         # The loop's scalars: the joint log-prob and the team's value; the update uses the per-agent extras.
+        # An algorithm's own extras are per row ([N * n_agents, ...]), as the rows are.
         extras = {"agent_log_probs": log_probs, "agent_values": values, **self.act_extras(x)}
         return PolicyStep(actions, log_probs.sum(1), values.mean(1), extras)
 
@@ -114,12 +141,13 @@ class MAPPO(PPO):
 
     # ---------------------------------------------------------------- learning
     def update(self, rollout: Rollout | None) -> dict[str, float]:
-        assert rollout is not None, "MAPPO learns from rollouts"
-        could_act = rollout.extras[COULD_ACT]
-        share = float(could_act.mean())
+        assert rollout is not None, f"{self.name} learns from rollouts"
+        share = float(rollout.extras[COULD_ACT].mean())
         if share == 0.0:  # no agent could act in this rollout: nothing to learn from
-            return {**{m: 0.0 for m in PPO.metric_names}, "losses/explained_variance": float("nan"),
-                    "charts/learning_rate": self.learning_rate_now(rollout.global_step), "charts/could_act": 0.0}
+            metrics = {m: 0.0 for m in self.metric_names}
+            metrics.update({"losses/explained_variance": float("nan"), "charts/could_act": 0.0,
+                            "charts/learning_rate": self.learning_rate_now(rollout.global_step)})
+            return metrics
         return {**super().update(rollout), "charts/could_act": share}
 
     def prepare_batch(self, rollout: Rollout, rewards: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -140,7 +168,7 @@ class MAPPO(PPO):
             rows = self.obs_normalizer(rollout.obs.reshape(t * n * k, lay.row_width))
         keep = rollout.extras[COULD_ACT].reshape(-1) > 0.5
         batch = {
-            "obs": rows[:, lay.actor_columns],
+            "obs": self.actor_view(rows),
             "critic_obs": rows[:, lay.critic_columns],
             "actions": rollout.actions.reshape(-1),
             "env_actions": rollout.env_actions.reshape(-1),
@@ -148,6 +176,9 @@ class MAPPO(PPO):
             "old_values": values.reshape(-1),
             "advantages": advantages.reshape(-1),
             "returns": returns.reshape(-1),
+            # an algorithm's own act extras, stored per row: [T, N * n_agents, ...]
+            **{key: value.reshape(t * n * k, *value.shape[2:])
+               for key, value in rollout.extras.items() if key not in TEAM_EXTRAS},
         }
         return {key: value[keep] for key, value in batch.items()}
 
@@ -157,14 +188,24 @@ class MAPPO(PPO):
 
     @classmethod
     def load_policy(cls, exported: dict[str, Any], observation_space: gym.Space, action_space: gym.Space) -> MAPPO:
+        # Acting needs the actor and the normalizer only: every team algorithm acts as a MAPPO of its net settings.
         names = {f.name for f in dataclass_fields(PPOConfig)}
         settings = {k: v for k, v in exported["config"].items() if k in names}
-        policy = cls(observation_space, action_space, PPOConfig(**settings),
-                     layout=AgentLayout(*(int(v) for v in exported["layout"])))
+        policy = MAPPO(observation_space, action_space, PPOConfig(**settings),
+                       layout=AgentLayout(*(int(v) for v in exported["layout"])))
         policy.actor.load_state_dict(exported["actor"])
         policy.obs_normalizer.load_state_dict(exported["obs_normalizer"])
         policy.refresh_acting()
         return policy
 
-    def state_dict(self) -> dict[str, Any]:
-        return {**super().state_dict(), "layout": list(self.layout), "config": asdict(self.config)}
+
+TEAM_EXTRAS = ("agent_log_probs", "agent_values", COULD_ACT)
+"""The rollout extras :class:`TeamCore` itself writes and reads."""
+
+
+class MAPPO(TeamCore, PPO):
+    """Multi-agent PPO: a shared decentralized actor, a centralized critic, the team's reward."""
+
+    name: ClassVar[str] = "mappo"
+    config_class: ClassVar[type] = PPOConfig
+    metric_names: ClassVar[tuple[str, ...]] = (*PPO.metric_names, "charts/could_act")

@@ -118,6 +118,13 @@ def dataset_metadata(path: Path) -> dict[str, Any]:
     return json.loads((_dataset_data_dir(path) / "metadata.json").read_text())
 
 
+def _shown(space: gym.Space) -> str:
+    """A space on one short line (a Box's repr prints its bounds, which can run to pages)."""
+    if isinstance(space, gym.spaces.Box):
+        return f"Box(shape {space.shape}, {space.dtype})"
+    return " ".join(str(space).split())
+
+
 def _spaces_match(a: gym.Space, b: gym.Space) -> bool:
     if isinstance(a, gym.spaces.Discrete) and isinstance(b, gym.spaces.Discrete):
         return a.n == b.n
@@ -138,11 +145,11 @@ def load_demos(
     if total == 0:
         raise HarnessError(f"demo dataset {path} is empty")
     if not _spaces_match(dataset.observation_space, observation_space):
-        raise HarnessError(
-            f"demo dataset {path} has observation space {dataset.observation_space}, the task {observation_space}"
-        )
+        raise HarnessError(f"demo dataset {path} has observation space {_shown(dataset.observation_space)}, the task "
+                           f"{_shown(observation_space)}")
     if not _spaces_match(dataset.action_space, action_space):
-        raise HarnessError(f"demo dataset {path} has action space {dataset.action_space}, the task {action_space}")
+        raise HarnessError(f"demo dataset {path} has action space {_shown(dataset.action_space)}, the task "
+                           f"{_shown(action_space)}")
     if episodes is not None and not 1 <= episodes <= total:
         raise HarnessError(f"--demo-episodes {episodes} is outside 1..{total} (episodes in {path})")
     n = total if episodes is None else episodes

@@ -65,6 +65,8 @@ TABLE: dict[str, tuple[Preset, ...]] = {
         Preset("ent_coef", 0.01, "as for ppo: each agent's 19-way categorical (the fair control)", algo="mappo"),
         Preset("eta_steps", 250_000, "HYPO's schedules over the first quarter of the budget", algo="hypo"),
         Preset("kl_steps", 250_000, "HYPO's schedules over the first quarter of the budget", algo="hypo"),
+        Preset("eta_steps", 250_000, "as for hypo: the schedules over the first quarter", algo="mahypo"),
+        Preset("kl_steps", 250_000, "as for hypo: the schedules over the first quarter", algo="mahypo"),
         Preset("train.eval_episodes", 20, "goals are rare events: 20 episodes an evaluation"),
     ),
     "uav": (

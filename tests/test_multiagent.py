@@ -283,3 +283,126 @@ def test_the_loop_takes_could_act_of_an_ended_episode_from_its_final_info():
     one_ended = {"could_act": np.array([[True, True], [False, False]]),
                  "final_info": {"could_act": np.array([[False, False], [True, False]])}}
     assert Trainer._could_act(one_ended, np.array([False, True])).tolist() == [[True, True], [True, False]]
+
+
+# ----------------------------------------------------------------------------- multi-agent HYPO
+def _demos(n=12, seed=0):
+    from agents.rollout import Demonstrations
+
+    rng = np.random.default_rng(seed)
+    obs = rng.normal(size=(n, 2, 7)).astype(np.float32)
+    actions = rng.integers(0, 4, size=(n, 2))
+    could_act = np.ones((n, 2), bool)
+    could_act[::3, 1] = False  # agent 1 could not act on every third step
+    starts = np.zeros(n, bool)
+    starts[0] = True
+    return Demonstrations(obs, actions, starts, could_act=could_act)
+
+
+def _mahypo(**config):
+    from agents.hypo import HYPOConfig
+    from agents.mahypo import MAHYPO
+
+    settings = dict(normalize_obs=False, guider_pretrain_steps=0, batch_size=8, disc_steps=1, guider_steps=1,
+                    rollout_steps=2, **config)
+    return MAHYPO(JOINT_OBS, JOINT_ACT, HYPOConfig(**settings), demos=_demos(), layout=LAYOUT, seed=1)
+
+
+def test_mahypo_learns_from_every_agents_demo_rows_that_could_act():
+    # catches: the joint steps as one sample, the rows that could not act kept, the state in the nets' input
+    algo = _mahypo()
+    demos = _demos()
+    keep = demos.could_act.reshape(-1)
+    assert algo.demo_obs.shape == (int(keep.sum()), 7) == (20, 7)
+    np.testing.assert_array_equal(algo.demo_obs.numpy(), demos.observations.reshape(-1, 7)[keep])
+    np.testing.assert_array_equal(algo.demo_actions.numpy(), demos.actions.reshape(-1)[keep])
+    first = algo.guider.net[0]
+    assert first.in_features == 5 and algo.disc.net[0].in_features == 5 + 4 + 1  # (o_i, id), one-hot a, log pi_b
+
+
+def test_mahypo_demos_without_could_act_are_refused():
+    from agents.hypo import HYPOConfig
+    from agents.mahypo import MAHYPO
+    from agents.rollout import Demonstrations
+
+    d = _demos()
+    with pytest.raises(AlgorithmError, match="could_act"):
+        MAHYPO(JOINT_OBS, JOINT_ACT, HYPOConfig(guider_pretrain_steps=0),
+               demos=Demonstrations(d.observations, d.actions, d.episode_starts), layout=LAYOUT)
+
+
+def test_mahypo_buffer_holds_the_agents_rows_that_could_act_and_wraps_around():
+    algo = _mahypo(agent_buffer_rollouts=2)
+    rollout = _two_step_rollout(algo)  # 2 steps x 1 env x 2 agents, one row that could not act
+    obs = np.arange(28, dtype=np.float32).reshape(2, 1, 2, 7)
+    rollout.obs.copy_(torch.as_tensor(obs))
+    for _ in range(3):
+        algo._store(rollout)
+    # capacity 2 rollouts x 4 rows = 8; 3 x 3 rows written: the ring wrapped once
+    assert algo.buffer_size == 8 and algo.buffer_pos == 1
+    rows = obs.reshape(4, 7)[[0, 2, 3]]
+    expected = np.concatenate([rows, rows, rows])[-8:]
+    stored = np.roll(algo.buffer_obs.numpy(), -algo.buffer_pos, axis=0)
+    np.testing.assert_array_equal(stored, expected)
+
+
+def test_mahypo_kl_target_is_each_rows_guider_at_collection():
+    # catches: the per-row guider extras misaligned with the batch's rows after the could-act filter
+    algo = _mahypo()
+    obs = np.random.default_rng(2).normal(size=(1, 2, 7)).astype(np.float32)
+    rollout = Rollout(2, 1, (2, 7), (2,))
+    for t in range(2):
+        step = algo.act(obs + t)
+        could_act = np.array([[t == 1, True]])
+        rollout.add(obs + t, step.actions, step.actions, step.log_probs, step.values, np.zeros(1), np.zeros(1),
+                    np.zeros(1), np.zeros(1), {**step.extras, "could_act": could_act})
+    rollout.finish(algo.value(obs), obs)
+    batch = algo.prepare_batch(rollout, rollout.rewards)
+    assert batch["obs"].shape == (3, 5)
+    with torch.no_grad():
+        fresh = algo.guider(batch["obs"]).logits
+    np.testing.assert_allclose(batch["guider_logits"].numpy(), fresh.numpy(), rtol=1e-5, atol=1e-6)
+
+
+@pytest.fixture(scope="module")
+def ma_demos(tmp_path_factory):
+    """A 3v1-ma demo dataset made by the real pipeline (MAPPO expert) on a tiny budget."""
+    root, runs = tmp_path_factory.mktemp("ma_data"), tmp_path_factory.mktemp("ma_runs")
+    proc = run_cli("--domain", "football", "--task", "3v1-ma", "--steps", "2048", "--out", str(root), "--runs",
+                   str(runs), "--eval-every", "1024", "--eval-every-early", "512", "--eval-early-until", "1024",
+                   "--candidates", "2", "--candidate-episodes", "2", "--reference-episodes", "4", "--episodes", "3",
+                   module="hypo_bench.demos")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return root / "football" / "3v1-ma"
+
+
+def test_the_pipeline_makes_multi_agent_demos_with_every_agents_flags(ma_demos):
+    from hypo_bench.datasets import load_demos
+
+    env = make_task_env(DOMAIN.task("3v1-ma"))
+    demos, info = load_demos(ma_demos / "demos", env.observation_space, env.action_space)
+    assert demos.observations.shape[1:] == (3, 233) and demos.actions.shape[1:] == (3,)
+    assert demos.could_act.shape == demos.actions.shape and demos.num_episodes == 3
+    assert 0 < demos.could_act.mean() <= 1
+    refs = json.loads((ma_demos / "references.json").read_text())
+    assert refs["random_episodes"] == 4 and "mappo" in (refs["source_run_command"] or "")
+
+
+def test_mahypo_trains_from_multi_agent_demos_through_the_cli(tmp_path, ma_demos):
+    proc = run_cli("--domain", "football", "--task", "3v1-ma", "--algo", "mahypo", "--steps", "512", "--out",
+                   str(tmp_path), *TINY, "--set", "train.eval_every=256", "--set", "guider_pretrain_steps=20",
+                   "--demos", str(ma_demos / "demos"))
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    run_dir = only_run_dir(tmp_path)
+    header = (run_dir / "metrics.csv").read_text().splitlines()[0].split(",")
+    assert {"disc/acc_demo", "guider/bc_loss", "hypo/kl", "charts/could_act"} <= set(header)
+    config = json.loads((run_dir / "config.json").read_text())
+    assert config["demos"]["path"] == str(ma_demos / "demos") and config["demos"]["transitions"] > 0
+
+
+def test_single_agent_demos_for_a_multi_agent_task_are_one_line_and_exit_2(tmp_path, tiny_demos):
+    proc = run_cli("--domain", "football", "--task", "3v1-ma", "--algo", "mahypo", "--out", str(tmp_path),
+                   "--demos", str(tiny_demos / "demos"))
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "demo dataset" in lines[0], proc.stderr
