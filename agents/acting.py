@@ -20,7 +20,7 @@ import torch
 
 from agents.base import Algorithm, AlgorithmError, PolicyStep
 from agents.nets import Actor, Critic, NumpyActor, NumpyMLP, NumpyNormalizer, ObsNormalizer, obs_dim_of
-from agents.rollout import Demonstrations
+from agents.rollout import Demonstrations, Rollout
 
 
 class ActorAlgorithm(Algorithm):
@@ -70,6 +70,16 @@ class ActorAlgorithm(Algorithm):
     def demo_tensors(self, demos: Demonstrations) -> tuple[torch.Tensor, torch.Tensor]:
         """``(demo_obs, demo_actions)`` as the algorithm samples them (raw observations, float actions)."""
         return demos.tensors(self.obs_dim)
+
+    def agent_transitions(self, rollout: Rollout) -> tuple[torch.Tensor, torch.Tensor, int]:
+        """A rollout's transitions a discriminator or an agent buffer learns from (raw observations, executed
+        actions), and the most one rollout can give."""
+        return rollout.flat("obs"), rollout.flat("env_actions"), rollout.num_steps * rollout.num_envs
+
+    def rollout_rows(self, rollout: Rollout) -> tuple[torch.Tensor, torch.Tensor, tuple[int, ...], torch.Tensor | None]:
+        """Every rollout step as rows (raw observations, executed actions), the shape a per-row reward takes
+        (``[T, N]``), and which rows could act (None: all)."""
+        return rollout.flat("obs"), rollout.flat("env_actions"), tuple(rollout.rewards.shape), None
 
     def make_actor(self) -> Actor:
         """A fresh actor with the config's net settings."""

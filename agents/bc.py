@@ -75,7 +75,7 @@ class BC(ActorAlgorithm):
     # ---------------------------------------------------------------- learning
     def bc_loss(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """Negative log-likelihood of the demo actions (joint over action dimensions), batch mean."""
-        return -self.actor(self.obs_normalizer(obs)).log_prob(actions).mean()
+        return -self.actor(self.actor_view(self.obs_normalizer(obs))).log_prob(actions).mean()
 
     def update(self, rollout: Any = None) -> dict[str, float]:
         demo_obs, demo_actions = self.require_demos()
@@ -89,7 +89,7 @@ class BC(ActorAlgorithm):
             self.optimizer.step()
         self.refresh_acting()
         with torch.no_grad():
-            mode = self.actor(self.obs_normalizer(demo_obs)).mode()
+            mode = self.actor(self.actor_view(self.obs_normalizer(demo_obs))).mode()
             if self.discrete:
                 error = float((mode != demo_actions).float().mean())  # the share of actions missed
             else:

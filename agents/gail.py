@@ -93,16 +93,20 @@ class GAIL(PPO):
         # exactly what it would without it: POfD with lambda 0 is PPO, to the digit.
         with torch.random.fork_rng():
             torch.manual_seed(int(seed) + 7_777)
-            self.disc = SADiscriminator(self.obs_dim, action_space, config.disc_hidden)
+            self.disc = SADiscriminator(self.actor_input_dim, self.action_space, config.disc_hidden)
         self.disc_rng = torch.Generator().manual_seed(int(seed) + 8_888)
         self.disc_optimizer = FlatAdam(list(self.disc.parameters()), config.disc_lr)
 
     def discriminator_reward(self, rollout: Rollout) -> torch.Tensor:
-        """``-log(1 - D(s, a))`` of every rollout step, ``[T, N]`` (executed actions)."""
+        """``-log(1 - D(s, a))`` of every rollout step, ``[T, N]`` (executed actions; ``[T, N, n_agents]`` on a
+        team's rollout, 0 where the agent could not act)."""
+        obs, actions, shape, could_act = self.rollout_rows(rollout)
         with torch.no_grad():
-            obs = self.obs_normalizer(rollout.flat("obs"))
-            logits = self.disc(obs, rollout.flat("env_actions"))
-        return gail_reward(logits).reshape(rollout.rewards.shape)
+            logits = self.disc(self.actor_view(self.obs_normalizer(obs)), actions)
+        reward = gail_reward(logits)
+        if could_act is not None:
+            reward = reward * could_act
+        return reward.reshape(shape)
 
     # ---------------------------------------------------------------- the PPO core's hooks
     def extra_updates(self, rollout: Rollout) -> dict[str, float]:
@@ -114,13 +118,13 @@ class GAIL(PPO):
 
     def update_discriminator(self, rollout: Rollout) -> dict[str, float]:
         c = self.config
-        agent_obs = self.obs_normalizer(rollout.flat("obs"))
-        agent_actions = rollout.flat("env_actions")
+        agent_obs, agent_actions, _ = self.agent_transitions(rollout)
+        agent_obs = self.actor_view(self.obs_normalizer(agent_obs))
         metrics: dict[str, float] = {}
         for _ in range(c.disc_steps):
             d_idx = torch.randint(0, len(self.demo_obs), (c.disc_batch_size,), generator=self.disc_rng)
             a_idx = torch.randint(0, len(agent_obs), (c.disc_batch_size,), generator=self.disc_rng)
-            demo_obs = self.obs_normalizer(self.demo_obs[d_idx])
+            demo_obs = self.actor_view(self.obs_normalizer(self.demo_obs[d_idx]))
             demo_act = self.demo_actions[d_idx]
             if c.grad_penalty > 0:
                 demo_obs = demo_obs.clone().requires_grad_(True)

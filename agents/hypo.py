@@ -266,11 +266,6 @@ class HYPO(PPO):
         idx = torch.randint(0, self.buffer_size, (n,))
         return self.actor_view(self.obs_normalizer(self.buffer_obs[idx])), self.buffer_actions[idx]
 
-    def agent_transitions(self, rollout: Rollout) -> tuple[torch.Tensor, torch.Tensor, int]:
-        """A rollout's transitions for the unlabeled buffer (raw observations, executed actions) and the most
-        one rollout can give (the buffer holds ``agent_buffer_rollouts`` of that)."""
-        return rollout.flat("obs"), rollout.flat("env_actions"), rollout.num_steps * rollout.num_envs
-
     def _store(self, rollout: Rollout) -> None:
         obs, actions, per_rollout = self.agent_transitions(rollout)
         n = obs.shape[0]

@@ -99,6 +99,12 @@ class TeamCore:
         obs = torch.as_tensor(demos.observations, dtype=torch.float32).reshape(-1, width)[keep]
         return obs, torch.as_tensor(demos.actions, dtype=torch.float32).reshape(-1)[keep]
 
+    def rollout_rows(self, rollout: Rollout) -> tuple[torch.Tensor, torch.Tensor, tuple[int, ...], torch.Tensor]:
+        """Every agent's row of every step, a per-row reward's shape ``[T, N, n_agents]``, the could-act flags."""
+        t, n, k = rollout.num_steps, rollout.num_envs, self.layout.n_agents
+        return (rollout.obs.reshape(-1, self.layout.row_width), rollout.env_actions.reshape(-1), (t, n, k),
+                rollout.extras[COULD_ACT].reshape(-1))
+
     def agent_transitions(self, rollout: Rollout) -> tuple[torch.Tensor, torch.Tensor, int]:
         """Every agent's transitions that could act, as rows; a rollout gives at most ``T * N * n_agents``."""
         width, k = self.layout.row_width, self.layout.n_agents
@@ -141,7 +147,8 @@ class TeamCore:
 
     # ---------------------------------------------------------------- learning
     def update(self, rollout: Rollout | None) -> dict[str, float]:
-        assert rollout is not None, f"{self.name} learns from rollouts"
+        if rollout is None:  # an offline learner (behaviour cloning): no rollout, nothing of the team's to add
+            return super().update(rollout)
         share = float(rollout.extras[COULD_ACT].mean())
         if share == 0.0:  # no agent could act in this rollout: nothing to learn from
             metrics = {m: 0.0 for m in self.metric_names}
@@ -161,8 +168,10 @@ class TeamCore:
             def per_agent(x: torch.Tensor) -> torch.Tensor:
                 return x[..., None].expand(t, n, k).reshape(t, n * k)
 
+            # the team's reward [T, N] (every agent's), or each agent's own [T, N, n_agents] (MA-GAIL's)
+            agent_rewards = rewards.reshape(t, n * k) if rewards.dim() == 3 else per_agent(rewards)
             advantages, returns = compute_gae(
-                per_agent(rewards), values.reshape(t, n * k), next_values.reshape(t, n * k),
+                agent_rewards, values.reshape(t, n * k), next_values.reshape(t, n * k),
                 per_agent(rollout.terminated), per_agent(rollout.ended), c.gamma, c.gae_lambda,
             )
             rows = self.obs_normalizer(rollout.obs.reshape(t * n * k, lay.row_width))

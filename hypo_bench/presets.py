@@ -61,6 +61,7 @@ TABLE: dict[str, tuple[Preset, ...]] = {
     "football": (
         Preset("train.total_steps", 1_000_000, "the learners' and the expert's budget on football"),
         Preset("train.total_steps", 20_000, "BC trains offline: gradient steps", algo="bc"),
+        Preset("train.total_steps", 20_000, "as bc: gradient steps", algo="mabc"),
         Preset("ent_coef", 0.01, "keeps the 19-way categorical from collapsing early", algo="ppo"),
         Preset("ent_coef", 0.01, "as for ppo: each agent's 19-way categorical (the fair control)", algo="mappo"),
         Preset("eta_steps", 250_000, "HYPO's schedules over the first quarter of the budget", algo="hypo"),

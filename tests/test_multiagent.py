@@ -229,6 +229,32 @@ def test_mappo_gae_is_per_agent_on_the_team_reward_and_leaves_out_the_rows_that_
     assert batch["obs"].shape == (3, 5) and batch["critic_obs"].shape == (3, 4)
 
 
+def test_mappo_gae_takes_each_agents_own_reward_when_given_one():
+    # MA-GAIL's rewards are per agent: agent 1's t = 1 reward 2 instead of the team's 1 -> A = 2 - 0.1 = 1.9
+    algo = _mappo(gamma=0.9, gae_lambda=0.8)
+    rollout = _two_step_rollout(algo)
+    per_agent = torch.tensor([[[0.0, 0.0]], [[1.0, 2.0]]])
+    batch = algo.prepare_batch(rollout, per_agent)
+    np.testing.assert_allclose(batch["advantages"].numpy(), [0.292, 0.6, 1.9], rtol=1e-5)
+
+
+def test_magail_rewards_each_agent_by_its_own_row_and_not_where_it_could_not_act():
+    from agents.gail import GAILConfig, gail_reward
+    from agents.magail import MAGAIL
+
+    algo = MAGAIL(JOINT_OBS, JOINT_ACT, GAILConfig(normalize_obs=False), demos=_demos(), layout=LAYOUT, seed=0)
+    assert algo.disc.net[0].in_features == 5 + 4  # (o_i, id) and the one-hot action
+    rollout = _two_step_rollout(algo)
+    rollout.obs.copy_(torch.as_tensor(np.random.default_rng(3).normal(size=(2, 1, 2, 7)), dtype=torch.float32))
+    reward = algo.discriminator_reward(rollout)
+    assert reward.shape == (2, 1, 2) and reward[0, 0, 1] == 0.0  # agent 1 could not act at t = 0
+    with torch.no_grad():
+        rows = rollout.obs.reshape(4, 7)
+        expected = gail_reward(algo.disc(rows[:, :5], rollout.env_actions.reshape(-1))).reshape(2, 1, 2)
+    np.testing.assert_allclose(reward[rollout.extras["could_act"] > 0].numpy(),
+                               expected[rollout.extras["could_act"] > 0].numpy(), rtol=1e-6)
+
+
 def test_mappo_with_no_agent_able_to_act_learns_nothing():
     algo = _mappo()
     rollout = _two_step_rollout(algo)
@@ -388,14 +414,31 @@ def test_the_pipeline_makes_multi_agent_demos_with_every_agents_flags(ma_demos):
     assert refs["random_episodes"] == 4 and "mappo" in (refs["source_run_command"] or "")
 
 
-def test_mahypo_trains_from_multi_agent_demos_through_the_cli(tmp_path, ma_demos):
-    proc = run_cli("--domain", "football", "--task", "3v1-ma", "--algo", "mahypo", "--steps", "512", "--out",
-                   str(tmp_path), *TINY, "--set", "train.eval_every=256", "--set", "guider_pretrain_steps=20",
-                   "--demos", str(ma_demos / "demos"))
+MA_DEMO_ALGOS = {
+    "mahypo": (["--set", "guider_pretrain_steps=20"], {"disc/acc_demo", "guider/bc_loss", "hypo/kl",
+                                                       "charts/could_act"}),
+    "magail": ([], {"disc/acc_demo", "gail/reward_mean", "charts/could_act"}),
+    "mabc": (["--set", "steps_per_update=10"], {"bc/loss", "bc/action_error"}),
+}
+
+
+@pytest.mark.parametrize("algo", sorted(MA_DEMO_ALGOS))
+def test_every_demo_learner_trains_on_multi_agent_demos_through_the_cli(tmp_path, ma_demos, algo):
+    from hypo_bench.policies import load_policy
+
+    extra, columns = MA_DEMO_ALGOS[algo]
+    steps = "40" if algo == "mabc" else "512"
+    loop = ["--num-envs", "2", "--set", "train.eval_episodes=2", "--no-progress"] if algo == "mabc" else TINY
+    proc = run_cli("--domain", "football", "--task", "3v1-ma", "--algo", algo, "--steps", steps, "--out",
+                   str(tmp_path), *loop, "--set", "train.eval_every=256", *extra, "--demos", str(ma_demos / "demos"))
     assert proc.returncode == 0, proc.stderr[-2000:]
     run_dir = only_run_dir(tmp_path)
     header = (run_dir / "metrics.csv").read_text().splitlines()[0].split(",")
-    assert {"disc/acc_demo", "guider/bc_loss", "hypo/kl", "charts/could_act"} <= set(header)
+    assert columns <= set(header)
+    policy = load_policy(run_dir / "checkpoints" / "last.pt")  # acts on joint observations without the demos
+    env = make_task_env(DOMAIN.task("3v1-ma"))
+    obs, _ = env.reset(seed=0)
+    assert env.action_space.contains(policy.act(obs[None], deterministic=True).actions[0].astype(np.int64))
     config = json.loads((run_dir / "config.json").read_text())
     assert config["demos"]["path"] == str(ma_demos / "demos") and config["demos"]["transitions"] > 0
 
