@@ -25,6 +25,7 @@ nav:
   - Domains:
       - MuJoCo: mujoco.md
       - Football: football.md
+      - Multi-agent football: multiagent.md
       - UAV: uav.md
       - Driving: driving.md
   - HYPO: hypo.md

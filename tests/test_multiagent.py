@@ -53,6 +53,12 @@ def test_agent_players_must_name_distinct_left_players(players):
     assert parallel_env("3v1", agent_players=[3, 1]).possible_agents == ["player_3", "player_1"]  # JSON's list
 
 
+def test_the_multi_agent_tasks_on_the_grf_backend_are_refused_in_one_line():
+    # the engine's parallel view drives every left player; a choice of agents there is not built
+    with pytest.raises(DomainError, match="agent_players is the stand-in's"):
+        DOMAIN.task("3v1-ma").make_parallel(backend="grf")
+
+
 def test_any_choice_of_players_and_a_missing_agent_plays_the_script():
     env = parallel_env("3v1", agent_players=(0, 2), **FROZEN)
     assert env.possible_agents == ["player_0", "player_2"]

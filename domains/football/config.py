@@ -271,6 +271,9 @@ class FootballConfig:
         for side in ("left_positions", "right_positions"):
             _check_positions(side, getattr(self, side))
         if self.agent_players is not None:
+            if self.backend == "grf":
+                raise DomainError("agent_players is the stand-in's: the grf backend's multi-agent view drives every "
+                                  "left player (the multi-agent tasks run on the stand-in)")
             n_left = len(self.layout().left)
             players = self.agent_players
             if (not isinstance(players, tuple) or not players or len(set(players)) != len(players)
