@@ -271,7 +271,7 @@ class HYPO(PPO):
         n = obs.shape[0]
         capacity = per_rollout * self.config.agent_buffer_rollouts
         if self.buffer_obs is None:
-            self.buffer_obs = torch.zeros((capacity, obs.shape[1]))
+            self.buffer_obs = torch.zeros((capacity, *obs.shape[1:]))
             self.buffer_actions = torch.zeros((capacity, *actions.shape[1:]))
         if self.buffer_pos + n <= capacity:
             self.buffer_obs[self.buffer_pos : self.buffer_pos + n] = obs
@@ -286,6 +286,10 @@ class HYPO(PPO):
     def _actions_for_dist(self, actions: torch.Tensor) -> torch.Tensor:
         return actions.reshape(-1).long() if self.discrete else actions
 
+    def _guider_nll(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """``-log pi_b(a|s)`` of each sample of a batch (what the guider's BC terms weight)."""
+        return -self.guider(obs).log_prob(self._actions_for_dist(actions))
+
     # ---------------------------------------------------------------- guider pre-training
     def pretrain_guider(self, steps: int) -> float:
         """Plain BC (maximum likelihood) of the guider on the demos; returns the last loss.
@@ -299,7 +303,7 @@ class HYPO(PPO):
         loss = torch.zeros(())
         for _ in range(steps):
             obs, actions = self._demo_batch(self.config.batch_size)
-            loss = -self.guider(obs).log_prob(self._actions_for_dist(actions)).mean()
+            loss = self._guider_nll(obs, actions).mean()
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
@@ -356,8 +360,8 @@ class HYPO(PPO):
                 d_demo = torch.sigmoid(self._disc_logits(demo_obs, demo_act))
                 d_agent = torch.sigmoid(self._disc_logits(agent_obs, agent_act))
                 w_demo, w_agent = guider_weights(d_demo, d_agent, self.eta, c)
-            nll_demo = -self.guider(demo_obs).log_prob(self._actions_for_dist(demo_act))
-            nll_agent = -self.guider(agent_obs).log_prob(self._actions_for_dist(agent_act))
+            nll_demo = self._guider_nll(demo_obs, demo_act)
+            nll_agent = self._guider_nll(agent_obs, agent_act)
             loss = (w_demo * nll_demo).mean() + (w_agent * nll_agent).mean()
             self.guider_optimizer.zero_grad()
             loss.backward()

@@ -455,3 +455,66 @@ def test_single_agent_demos_for_a_multi_agent_task_are_one_line_and_exit_2(tmp_p
     assert proc.returncode == 2, proc.stderr[-2000:]
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and "demo dataset" in lines[0], proc.stderr
+
+
+# ----------------------------------------------------------------------------- the joint discriminator switch
+def _joint_mahypo():
+    from agents.mahypo import MAHYPO, MAHYPOConfig
+
+    config = MAHYPOConfig(normalize_obs=False, guider_pretrain_steps=0, batch_size=8, disc_steps=1, guider_steps=1,
+                          rollout_steps=2, disc_kind="joint")
+    return MAHYPO(JOINT_OBS, JOINT_ACT, config, demos=_demos(), layout=LAYOUT, seed=1)
+
+
+def test_the_joint_discriminator_sees_whole_steps_and_ignores_who_could_not_act():
+    # catches: a step's agents scored apart, the action of an agent that could not act reaching D
+    from agents.mahypo import NO_ACTION
+
+    algo = _joint_mahypo()
+    demos = _demos()
+    assert algo.demo_obs.shape == (12, 2, 7)  # every step had an agent that could act
+    np.testing.assert_array_equal(algo.demo_actions[0].numpy(), [demos.actions[0, 0], NO_ACTION])
+    obs = algo.actor_view(algo.demo_obs[:4])
+    actions = algo.demo_actions[:4].clone()
+    base = algo._disc_logits(obs, actions)
+    assert base.shape == (4,)
+    actions[1, 1] = (actions[1, 1] + 1) % 4  # step 1: both agents acted
+    assert algo._disc_logits(obs, actions)[1] != base[1]
+    obs_masked = obs.clone()
+    obs_masked[0, 1, :3] += 5.0  # step 0: agent 1 could not act; only its observation moved
+    assert algo._disc_logits(obs_masked, algo.demo_actions[:4])[0] != base[0]  # its observation still counts
+    as_action_0 = algo.demo_actions[:4].clone()
+    as_action_0[0, 1] = 0.0  # the same step had agent 1 acted with action 0: not what "could not act" reads as
+    assert algo._disc_logits(obs, as_action_0)[0] != base[0]
+    log_pb = torch.zeros(4, 2)
+    moved = log_pb.clone()
+    moved[0, 1] = -3.0  # a log-probability of an agent that could not act does not reach D
+    with torch.no_grad():
+        assert algo.disc(obs, algo.demo_actions[:4], moved)[0] == algo.disc(obs, algo.demo_actions[:4], log_pb)[0]
+
+
+def test_the_joint_guider_term_of_a_step_is_its_acting_agents_mean_nll():
+    algo = _joint_mahypo()
+    obs, actions = algo.actor_view(algo.demo_obs[:3]), algo.demo_actions[:3]
+    with torch.no_grad():
+        got = algo._guider_nll(obs, actions)
+        expected = []
+        for t in range(3):
+            acting = [k for k in range(2) if actions[t, k] >= 0]
+            logp = [algo.guider(obs[t, k][None]).log_prob(actions[t, k][None].long()) for k in acting]
+            expected.append(-float(torch.cat(logp).mean()))
+    np.testing.assert_allclose(got.numpy(), expected, rtol=1e-5)
+
+
+def test_mahypo_with_the_joint_discriminator_updates():
+    algo = _joint_mahypo()
+    obs = np.random.default_rng(5).normal(size=(1, 2, 7)).astype(np.float32)
+    rollout = Rollout(2, 1, (2, 7), (2,))
+    for t in range(2):
+        step = algo.act(obs + t)
+        rollout.add(obs + t, step.actions, step.actions, step.log_probs, step.values, np.zeros(1), np.zeros(1),
+                    np.zeros(1), np.zeros(1), {**step.extras, "could_act": np.array([[True, t == 1]])})
+    rollout.finish(algo.value(obs), obs)
+    metrics = algo.update(rollout)
+    assert algo.buffer_obs.shape == (2 * algo.config.agent_buffer_rollouts, 2, 7) and algo.buffer_size == 2
+    assert all(np.isfinite(v) for k, v in metrics.items() if k != "losses/explained_variance")
