@@ -71,7 +71,10 @@ def write_dataset(
                     ref_max_score=refs.expert,
                     description="Imperfect state-action demonstrations from a partly trained PPO checkpoint.",
                 )
-            dataset.storage.update_metadata({"hypo_bench": extra_metadata})
+            # Minari keeps the reference scores only for an env with a Gymnasium spec (a multi-agent task's joint
+            # env has none); they are the normalization of every run that learns from these demos.
+            dataset.storage.update_metadata({"hypo_bench": extra_metadata, "ref_min_score": refs.random,
+                                             "ref_max_score": refs.expert})
         finally:
             if previous is None:
                 os.environ.pop("MINARI_DATASETS_PATH", None)

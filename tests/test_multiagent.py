@@ -418,6 +418,8 @@ def test_the_pipeline_makes_multi_agent_demos_with_every_agents_flags(ma_demos):
     assert 0 < demos.could_act.mean() <= 1
     refs = json.loads((ma_demos / "references.json").read_text())
     assert refs["random_episodes"] == 4 and "mappo" in (refs["source_run_command"] or "")
+    # catches: Minari dropping the references of an env without a Gymnasium spec (the joint env has none)
+    assert (info["ref_min_score"], info["ref_max_score"]) == (refs["random"], refs["expert"])
 
 
 MA_DEMO_ALGOS = {
