@@ -24,7 +24,9 @@ from domains import base
 from domains.base import DomainError
 from hypo_bench.registry import registry
 
-TASKS = [(d, t) for d, domain in sorted(registry().domains.items()) for t in sorted(domain.tasks)]
+# The Gymnasium tasks (a multi-agent task's joint env: tests/test_multiagent.py).
+TASKS = [(d, t) for d, domain in sorted(registry().domains.items()) for t, task in sorted(domain.tasks.items())
+         if not task.multi_agent]
 NAN, INF = float("nan"), float("inf")
 ACTION_CLIP_COUNT = "action_clip_count"  # the documented info key (domains.base.ACTION_CLIP_COUNT)
 _ENVS: dict[tuple[str, str], gym.Env] = {}

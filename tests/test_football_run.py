@@ -15,7 +15,9 @@ from conftest import only_run_dir, run_cli
 
 pytest.importorskip("pettingzoo")
 
-ALGORITHMS = sorted({e.name for e in metadata.entry_points(group="hypo_bench.algorithms")})
+# The single-agent ones (the multi-agent algorithms run on the multi-agent tasks: tests/test_multiagent.py).
+ALGORITHMS = sorted(e.name for e in metadata.entry_points(group="hypo_bench.algorithms")
+                    if not getattr(e.load(), "multi_agent", False))
 
 
 @pytest.mark.parametrize("algo", ALGORITHMS)

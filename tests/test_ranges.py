@@ -5,16 +5,21 @@ explicit examples, through the real command line too (one stderr line, exit 2, n
 
 from __future__ import annotations
 
+import atexit
 import dataclasses
+import functools
 import math
+import shutil
 import subprocess
 import sys
+import tempfile
 import types
 import typing
+from pathlib import Path
 
 import gymnasium as gym
 import pytest
-from conftest import ROOT
+from conftest import ROOT, run_cli
 from hypothesis import example, given
 from hypothesis import strategies as st
 
@@ -70,11 +75,25 @@ def generated(cls: type, prefix: str, skip: tuple[str, ...] = ()) -> st.SearchSt
         lambda f: st.tuples(st.just(prefix + f[0]), values(f[1], f[2])))
 
 
-def plans_or_refuses(domain: str, task: str, algo: str, key: str, value: typing.Any) -> None:
+@functools.cache
+def multi_agent_demos() -> str:
+    """A tiny 3v1-ma demo dataset made by the real pipeline (none ships), for the multi-agent demo learners."""
+    root = Path(tempfile.mkdtemp(prefix="ma_demos_"))
+    atexit.register(shutil.rmtree, root, True)
+    proc = run_cli("--domain", "football", "--task", "3v1-ma", "--steps", "1024", "--out", str(root / "data"),
+                   "--runs", str(root / "runs"), "--eval-every", "512", "--eval-every-early", "256",
+                   "--eval-early-until", "512", "--candidates", "2", "--candidate-episodes", "1",
+                   "--reference-episodes", "2", "--episodes", "2", module="hypo_bench.demos")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return str(root / "data" / "football" / "3v1-ma" / "demos")
+
+
+def plans_or_refuses(domain: str, task: str, algo: str, key: str, value: typing.Any,
+                     demos: str | None = None) -> None:
     """The property: the plan resolves the setting to a finite value in its range, or refuses it with one
     HarnessError line; nothing else escapes."""
     try:
-        plan = make_plan(domain, task, algo, settings={key: value})
+        plan = make_plan(domain, task, algo, settings={key: value}, demos=demos)
     except HarnessError as exc:
         message = str(exc)
         assert "\n" not in message and message.strip(), message
@@ -93,9 +112,13 @@ def plans_or_refuses(domain: str, task: str, algo: str, key: str, value: typing.
 @pytest.mark.parametrize("algo", ALGOS)
 @given(pair=st.data())
 def test_every_algorithm_setting_is_accepted_in_range_or_refused_in_one_line(algo, pair):
-    config_class = reg.get_algorithm(algo).config_class
-    key, value = pair.draw(generated(config_class, ""))
-    plans_or_refuses("mujoco", "hopper", algo, key, value)
+    algo_class = reg.get_algorithm(algo)
+    key, value = pair.draw(generated(algo_class.config_class, ""))
+    if algo_class.multi_agent:  # a task of its kind
+        demos = multi_agent_demos() if algo_class.uses_demos else None
+        plans_or_refuses("football", "3v1-ma", algo, key, value, demos)
+    else:
+        plans_or_refuses("mujoco", "hopper", algo, key, value)
 
 
 @given(pair=generated(TrainConfig, "train.", skip=("env_config",)))
@@ -170,9 +193,14 @@ def test_every_default_and_preset_is_inside_its_declared_range():
     for config in configs:
         for f in dataclasses.fields(config):
             check_setting(type(config), f.name, getattr(config, f.name), type(config).__name__)
-    for domain in r.domains.values():  # every preset of every task and algorithm plans
-        for algo in r.algorithms:
-            make_plan(domain.name, None, algo, settings={"env.backend": "kinematic"} if domain.name == "uav" else {})
+    for domain in r.domains.values():  # every preset of every algorithm plans on a task of its kind
+        for algo, cls in r.algorithms.items():
+            # the default task (as a run without --task), or for a multi-agent algorithm the domain's multi-agent tasks
+            tasks = [t.name for t in domain.tasks.values() if t.multi_agent] if cls.multi_agent else [None]
+            for task in tasks:
+                demos = multi_agent_demos() if cls.multi_agent and cls.uses_demos else None
+                settings = {"env.backend": "kinematic"} if domain.name == "uav" else {}
+                make_plan(domain.name, task, algo, settings=settings, demos=demos)
 
 
 def test_ranges_are_declared_under_one_key_by_both_packages():
