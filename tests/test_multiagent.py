@@ -378,17 +378,22 @@ def test_mahypo_buffer_holds_the_agents_rows_that_could_act_and_wraps_around():
     np.testing.assert_array_equal(stored, expected)
 
 
-def test_mahypo_kl_target_is_each_rows_guider_at_collection():
-    # catches: the per-row guider extras misaligned with the batch's rows after the could-act filter
-    algo = _mahypo()
-    obs = np.random.default_rng(2).normal(size=(1, 2, 7)).astype(np.float32)
+def _acted_rollout(algo, seed, could_act):
+    """Two steps of one env acted by ``algo`` (its own extras stored), ``could_act(t)`` the flags of step t."""
+    obs = np.random.default_rng(seed).normal(size=(1, 2, 7)).astype(np.float32)
     rollout = Rollout(2, 1, (2, 7), (2,))
     for t in range(2):
         step = algo.act(obs + t)
-        could_act = np.array([[t == 1, True]])
         rollout.add(obs + t, step.actions, step.actions, step.log_probs, step.values, np.zeros(1), np.zeros(1),
-                    np.zeros(1), np.zeros(1), {**step.extras, "could_act": could_act})
+                    np.zeros(1), np.zeros(1), {**step.extras, "could_act": np.array(could_act(t))})
     rollout.finish(algo.value(obs), obs)
+    return rollout
+
+
+def test_mahypo_kl_target_is_each_rows_guider_at_collection():
+    # catches: the per-row guider extras misaligned with the batch's rows after the could-act filter
+    algo = _mahypo()
+    rollout = _acted_rollout(algo, seed=2, could_act=lambda t: [[t == 1, True]])
     batch = algo.prepare_batch(rollout, rollout.rewards)
     assert batch["obs"].shape == (3, 5)
     with torch.no_grad():
@@ -510,13 +515,7 @@ def test_the_joint_guider_term_of_a_step_is_its_acting_agents_mean_nll():
 
 def test_mahypo_with_the_joint_discriminator_updates():
     algo = _joint_mahypo()
-    obs = np.random.default_rng(5).normal(size=(1, 2, 7)).astype(np.float32)
-    rollout = Rollout(2, 1, (2, 7), (2,))
-    for t in range(2):
-        step = algo.act(obs + t)
-        rollout.add(obs + t, step.actions, step.actions, step.log_probs, step.values, np.zeros(1), np.zeros(1),
-                    np.zeros(1), np.zeros(1), {**step.extras, "could_act": np.array([[True, t == 1]])})
-    rollout.finish(algo.value(obs), obs)
+    rollout = _acted_rollout(algo, seed=5, could_act=lambda t: [[True, t == 1]])
     metrics = algo.update(rollout)
     assert algo.buffer_obs.shape == (2 * algo.config.agent_buffer_rollouts, 2, 7) and algo.buffer_size == 2
     assert all(np.isfinite(v) for k, v in metrics.items() if k != "losses/explained_variance")
