@@ -18,7 +18,6 @@ policy acts on joint observations and keeps its layout.
 
 from __future__ import annotations
 
-from dataclasses import fields as dataclass_fields
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -195,17 +194,15 @@ class TeamCore:
     def export_policy(self) -> dict[str, Any]:
         return {**super().export_policy(), "layout": list(self.layout)}
 
+    # Before BC's in MABC's MRO: every team algorithm loads as PPO does, into the MAPPO built below.
+    load_policy = PPO.__dict__["load_policy"]
+
     @classmethod
-    def load_policy(cls, exported: dict[str, Any], observation_space: gym.Space, action_space: gym.Space) -> MAPPO:
-        # Acting needs the actor and the normalizer only: every team algorithm acts as a MAPPO of its net settings.
-        names = {f.name for f in dataclass_fields(PPOConfig)}
-        settings = {k: v for k, v in exported["config"].items() if k in names}
-        policy = MAPPO(observation_space, action_space, PPOConfig(**settings),
-                       layout=AgentLayout(*(int(v) for v in exported["layout"])))
-        policy.actor.load_state_dict(exported["actor"])
-        policy.obs_normalizer.load_state_dict(exported["obs_normalizer"])
-        policy.refresh_acting()
-        return policy
+    def _acting_policy(cls, exported: dict[str, Any], observation_space: gym.Space, action_space: gym.Space,
+                       config: PPOConfig) -> MAPPO:
+        # Every team algorithm acts as a MAPPO of its net settings and agent layout.
+        return MAPPO(observation_space, action_space, config,
+                     layout=AgentLayout(*(int(v) for v in exported["layout"])))
 
 
 TEAM_EXTRAS = ("agent_log_probs", "agent_values", COULD_ACT)

@@ -313,13 +313,18 @@ class PPO(PPOHooks, ActorAlgorithm):
 
     @classmethod
     def load_policy(cls, exported: dict[str, Any], observation_space: gym.Space, action_space: gym.Space) -> PPO:
-        # Acting needs the PPO core's nets only: an algorithm built on it (HYPO) acts as a PPO with the
-        # same net settings, without its demos.
         names = {f.name for f in dataclass_fields(PPOConfig)}
         settings = {k: v for k, v in exported["config"].items() if k in names}  # pickled: tuples stay tuples
-        policy = PPO(observation_space, action_space, PPOConfig(**settings))
+        policy = cls._acting_policy(exported, observation_space, action_space, PPOConfig(**settings))
         policy.actor.load_state_dict(exported["actor"])
         policy.obs_normalizer.load_state_dict(exported["obs_normalizer"])
         policy.refresh_acting()
         return policy
+
+    @classmethod
+    def _acting_policy(cls, exported: dict[str, Any], observation_space: gym.Space, action_space: gym.Space,
+                       config: PPOConfig) -> PPO:
+        # Acting needs the PPO core's nets only: an algorithm built on it (HYPO) acts as a PPO with the
+        # same net settings, without its demos.
+        return PPO(observation_space, action_space, config)
 

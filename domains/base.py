@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import importlib
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import MISSING, dataclass, field, fields, is_dataclass
 from typing import Any
 
@@ -283,6 +283,17 @@ def _shown(value: Any) -> str:
 def action_error(task: str, action: Any, space: gym.Space, reason: str) -> DomainError:
     """The one-line :class:`DomainError` for an action ``space`` cannot take: the task, what was given, the space."""
     return DomainError(f"{task}: action {_shown(action)} {reason}; the action space is {space}")
+
+
+def check_agent_names(task: str, live_agents: Sequence[str], actions: Any) -> None:
+    """A parallel env's ``actions``: a mapping whose keys are live agents (else one :class:`DomainError`)."""
+    if not live_agents:
+        raise DomainError(f"{task}: step after the episode ended (no live agents); call reset first")
+    if not isinstance(actions, Mapping):
+        raise DomainError(f"{task}: actions {_shown(actions)} are not a dict from agent names to actions")
+    unknown = [a for a in actions if a not in live_agents]
+    if unknown:
+        raise DomainError(f"{task}: actions for {_shown(unknown)}, not live agents (live: {', '.join(live_agents)})")
 
 
 def _box_numbers(action: Any) -> np.ndarray | None:

@@ -68,11 +68,15 @@ class JointEnv(gym.Env):
         return self._joint(obs), {}
 
     def step(self, action: Any):
-        array = np.asarray(action)
+        try:
+            array = np.asarray(action)
+        except (ValueError, TypeError, OverflowError):  # ragged or unconvertible
+            array = np.asarray(None)
         if (array.dtype.kind not in "iu" or array.shape != self.action_space.shape
                 or not self.action_space.contains(array.astype(np.int64))):
-            raise DomainError(f"{self.task_name}: joint action {action!r} is not one action per agent in "
-                              f"{self.action_space}")
+            shown = " ".join(repr(action).split())
+            raise DomainError(f"{self.task_name}: joint action {shown if len(shown) <= 80 else shown[:77] + '...'} "
+                              f"is not one action per agent in {self.action_space}")
         obs, rewards, terms, truncs, infos = self.parallel.step(
             {a: int(array[k]) for k, a in enumerate(self.agents)})
         ended = {a for a in self.agents if terms[a] or truncs[a]}

@@ -318,3 +318,84 @@ def test_the_policy_case_by_case(what, kind, build, ok):
         else:
             with pytest.raises(DomainError, match=f"^{domain}/{task}: action .* the action space is "):
                 env.step(action)
+
+
+# ------------------------------------------------------------------------------------------ multi-agent tasks
+MA_TASKS = [(d, t) for d, domain in sorted(registry().domains.items()) for t, task in sorted(domain.tasks.items())
+            if task.multi_agent]
+
+
+@pytest.mark.parametrize("domain, task", MA_TASKS)
+@given(data=st.data())
+@example(data=None)
+def test_any_agents_actions_step_or_are_one_domain_error(domain, task, data):
+    """A parallel env's step takes a dict from live agents to actions, each under the single-agent policy; an
+    agent left out plays the scripted teammate policy. Anything else is one DomainError naming the task."""
+    env = _ENVS.get((domain, "parallel " + task)) or registry().domains[domain].tasks[task].make_parallel("dense")
+    _ENVS[(domain, "parallel " + task)] = env
+    agents = list(env.possible_agents)
+    space = env.action_space(agents[0])
+    if data is None:
+        steps = [{agents[0]: space.n}, {"x": 0}, {agents[0]: True}, [0] * len(agents), {agents[0]: 1.0}, None, {}]
+    else:
+        names = st.sampled_from([*agents, *agents, "player_0", "x", 1, None])
+        one = st.one_of(st.dictionaries(names, hostile_actions(space), max_size=len(agents) + 1),
+                        st.dictionaries(st.sampled_from(agents), st.integers(0, space.n - 1)), hostile_actions(space))
+        steps = data.draw(st.lists(one, min_size=1, max_size=6), label="steps")
+    env.reset(seed=0)
+    for actions in steps:
+        valid = isinstance(actions, dict) and all(a in agents and accepted(space, v) for a, v in actions.items())
+        try:
+            obs, rewards, terminations, truncations, infos = env.step(actions)
+        except DomainError as exc:
+            message = str(exc)
+            assert "\n" not in message and message.startswith(f"{domain}/"), message
+            assert not valid, f"{actions!r} refused: {message}"
+            continue
+        assert valid, f"{actions!r} was stepped with"
+        assert all(np.all(np.isfinite(o)) for o in obs.values()) and all(map(math.isfinite, rewards.values()))
+        assert all(infos[a]["could_act"] is (a in actions and infos[a]["could_act"]) for a in obs)
+        if not env.agents:
+            env.reset(seed=0)
+
+
+@pytest.mark.parametrize("domain, task", MA_TASKS)
+@given(data=st.data())
+@example(data=None)
+def test_any_joint_action_steps_or_is_one_domain_error(domain, task, data):
+    """The joint env the harness trains on takes an integer array of one in-range action per agent."""
+    from hypo_bench.multiagent import make_task_env
+
+    key = (domain, "joint " + task)
+    if key not in _ENVS:
+        _ENVS[key] = make_task_env(registry().domains[domain].tasks[task], "dense")
+    env = _ENVS[key]
+    space = env.action_space
+    single = gym.spaces.Discrete(int(space.nvec[0]))
+    if data is None:
+        steps = [np.full(space.shape, space.nvec[0]), np.zeros(space.shape[0] + 1, np.int64), [0.0] * space.shape[0],
+                 np.array([NAN] * space.shape[0]), None, "0", np.zeros((1, space.shape[0]), np.int64)]
+    else:
+        per_agent = st.lists(st.one_of(st.integers(-2, space.nvec[0] + 1), hostile_actions(single)),
+                             min_size=space.shape[0], max_size=space.shape[0])
+        arrays = hnp.arrays(st.sampled_from([np.int64, np.int8, np.uint8, np.float32]), _shapes(space.shape),
+                            elements=st.integers(-2, 25))
+        steps = data.draw(st.lists(st.one_of(per_agent, arrays, hostile_actions(single)), min_size=1, max_size=6))
+    env.reset(seed=0)
+    for action in steps:
+        try:
+            array = np.asarray(action)
+            valid = array.dtype.kind in "iu" and array.shape == space.shape and bool(np.all(array >= 0)
+                                                                                     and np.all(array < space.nvec))
+        except (ValueError, TypeError, OverflowError):
+            valid = False
+        try:
+            obs, reward, terminated, truncated, info = env.step(action)
+        except DomainError as exc:
+            assert "\n" not in str(exc) and str(exc).startswith(task), str(exc)
+            assert not valid, f"{action!r} refused: {exc}"
+            continue
+        assert valid, f"{action!r} was stepped with"
+        assert np.all(np.isfinite(obs)) and math.isfinite(reward)
+        if terminated or truncated:
+            env.reset(seed=0)

@@ -19,7 +19,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
-from domains.base import DomainError, check_reward_setting
+from domains.base import DomainError, check_action, check_agent_names, check_reward_setting
 from domains.football.config import FootballConfig, make_config, resolve_config
 from domains.football.render import render_frame
 from domains.football.sim import N_ACTIONS, OBS_ACTIVE, OBS_SIZE, STICKY_SIZE, FootballSim, checkpoint_reward
@@ -101,10 +101,12 @@ class FootballParallelEnv(ParallelEnv):
 
     def step(self, actions: dict[str, Any]):
         sim = self.sim
+        check_agent_names(f"football/{self.config.task}", self.agents, actions)
         acts: list[int | None] = [None] * sim.n_left
         for a, i in zip(self.possible_agents, self.players, strict=True):
-            if a in actions:
-                acts[i] = int(actions[a])
+            if a in actions:  # an agent left out plays the scripted teammate policy
+                action, _ = check_action(f"football/{self.config.task} ({a})", self._act_space, actions[a])
+                acts[i] = int(action)
         sim.step(acts)
         base = sim.observation_base()
         obs, rewards, terms, truncs, infos = {}, {}, {}, {}, {}

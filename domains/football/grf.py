@@ -39,7 +39,7 @@ from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
 from domains import base
-from domains.base import DomainError, check_reward_setting
+from domains.base import DomainError, check_agent_names, check_reward_setting
 from domains.football.config import FootballConfig, make_config, resolve_config
 from domains.football.core import observation_space
 from domains.football.sim import N_ACTIONS, OBS_SIZE
@@ -350,6 +350,7 @@ class GRFParallelEnv(ParallelEnv):
         return self.match.observation(self.match.raw[i], self.config.sticky_actions_obs, self._low, self._high)
 
     def step(self, actions: dict[str, Any]):
+        check_agent_names(f"football/{self.config.task} (grf)", self.agents, actions)
         acts = []
         for a in self.possible_agents:
             if a in actions:
