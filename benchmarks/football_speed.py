@@ -7,6 +7,10 @@ not timed. Median of ``--repeats`` runs of ``--steps`` steps each.
 
     python benchmarks/football_speed.py --steps 50000 --repeats 3
     python benchmarks/football_speed.py --backend grf --steps 2000 --repeats 1   # the real GRF engine
+    python benchmarks/football_speed.py --task breakthrough-ma                    # a multi-agent task
+
+A multi-agent task's rows are its PettingZoo env (every agent acting) and the joint Gymnasium env the
+harness trains on (``hypo_bench.multiagent.JointEnv``: one step is one joint step), beside Hopper-v5.
 
 With ``--backend grf`` (gfootball installed: docker/install-grf.sh) the rows are the grf backend's
 single-agent env and the stand-in's, unwrapped, on the same task in the same run.
@@ -87,6 +91,51 @@ def parallel_rate(task: str, steps: int, repeats: int, dynamics: str = "v1") -> 
     return _rate(run, steps, repeats)
 
 
+def multi_agent_rows(task: str, steps: int, repeats: int) -> list[tuple[str, float]]:
+    """The PettingZoo env of a multi-agent task and the harness's joint env over it, random joint actions."""
+    from hypo_bench.multiagent import make_task_env
+
+    spec = DOMAIN.task(task)
+    env = spec.make_parallel()
+    agents = list(env.possible_agents)
+    actions = np.random.default_rng(0).integers(0, 19, size=(steps, len(agents)))
+    env.reset(seed=0)
+
+    def run(n: int) -> None:
+        for i in range(n):
+            env.step(dict(zip(agents, actions[i].tolist(), strict=True)))
+            if not env.agents:
+                env.reset()
+
+    joint = make_task_env(spec, "sparse")
+    joint.reset(seed=0)
+
+    def run_joint(n: int) -> None:
+        for i in range(n):
+            _, _, term, trunc, _ = joint.step(actions[i])
+            if term or trunc:
+                joint.reset()
+
+    return [(f"football {task}: PettingZoo env ({len(agents)} agents)", _rate(run, steps, repeats)),
+            (f"football {task}: joint env (hypo_bench.multiagent, one joint step)", _rate(run_joint, steps, repeats))]
+
+
+def hopper_row(steps: int, repeats: int) -> tuple[str, float]:
+    """Raw Gymnasium Hopper-v5 under pre-drawn random actions, for scale."""
+    hopper = gym.make("Hopper-v5")
+    hopper.reset(seed=0)
+    hopper.action_space.seed(0)
+    h_actions = [hopper.action_space.sample() for _ in range(steps)]
+
+    def hop(n: int) -> None:
+        for i in range(n):
+            _, _, term, trunc, _ = hopper.step(h_actions[i])
+            if term or trunc:
+                hopper.reset()
+
+    return "Hopper-v5 raw (gymnasium.make, random actions)", _rate(hop, steps, repeats)
+
+
 def _print(rows: list[tuple[str, float]]) -> None:
     width = max(len(name) for name, _ in rows)
     print(f"{'env':<{width}}  {'steps/s':>10}")
@@ -112,6 +161,11 @@ def main(argv: list[str] | None = None) -> None:
         _print(rows)
         print(f"\nstand-in / grf: {rows[1][1] / rows[0][1]:,.0f}x")
         return
+    if DOMAIN.task(args.task).multi_agent:
+        rows = [*multi_agent_rows(args.task, args.steps, args.repeats), hopper_row(args.steps, args.repeats)]
+        _print(rows)
+        print(f"\njoint env / Hopper-v5: {rows[1][1] / rows[2][1]:.2f}x")
+        return
     dyn, tag = args.dynamics, "" if args.dynamics == "v1" else f" ({args.dynamics})"
     rows = [
         (f"football {args.task}{tag}: simulator step only", sim_rate(args.task, args.steps, args.repeats, dyn)),
@@ -123,18 +177,7 @@ def main(argv: list[str] | None = None) -> None:
         (f"football {args.task}{tag}: PettingZoo core (4 agents)",
          parallel_rate(args.task, args.steps, args.repeats, dyn)),
     ]
-    hopper = gym.make("Hopper-v5")
-    hopper.reset(seed=0)
-    hopper.action_space.seed(0)
-    h_actions = [hopper.action_space.sample() for _ in range(args.steps)]
-
-    def hop(n: int) -> None:
-        for i in range(n):
-            _, _, term, trunc, _ = hopper.step(h_actions[i])
-            if term or trunc:
-                hopper.reset()
-
-    rows.append(("Hopper-v5 raw (gymnasium.make, random actions)", _rate(hop, args.steps, args.repeats)))
+    rows.append(hopper_row(args.steps, args.repeats))
     _print(rows)
     target = rows[1][1]
     print(f"\ntarget >= 20,000 steps/s (FootballEnv): {'met' if target >= 20_000 else 'NOT met'}")

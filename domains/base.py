@@ -361,6 +361,8 @@ def check_action(task: str, space: gym.Space, action: Any) -> tuple[Any, bool]:
             clipped = clipped.astype(space.dtype)  # exact: the bounds are of this dtype
         return clipped, True
     if isinstance(space, gym.spaces.Discrete):
+        if type(action) is int and space.start <= action < space.start + space.n:  # the common case, fast
+            return action, False
         if isinstance(action, bool) or not space.contains(action):
             raise action_error(task, action, space, "is not an integer in range")
         return action, False

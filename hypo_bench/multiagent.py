@@ -55,12 +55,17 @@ class JointEnv(gym.Env):
         self.action_space = gym.spaces.MultiDiscrete([int(act_space.n)] * k, start=[int(act_space.start)] * k)
         self.render_mode = getattr(parallel, "render_mode", None)
         self._ids = np.eye(k, dtype=np.float32)
+        self._nvec, self._start = self.action_space.nvec, self.action_space.start
+        self._row = (obs_space.shape[0], k, state_space.shape[0])
 
     def _joint(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        state = np.asarray(self.parallel.state(), dtype=np.float32)
-        states = np.broadcast_to(state, (len(self.agents), state.shape[0]))
-        own = np.stack([np.asarray(obs[a], dtype=np.float32) for a in self.agents])
-        return np.concatenate([own, self._ids, states], axis=1)
+        n_obs, k, _ = self._row
+        joint = np.empty(self.observation_space.shape, dtype=np.float32)
+        for i, a in enumerate(self.agents):
+            joint[i, :n_obs] = obs[a]
+        joint[:, n_obs:n_obs + k] = self._ids
+        joint[:, n_obs + k:] = self.parallel.state()
+        return joint
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -72,8 +77,8 @@ class JointEnv(gym.Env):
             array = np.asarray(action)
         except (ValueError, TypeError, OverflowError):  # ragged or unconvertible
             array = np.asarray(None)
-        if (array.dtype.kind not in "iu" or array.shape != self.action_space.shape
-                or not self.action_space.contains(array.astype(np.int64))):
+        if (array.dtype.kind not in "iu" or array.shape != self._nvec.shape
+                or not (np.all(array >= self._start) and np.all(array - self._start < self._nvec))):
             shown = " ".join(repr(action).split())
             raise DomainError(f"{self.task_name}: joint action {shown if len(shown) <= 80 else shown[:77] + '...'} "
                               f"is not one action per agent in {self.action_space}")
@@ -85,14 +90,15 @@ class JointEnv(gym.Env):
                               "ends for every agent at once)")
         terminated = any(terms[a] for a in self.agents)
         truncated = not terminated and any(truncs[a] for a in self.agents)
+        k = len(self.agents)
         info: dict[str, Any] = {
-            "sparse_reward": float(np.mean([infos[a]["sparse_reward"] for a in self.agents])),
-            "dense_reward": float(np.mean([infos[a]["dense_reward"] for a in self.agents])),
+            "sparse_reward": sum(float(infos[a]["sparse_reward"]) for a in self.agents) / k,
+            "dense_reward": sum(float(infos[a]["dense_reward"]) for a in self.agents) / k,
             "could_act": np.array([bool(infos[a].get("could_act", True)) for a in self.agents]),
         }
         if terminated or truncated:
             info["is_success"] = any(bool(infos[a].get("is_success", False)) for a in self.agents)
-        reward = float(np.mean([rewards[a] for a in self.agents]))
+        reward = sum(float(rewards[a]) for a in self.agents) / k  # as np.mean: ((r0 + r1) + r2) / k
         return self._joint(obs), reward, terminated, truncated, info
 
     def render(self) -> Any:
