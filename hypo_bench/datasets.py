@@ -29,6 +29,26 @@ DATASET_NAMESPACE = "hypo_bench"
 
 # ------------------------------------------------------------------------------------------
 # Minari datasets
+def compress_hdf5(path: Path) -> None:
+    """Rewrite a Minari HDF5 file with gzip-compressed datasets (h5py and Minari read them as they are; the
+    values, groups and attributes stay the same). Minari writes uncompressed, and the demos ship in the wheel."""
+    import h5py
+
+    packed = path.with_name(path.name + ".gz.tmp")
+    with h5py.File(path, "r") as source, h5py.File(packed, "w") as target:
+        target.attrs.update(dict(source.attrs))
+
+        def copy(name: str, item: Any) -> None:
+            if isinstance(item, h5py.Group):
+                target.require_group(name).attrs.update(dict(item.attrs))
+                return
+            compress = {"compression": "gzip", "compression_opts": 4, "shuffle": True} if item.size > 64 else {}
+            target.create_dataset(name, data=item[()], **compress).attrs.update(dict(item.attrs))
+
+        source.visititems(copy)
+    os.replace(packed, path)
+
+
 def write_dataset(
     dest: Path, dataset_name: str, episodes: list[dict[str, np.ndarray]], env: gym.Env,
     refs: ReferenceScores, extra_metadata: dict[str, Any],
@@ -81,6 +101,7 @@ def write_dataset(
             else:
                 os.environ["MINARI_DATASETS_PATH"] = previous
         built = Path(tmp) / DATASET_NAMESPACE / dataset_name
+        compress_hdf5(built / "data" / "main_data.hdf5")
         staging = final.with_name(final.name + ".new")
         shutil.rmtree(staging, ignore_errors=True)
         shutil.move(str(built), staging)

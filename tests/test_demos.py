@@ -121,7 +121,7 @@ def test_cli_bad_demo_input(tmp_path, tiny_demos):
         assert len(lines) == 1 and needle in lines[0], proc.stderr
 
 
-def test_float64_observations_are_stored_as_float32_and_load_the_same(tmp_path):
+def test_float64_observations_are_stored_as_float32_compressed_and_load_the_same(tmp_path):
     """MuJoCo observes float64; the file keeps float32, which is what every learner reads."""
     import h5py
 
@@ -133,6 +133,9 @@ def test_float64_observations_are_stored_as_float32_and_load_the_same(tmp_path):
     path = write_dataset(tmp_path / "demos", "f64-demos-v0", episodes, env, ReferenceScores(0.0, 1.0), {})
     with h5py.File(path / "data" / "main_data.hdf5", "r") as fh:
         assert fh["episode_0"]["observations"].dtype == np.float32
+        # compressed (the demos ship in the wheel), and the arrays below still load bit for bit
+        assert fh["episode_0"]["observations"].compression == "gzip"
+        assert fh["episode_0"].attrs["total_steps"] == len(episodes[0]["actions"])
     assert json.loads(dataset_metadata(path)["observation_space"])["dtype"] == "float32"
     demos, _ = load_demos(path, env.observation_space, env.action_space)
     expected = np.concatenate([ep["observations"][:-1] for ep in episodes]).astype(np.float32)
