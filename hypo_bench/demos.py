@@ -6,7 +6,9 @@ For a task, in four named steps:
    keeping a policy snapshot at every evaluation (dense early on, since learning curves jump), or
    reuse a finished run with ``--expert-run``; the expert is the best of the three best-logged
    snapshots re-evaluated on 20 episodes, the partial expert the snapshot whose re-evaluated
-   normalized score is nearest ``--quality`` (default 25). Or :func:`choose_from_policies`: take
+   normalized score is nearest ``--quality`` (default 25), or whose success rate is nearest
+   ``--success-rate`` (demos that hold the task's success event, on a task where the dense score does not
+   say how often it happens). Or :func:`choose_from_policies`: take
    both from ``--policies DIR`` (remaking data under other library versions);
 2. :func:`measure_references`: ``random`` (uniform-random policy), ``expert`` and the partial
    expert's score, each on fresh episodes of a fixed count (``--reference-episodes``);
@@ -110,9 +112,15 @@ def _run_command(run_dir: Path) -> str | None:
     return shlex.join(command) if isinstance(command, list) else None
 
 
-def _logged_returns(run_dir: Path) -> dict[int, float]:
+def _logged(run_dir: Path, column: str = "eval/dense_return") -> dict[int, float]:
+    """A run's logged evaluations of ``column`` by step (rows without one left out)."""
     with open(run_dir / "metrics.csv", newline="") as fh:
-        return {int(r["step"]): float(r["eval/dense_return"]) for r in csv.DictReader(fh)}
+        return {int(r["step"]): float(r[column]) for r in csv.DictReader(fh) if r.get(column) not in (None, "")}
+
+
+def nearest_candidates(logged: dict[int, float], target: float, count: int) -> list[int]:
+    """The ``count`` steps whose logged value is nearest ``target`` (ties: the earlier step), in step order."""
+    return sorted(sorted(logged, key=lambda step: (abs(logged[step] - target), step))[:count])
 
 
 # ------------------------------------------------------------------------------------------
@@ -124,7 +132,7 @@ def collect(task: Task, policy_fn, episodes: int, seed: int, env_config: dict | 
     try:
         for k in range(episodes):
             obs, _ = env.reset(seed=seed + k)
-            o, a, r, term, trunc, could_act = [obs], [], [], [], [], []
+            o, a, r, term, trunc, could_act, success = [obs], [], [], [], [], [], False
             while True:
                 action = clip_actions(policy_fn(np.asarray(obs)[None]), env.action_space)[0]
                 obs, _, terminated, truncated, info = env.step(action)
@@ -136,9 +144,10 @@ def collect(task: Task, policy_fn, episodes: int, seed: int, env_config: dict | 
                 if task.multi_agent:
                     could_act.append(np.asarray(info["could_act"], dtype=bool))
                 if terminated or truncated:
+                    success = bool(info.get("is_success", False))
                     break
             episode = {"observations": np.asarray(o), "actions": np.asarray(a), "rewards": np.asarray(r),
-                       "terminations": np.asarray(term), "truncations": np.asarray(trunc)}
+                       "terminations": np.asarray(term), "truncations": np.asarray(trunc), "success": success}
             if task.multi_agent:
                 episode["could_act"] = np.asarray(could_act)
             out.append(episode)
@@ -163,6 +172,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the expert's training seed and the base of the evaluation seeds (default: the evaluation "
                         "seeds' base 0, and the task's expert seed preset for training, 0 unless the domain names one)")
     p.add_argument("--quality", type=float, default=25.0, help="normalized score of the partial expert (default 25)")
+    p.add_argument("--success-rate", type=float, default=None, metavar="R",
+                   help="choose the partial expert by its success rate nearest R (0-1) instead of by --quality: "
+                        "demos that hold the task's success event")
     p.add_argument("--qualities", metavar="Q1,Q2,...",
                    help="a demo study: one dataset per quality, all from the same expert run, into "
                         "<task dir>/quality=<q>/ (e.g. 10,25,50; use --episodes for the largest count)")
@@ -241,6 +253,11 @@ def setup(args: argparse.Namespace) -> Setup:
             raise HarnessError(f"--{flag.replace('_', '-')} must be positive, got {getattr(args, flag)}")
     if not 0 <= args.noise <= 1:
         raise HarnessError(f"--noise must be in [0, 1], got {args.noise}")
+    rate = getattr(args, "success_rate", None)
+    if rate is not None and not 0 <= rate <= 1:
+        raise HarnessError(f"--success-rate must be in [0, 1], got {rate}")
+    if rate is not None and (args.policies or getattr(args, "qualities", None)):
+        raise HarnessError("--success-rate chooses one partial expert from a run: not with --policies or --qualities")
     env_text = split_overrides(["env." + pair.removeprefix("env.") for pair in args.env_overrides])[2]
     env_config = env_settings(task, env_text)
     data_root = Path(args.out) if args.out else reg.DATA_DIR
@@ -303,7 +320,7 @@ def choose_from_run(s: Setup, args: argparse.Namespace, qualities: list[float] |
         run_dir = train_expert(s.domain, s.task, steps, seed, Path(args.runs), args.eval_early_until,
                                args.eval_every_early, args.eval_every, s.env_config)
     ckpts = _checkpoints(run_dir)
-    logged = _logged_returns(run_dir)
+    logged = _logged(run_dir)
     print(f"expert run: {run_dir} ({len(ckpts)} snapshots)", file=sys.stderr)
     rand = _random_reference(s, args.reference_episodes)
     # The best of the three best-logged snapshots on 20 episodes, then re-measured on fresh ones (step 2).
@@ -321,6 +338,21 @@ def choose_from_run(s: Setup, args: argparse.Namespace, qualities: list[float] |
     provisional = ReferenceScores(rand.dense_return, expert_round[expert_step])
     logged_norm = {step: provisional.normalize(logged[step]) for step in ckpts if step in logged}
     chosen = []
+    rate = getattr(args, "success_rate", None)
+    if rate is not None:  # by the success rate: the logged evaluations' rates nearest it, re-evaluated
+        candidates = nearest_candidates(_logged(run_dir, "eval/success_rate"), rate, args.candidates)
+        results = {step: evaluate_fixed(s.task, greedy(load_policy(ckpts[step])), s.seeds["partial_selection"],
+                                        args.candidate_episodes, s.env_config) for step in candidates}
+        for step, res in results.items():
+            print(f"  success rate {rate:g}: candidate step {step}: {res.success_rate:.2f}", file=sys.stderr)
+        partial_step = int(select_nearest({str(k): r.success_rate for k, r in results.items()}, rate))
+        selection = {"expert": expert_selection, "success_rate": rate,
+                     "partial_expert": {"episodes": args.candidate_episodes, "seed": s.seeds["partial_selection"],
+                                        "dense_returns": {str(k): r.dense_return for k, r in results.items()},
+                                        "success_rates": {str(k): r.success_rate for k, r in results.items()}}}
+        checkpoints = {"expert": load_checkpoint(ckpts[expert_step]), "partial": load_checkpoint(ckpts[partial_step])}
+        return [Chosen(load_policy(ckpts[expert_step]), load_policy(ckpts[partial_step]), expert_step, partial_step,
+                       rand, run_dir, _run_command(run_dir), checkpoints, selection)]
     for quality in qualities or [args.quality]:
         near = sorted(logged_norm, key=lambda step: abs(logged_norm[step] - quality))[: args.candidates]
         candidate_returns: dict[str, float] = {}
@@ -359,15 +391,19 @@ def write_outputs(s: Setup, args: argparse.Namespace, chosen: Chosen, refs: Refe
     partial_norm = refs.normalize(partial.dense_return)
     demo_return = float(np.mean([ep["rewards"].sum() for ep in episodes]))
     demo_norm = refs.normalize(demo_return)
+    demo_successes = int(sum(bool(ep.get("success", False)) for ep in episodes))
     run_dir = None if chosen.run_dir is None else _portable(Path(chosen.run_dir))
     s.task_dir.mkdir(parents=True, exist_ok=True)
     meta = {
         "domain": s.domain.name, "task": s.task.name, "source_run": run_dir,
         "source_checkpoint": None if chosen.partial_step is None else f"step_{int(chosen.partial_step):09d}.pt",
         "source_step": chosen.partial_step, "partial_expert_normalized_score": partial_norm,
-        "demo_normalized_score": demo_norm, "demo_dense_return": demo_return, "collection_noise": args.noise,
+        "demo_normalized_score": demo_norm, "demo_dense_return": demo_return, "demo_successes": demo_successes,
+        "partial_expert_success_rate": partial.success_rate, "collection_noise": args.noise,
         "episodes": args.episodes,
-        "quality_requested": None if args.policies else (chosen.selection or {}).get("quality", args.quality),
+        "quality_requested": None if args.policies or "success_rate" in (chosen.selection or {}) else
+        (chosen.selection or {}).get("quality", args.quality),
+        "success_rate_requested": (chosen.selection or {}).get("success_rate"),
         "env_config": s.env_config, "seeds": {"noise": s.seeds["noise"], "episodes": s.seeds["demos"]},
         "command": s.command, "versions": s.versions,
     }
@@ -391,15 +427,18 @@ def write_outputs(s: Setup, args: argparse.Namespace, chosen: Chosen, refs: Refe
         "expert": refs.expert, "expert_episodes": n_ref, "expert_stderr": expert.stderr(),
         "expert_seed": s.seeds["expert"], "expert_step": chosen.expert_step, "expert_success_rate": expert.success_rate,
         "demo": demo_return, "demo_normalized": demo_norm, "demo_episodes": args.episodes,
+        "demo_successes": demo_successes,
         "partial_expert_step": chosen.partial_step, "partial_expert_normalized": partial_norm,
+        "partial_expert_success_rate": partial.success_rate,
         "partial_expert_episodes": n_ref, "partial_expert_seed": s.seeds["partial"],
         "selection": chosen.selection or None,
         "env_config": s.env_config, "source_run": run_dir,
         "source_run_command": chosen.run_command, "command": s.command, "versions": s.versions,
     }
     atomic_write_text(s.task_dir / "references.json", json.dumps(record, indent=2) + "\n")
-    print(f"partial expert: step {chosen.partial_step}, {partial_norm:.1f} normalized on fresh episodes, demos "
-          f"{demo_norm:.1f} ({demo_return:.1f} dense); written to {s.task_dir}")
+    print(f"partial expert: step {chosen.partial_step}, {partial_norm:.1f} normalized (success rate "
+          f"{partial.success_rate:.2f}) on fresh episodes, demos {demo_norm:.1f} ({demo_return:.1f} dense, "
+          f"{demo_successes} of {len(episodes)} succeeded); written to {s.task_dir}")
     return record
 
 

@@ -13,7 +13,7 @@ from conftest import TINY, only_run_dir, run_cli
 from agents.rollout import Demonstrations
 from domains.base import ReferenceScores
 from hypo_bench.datasets import dataset_metadata, load_demos, write_dataset
-from hypo_bench.demos import select_nearest
+from hypo_bench.demos import nearest_candidates, select_nearest
 from hypo_bench.registry import HarnessError
 
 
@@ -24,6 +24,61 @@ def test_select_nearest_picks_the_nearest_checkpoint():
     assert select_nearest({"a": 20.0, "b": 30.0}, 25.0) == "a"  # a tie goes to the earlier one
     with pytest.raises(HarnessError):
         select_nearest({}, 25.0)
+
+
+def test_nearest_candidates_by_logged_success_rate():
+    logged = {2048: 0.0, 4096: 0.05, 6144: 0.3, 8192: 0.2, 10240: 0.45, 12288: 0.9, 14336: 0.3}
+    assert nearest_candidates(logged, 0.3, 3) == [6144, 8192, 14336]  # 0.3, 0.3, then 0.2 (0.1 off; 0.45: 0.15)
+    assert nearest_candidates(logged, 0.3, 4) == [6144, 8192, 10240, 14336]
+    assert nearest_candidates(logged, 0.0, 1) == [2048]
+    assert nearest_candidates({4096: 0.5, 2048: 0.5}, 0.5, 1) == [2048]  # a tie goes to the earlier step
+
+
+def test_partial_expert_chosen_by_its_re_evaluated_success_rate(monkeypatch, tmp_path):
+    """On a synthetic run (snapshots every 1,000 steps, logged success rates, re-evaluations that differ
+    from them): the candidates are the logged rates nearest the target, the choice the re-evaluated rate
+    nearest it, and the selection record holds both."""
+    import argparse
+
+    from hypo_bench import demos
+    from hypo_bench.evaluation import EvalResult
+
+    logged = {1000: 0.0, 2000: 0.1, 3000: 0.3, 4000: 0.32, 5000: 0.8, 6000: 0.95}
+    re_evaluated = {1000: 0.0, 2000: 0.2, 3000: 0.6, 4000: 0.35, 5000: 0.3, 6000: 1.0}  # 5000 is no candidate
+    run = tmp_path / "run"
+    run.mkdir()
+    header = "step,eval/dense_return,eval/success_rate\n"
+    (run / "metrics.csv").write_text(header + "".join(f"{k},{10 * r},{r}\n" for k, r in logged.items()))
+
+    class Snapshot:
+        def __init__(self, step: int) -> None:
+            self.step = step
+
+    monkeypatch.setattr(demos, "_checkpoints", lambda run_dir: {k: Snapshot(k) for k in logged})
+    monkeypatch.setattr(demos, "load_policy", lambda snap: snap)
+    monkeypatch.setattr(demos, "greedy", lambda policy: policy)
+    monkeypatch.setattr(demos, "load_checkpoint", lambda snap: {"step": snap.step})
+    evaluated: list[int] = []
+
+    def fake_evaluate(task, policy, seed, episodes, env_config=None):
+        if isinstance(policy, Snapshot):
+            evaluated.append(policy.step)
+            rate = re_evaluated[policy.step]
+            wins = round(rate * episodes)
+            return EvalResult([10 * rate] * episodes, [0.0] * episodes, [True] * wins + [False] * (episodes - wins),
+                              [1] * episodes)
+        return EvalResult([0.0] * episodes, [0.0] * episodes, [False] * episodes, [1] * episodes)  # random
+
+    monkeypatch.setattr(demos, "evaluate_fixed", fake_evaluate)
+    setup = demos.Setup(None, None, {}, tmp_path / "data", None, {"random": 0, "expert_selection": 1,
+                        "partial_selection": 2}, None, {})
+    args = argparse.Namespace(expert_run=str(run), success_rate=0.3, candidates=3, candidate_episodes=20,
+                              reference_episodes=5, quality=25.0)
+    (chosen,) = demos.choose_from_run(setup, args)
+    assert evaluated[-3:] == [2000, 3000, 4000]  # the logged rates nearest 0.3, in step order
+    assert chosen.partial_step == 4000  # re-evaluated 0.35 is nearest; by the logged rate it would be 3000
+    assert chosen.selection["success_rate"] == 0.3
+    assert chosen.selection["partial_expert"]["success_rates"] == {"2000": 0.2, "3000": 0.6, "4000": 0.35}
 
 
 def _episodes(n: int, obs_dim: int = 11, act_dim: int = 3, nan: bool = False):
@@ -93,6 +148,9 @@ def test_pipeline_writes_everything(tiny_demos):
     assert meta["total_episodes"] == 3
     assert meta["ref_min_score"] == pytest.approx(refs["random"])
     assert meta["hypo_bench"]["collection_noise"] == 0.01
+    # how many demo episodes hold the task's success event, and how often the partial expert reaches it
+    assert meta["hypo_bench"]["demo_successes"] == refs["demo_successes"] and 0 <= refs["demo_successes"] <= 3
+    assert 0 <= refs["partial_expert_success_rate"] <= 1
 
 
 def test_hypo_smoke_through_the_cli(tmp_path, tiny_demos):

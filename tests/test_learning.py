@@ -104,3 +104,27 @@ def test_hypo_outgrows_the_demos_on_hopper_in_every_seed(tmp_path):
         results[seed] = (max(scores) >= demo + 25, float(np.mean(scores[-10:])), demo)
     passed = [seed for seed, (ok, last, demo) in results.items() if ok and last >= demo + 25]
     assert passed == list(ROBUSTNESS_SEEDS), results
+
+
+MA_SEEDS = (0, 1, 2, 3)
+
+
+@pytest.mark.slow
+def test_mappo_learns_the_multi_agent_dense_reward(tmp_path):
+    """The multi-agent path end to end (joint env, shared actor, centralized critic, per-agent GAE, the
+    could-act mask): MAPPO on 3v1-ma's dense reward, 60k joint steps, improves every seed's evaluated dense
+    return over its own untrained policy's (the step-0 evaluation, the same 20 episode seeds): an exact
+    permutation test over the 4 seeds, every final above every start."""
+    starts, finals = [], []
+    for seed in MA_SEEDS:
+        out = tmp_path / f"mappo-{seed}"
+        proc = run_cli("--domain", "football", "--task", "3v1-ma", "--algo", "mappo", "--reward", "dense",
+                       "--steps", "60000", "--seed", str(seed), "--set", "train.eval_every=30000", "--out", str(out),
+                       "--no-progress", timeout=3600)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        with open(only_run_dir(out) / "metrics.csv", newline="") as fh:
+            rows = [r for r in csv.DictReader(fh) if r["eval/dense_return"]]
+        assert int(rows[0]["step"]) == 0
+        starts.append(float(rows[0]["eval/dense_return"]))
+        finals.append(float(rows[-1]["eval/dense_return"]))
+    assert permutation_p_value(finals, starts) <= 1 / 70 + 1e-9, (starts, finals)
