@@ -42,7 +42,9 @@ def compress_hdf5(path: Path) -> None:
             if isinstance(item, h5py.Group):
                 target.require_group(name).attrs.update(dict(item.attrs))
                 return
-            compress = {"compression": "gzip", "compression_opts": 4, "shuffle": True} if item.size > 64 else {}
+            # One chunk per array: an episode is small, and a row split across chunks (h5py's automatic
+            # chunking) hides the repeats in a multi-agent row (each agent's observation beside the state) from gzip.
+            compress = {"compression": "gzip", "compression_opts": 9, "chunks": item.shape} if item.size > 64 else {}
             target.create_dataset(name, data=item[()], **compress).attrs.update(dict(item.attrs))
 
         source.visititems(copy)

@@ -58,6 +58,12 @@ PRESETS: dict[str, dict[str, Any]] = {
     "demo-study": {"tasks": ["mujoco/hopper"], "algos": ["hypo", "gail", "logo"], "seeds": [0],
                    "demos": [f"data/study/mujoco/hopper/quality={q}/demos" for q in (10, 25, 50)],
                    "demo_episodes": [1, 5, 10, 20], "out": "runs/demo-study"},
+    # Multi-agent football (docs/multiagent.md): multi-agent HYPO against its baselines on the shipped demos, 1M
+    # joint steps. HYPO's seeds 3-4 and the joint discriminator go into the same folder:
+    #   python -m hypo_bench.sweep --preset multiagent --algos mahypo --seeds 3,4
+    #   python -m hypo_bench.sweep --preset multiagent --algos mahypo --set disc_kind=joint
+    "multiagent": {"tasks": ["football/breakthrough-ma"], "algos": ["mahypo", "mappo", "magail", "mabc"],
+                   "seeds": [0, 1, 2], "out": "runs/multiagent"},
 }
 
 
