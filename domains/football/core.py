@@ -45,7 +45,12 @@ def build_obs(sim: FootballSim, base: list[float], active: int, sticky: bool,
 
 
 class FootballParallelEnv(ParallelEnv):
-    """GRF-style academy football, every left-team player an agent."""
+    """GRF-style academy football, every left-team player an agent (or those ``agent_players`` names).
+
+    ``step`` takes a dict from live agents to actions in ``Discrete(19)``; an agent left out plays the scripted
+    teammate policy that step (its ``could_act`` is False). Anything else (not a dict, a name that is no live
+    agent, an action out of range or not an integer, a step after the episode ended) is one ``DomainError``.
+    """
 
     metadata = {"name": "football_v0", "render_modes": ["rgb_array"], "render_fps": 10,
                 "is_parallelizable": True}
