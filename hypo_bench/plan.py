@@ -308,7 +308,7 @@ def execute(plan: Plan, folder: RunFolder, *, resume_state: dict[str, Any] | Non
             try:
                 keep = int(resume_state["rows"])
                 trainer.load_state_dict(resume_state, [])
-            except (KeyError, IndexError, RuntimeError, TypeError, ValueError) as exc:
+            except (KeyError, IndexError, RuntimeError, TypeError, ValueError, DomainError) as exc:
                 detail = " ".join(str(exc).split())
                 raise HarnessError(f"corrupt checkpoint {folder.last_checkpoint}: {type(exc).__name__}: "
                                    f"{detail}") from None

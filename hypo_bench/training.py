@@ -142,6 +142,7 @@ class Trainer:
         for callback in self.callbacks:
             callback.init(self)
         self._resume_state: dict[str, Any] | None = None
+        self._envs_started = False
         self._stop_signal: int | None = None
         self.start_time = time.perf_counter()
 
@@ -218,6 +219,9 @@ class Trainer:
         random.setstate(state["python_rng"])
         self.rows = list(rows)
         self._resume_state = state
+        # Now, not when the loop starts: a checkpoint whose env states cannot be put back is refused before the
+        # caller has changed anything (plan.execute cuts metrics.csv only after this returns).
+        self._start_envs()
 
     def _restore_envs(self, state: dict[str, Any]) -> None:
         """Put the training envs back where the checkpoint left them; without saved states (a domain
@@ -234,6 +238,16 @@ class Trainer:
         self.obs = np.asarray(state["obs"])
         self.ep_return = np.asarray(state["ep_return"], dtype=np.float64).copy()
         self.ep_length = np.asarray(state["ep_length"], dtype=int).copy()
+
+    def _start_envs(self) -> None:
+        """The first reset (the step's seeds), then a checkpoint's simulator states if resuming."""
+        # The reset also arms the wrappers (order enforcing) before any saved simulator state is put back.
+        self.obs, _ = self.envs.reset(seed=self.seeds.train_envs(self.global_step))
+        self._check_obs(self.obs, "reset")
+        self.ep_return, self.ep_length = np.zeros(self.config.num_envs), np.zeros(self.config.num_envs, dtype=int)
+        if self._resume_state is not None:
+            self._restore_envs(self._resume_state)
+        self._envs_started = True
 
     # ------------------------------------------------------------------ the loop
     def _on_signal(self, signum, frame) -> None:
@@ -258,12 +272,8 @@ class Trainer:
 
     def _loop(self) -> None:
         cfg = self.config
-        # The reset also arms the wrappers (order enforcing) before any saved simulator state is put back.
-        self.obs, _ = self.envs.reset(seed=self.seeds.train_envs(self.global_step))
-        self._check_obs(self.obs, "reset")
-        self.ep_return, self.ep_length = np.zeros(cfg.num_envs), np.zeros(cfg.num_envs, dtype=int)
-        if self._resume_state is not None:
-            self._restore_envs(self._resume_state)
+        if not self._envs_started:
+            self._start_envs()
         rollout = self._new_rollout()
         for callback in self.callbacks:
             callback.on_training_start()

@@ -291,6 +291,30 @@ def test_hostile_checkpoint_resume(tiny_run, scratch, content):
         resume_is_safe(run, "checkpoint")
 
 
+@pytest.mark.parametrize("damage", ["rng without its inc", "physics of another size"])
+def test_a_checkpoint_whose_env_states_cannot_be_put_back_is_refused_before_anything_changes(tiny_run, scratch,
+                                                                                          damage):
+    """Found by the property above: the envs' states were put back when the loop started, after metrics.csv
+    had been cut to the checkpoint's rows, and a bad one ended the resume with a traceback."""
+    from hypo_bench import run as run_cli_module
+    from hypo_bench.files import load_state, save_state
+
+    run = copy_run(tiny_run, scratch())
+    (run / "summary.json").unlink()
+    path = run / "checkpoints" / "last.pt"
+    state = load_state(path, "checkpoint")
+    sim_state = state["sim_states"][0]
+    if damage == "rng without its inc":
+        sim_state["rng"]["state"].pop("inc")
+    else:
+        sim_state["physics"] = list(sim_state["physics"])[:-1]
+    save_state(state, path)
+    before = hashes(run)
+    code, err = call_main(run_cli_module.main, ["--resume", str(run), "--no-progress"])
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "corrupt checkpoint" in err, err[-2000:]
+    assert hashes(run) == before
+
+
 # ------------------------------------------------------------------------------------------ policy files
 def _without_algo_name(original: bytes) -> bytes:
     from hypo_bench.files import load_state, save_state
