@@ -378,8 +378,8 @@ def test_any_joint_action_steps_or_is_one_domain_error(domain, task, data):
     else:
         per_agent = st.lists(st.one_of(st.integers(-2, space.nvec[0] + 1), hostile_actions(single)),
                              min_size=space.shape[0], max_size=space.shape[0])
-        arrays = hnp.arrays(st.sampled_from([np.int64, np.int8, np.uint8, np.float32]), _shapes(space.shape),
-                            elements=st.integers(-2, 25))
+        arrays = st.sampled_from([np.int64, np.int8, np.uint8, np.float32]).flatmap(lambda dtype: hnp.arrays(
+            dtype, _shapes(space.shape), elements=st.integers(0 if np.dtype(dtype).kind == "u" else -2, 25)))
         steps = data.draw(st.lists(st.one_of(per_agent, arrays, hostile_actions(single)), min_size=1, max_size=6))
     env.reset(seed=0)
     for action in steps:
