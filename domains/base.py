@@ -273,7 +273,7 @@ ACTION_CLIP_COUNT = "action_clip_count"
 """The ``info`` key (every step) counting this episode's steps whose Box action :func:`check_action` clipped."""
 
 
-def _shown(value: Any) -> str:
+def shown(value: Any) -> str:
     """``repr(value)`` on one line, at most 80 characters (an error message names what was given)."""
     text = " ".join(repr(value).split())
     text = text if len(text) <= 80 else text[:77] + "..."
@@ -282,7 +282,7 @@ def _shown(value: Any) -> str:
 
 def action_error(task: str, action: Any, space: gym.Space, reason: str) -> DomainError:
     """The one-line :class:`DomainError` for an action ``space`` cannot take: the task, what was given, the space."""
-    return DomainError(f"{task}: action {_shown(action)} {reason}; the action space is {space}")
+    return DomainError(f"{task}: action {shown(action)} {reason}; the action space is {space}")
 
 
 def check_agent_names(task: str, live_agents: Sequence[str], actions: Any) -> None:
@@ -290,10 +290,10 @@ def check_agent_names(task: str, live_agents: Sequence[str], actions: Any) -> No
     if not live_agents:
         raise DomainError(f"{task}: step after the episode ended (no live agents); call reset first")
     if not isinstance(actions, Mapping):
-        raise DomainError(f"{task}: actions {_shown(actions)} are not a dict from agent names to actions")
+        raise DomainError(f"{task}: actions {shown(actions)} are not a dict from agent names to actions")
     unknown = [a for a in actions if a not in live_agents]
     if unknown:
-        raise DomainError(f"{task}: actions for {_shown(unknown)}, not live agents (live: {', '.join(live_agents)})")
+        raise DomainError(f"{task}: actions for {shown(unknown)}, not live agents (live: {', '.join(live_agents)})")
 
 
 def _box_numbers(action: Any) -> np.ndarray | None:

@@ -18,7 +18,7 @@ import gymnasium as gym
 import numpy as np
 
 from agents.base import AgentLayout
-from domains.base import SIM_STATE_HOOKS, DomainError, Task
+from domains.base import SIM_STATE_HOOKS, DomainError, Task, shown
 
 
 def _box_1d(space: Any, what: str) -> gym.spaces.Box:
@@ -56,10 +56,10 @@ class JointEnv(gym.Env):
         self.render_mode = getattr(parallel, "render_mode", None)
         self._ids = np.eye(k, dtype=np.float32)
         self._nvec, self._start = self.action_space.nvec, self.action_space.start
-        self._row = (obs_space.shape[0], k, state_space.shape[0])
+        self._row = (obs_space.shape[0], k)
 
     def _joint(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        n_obs, k, _ = self._row
+        n_obs, k = self._row
         joint = np.empty(self.observation_space.shape, dtype=np.float32)
         for i, a in enumerate(self.agents):
             joint[i, :n_obs] = obs[a]
@@ -79,9 +79,8 @@ class JointEnv(gym.Env):
             array = np.asarray(None)
         if (array.dtype.kind not in "iu" or array.shape != self._nvec.shape
                 or not (np.all(array >= self._start) and np.all(array - self._start < self._nvec))):
-            shown = " ".join(repr(action).split())
-            raise DomainError(f"{self.task_name}: joint action {shown if len(shown) <= 80 else shown[:77] + '...'} "
-                              f"is not one action per agent in {self.action_space}")
+            raise DomainError(f"{self.task_name}: joint action {shown(action)} is not one action per agent in "
+                              f"{self.action_space}")
         obs, rewards, terms, truncs, infos = self.parallel.step(
             {a: int(array[k]) for k, a in enumerate(self.agents)})
         ended = {a for a in self.agents if terms[a] or truncs[a]}
