@@ -1,8 +1,9 @@
 """PPO training throughput: hypo-bench's PPO vs Stable-Baselines3's PPO, in one run.
 
 Same env (a MuJoCo v5 task, dense), same rollout length per env, epochs, minibatch size and number of
-envs; both on one torch thread; env steps per second including updates, median of ``--repeats``.
-Also the raw simulator rate with random actions (the ceiling).
+envs; both on one torch thread; env steps per second including updates, median of ``--repeats``. Ours
+twice: on the MuJoCo vector env (``train.vector_env=native``, the default) and on Gymnasium's
+SyncVectorEnv (``sync``), the same numbers either way. Also the raw simulator rate with random actions.
 
     python benchmarks/throughput.py --repeats 3 --iterations 4
     python benchmarks/throughput.py --task ant --envs 8
@@ -34,7 +35,8 @@ def raw_rate(env_id: str, steps: int = 20_000) -> float:
 V5_IDS = {"hopper": "Hopper-v5", "walker2d": "Walker2d-v5", "halfcheetah": "HalfCheetah-v5", "ant": "Ant-v5"}
 
 
-def ours(num_envs: int, rollout: int, iterations: int, minibatch: int, epochs: int, task_name: str = "hopper") -> float:
+def ours(num_envs: int, rollout: int, iterations: int, minibatch: int, epochs: int, task_name: str = "hopper",
+         vector_env: str = "native") -> float:
     from agents.ppo import PPO, PPOConfig
     from hypo_bench.config import TrainConfig
     from hypo_bench.registry import get_domain
@@ -45,7 +47,7 @@ def ours(num_envs: int, rollout: int, iterations: int, minibatch: int, epochs: i
     cfg = PPOConfig(rollout_steps=rollout, minibatch_size=minibatch, update_epochs=epochs, normalize_obs=False)
     total = rollout * num_envs * iterations
     train = TrainConfig(total_steps=total, num_envs=num_envs, reward="dense", eval_every=10**12,
-                        eval_episodes=1, progress=False, tensorboard=False)
+                        eval_episodes=1, progress=False, tensorboard=False, vector_env=vector_env)
     trainer = Trainer(RunContext(domain, task, "ppo", PPO, cfg, None), train)  # no callbacks: the loop alone
     t = time.perf_counter()
     trainer.train()
@@ -78,15 +80,16 @@ def main() -> None:
     print(f"raw {V5_IDS[args.task]} random-action steps/s: {raw_rate(V5_IDS[args.task]):,.0f}")
     print(f"settings: batch 2048 per iteration, minibatch {args.minibatch}, {args.epochs} epochs, "
           f"{args.iterations} iterations, median of {args.repeats}")
-    print(f"{'envs':>4} {'ours SPS':>10} {'SB3 SPS':>10} {'ratio':>7}")
+    print(f"{'envs':>4} {'ours SPS':>10} {'ours sync':>10} {'SB3 SPS':>10} {'ratio':>7} {'sync ratio':>10}")
     for n in args.envs:
         rollout = 2048 // n
-        a, b = [], []
-        for _ in range(args.repeats):  # interleaved, so drifts in machine load hit both
+        a, s, b = [], [], []
+        for _ in range(args.repeats):  # interleaved, so drifts in machine load hit all three
             a.append(ours(n, rollout, args.iterations, args.minibatch, args.epochs, args.task))
+            s.append(ours(n, rollout, args.iterations, args.minibatch, args.epochs, args.task, vector_env="sync"))
             b.append(sb3(n, rollout, args.iterations, args.minibatch, args.epochs, args.task))
-        ma, mb = statistics.median(a), statistics.median(b)
-        print(f"{n:>4} {ma:>10,.0f} {mb:>10,.0f} {ma / mb:>7.2f}")
+        ma, ms, mb = statistics.median(a), statistics.median(s), statistics.median(b)
+        print(f"{n:>4} {ma:>10,.0f} {ms:>10,.0f} {mb:>10,.0f} {ma / mb:>7.2f} {ms / mb:>10.2f}")
 
 
 if __name__ == "__main__":

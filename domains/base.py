@@ -40,6 +40,10 @@ SIM_STATE_HOOKS = ("get_sim_state", "set_sim_state")
 as plain data: dicts, lists, tuples, strings, numbers, None, numpy arrays; a checkpoint holds nothing
 else) and ``set_sim_state(state)``, on the unwrapped env."""
 
+VECTOR_SIM_STATE_HOOKS = ("get_sim_states", "set_sim_states")
+"""The same for a task's own vector env (:attr:`Task.vector_entry_point`): a list with each env's state, in
+its single env's ``get_sim_state`` format, so a checkpoint resumes on either."""
+
 DATA_NEUTRAL = "hypo_bench.data_neutral"
 """Field-metadata key of an environment setting that does not change what the shipped data measures."""
 
@@ -138,6 +142,10 @@ class Task:
     config_class: type | None = None
     """The dataclass of the environment's settings (typed fields, one doc line each): ``--set env.X``
     values are parsed by its types and ``--show-config`` lists it. None: values pass through untyped."""
+    vector_entry_point: str | Callable[..., gym.vector.VectorEnv] | None = None
+    """Optional: builds ``num_envs`` copies of the env as one vector env (``num_envs=``, ``reward=`` and the config),
+    with same-step autoreset and equal step for step to Gymnasium's ``SyncVectorEnv`` of :meth:`make`
+    (Gymnasium's ``vector_entry_point``: ``gymnasium.make_vec(id, n, vectorization_mode="vector_entry_point")``)."""
     multi_agent: bool = False
     """True: ``entry_point`` builds a PettingZoo ``ParallelEnv`` (built with :meth:`make_parallel`, never
     registered with Gymnasium), whose agents share one observation and one action space, all end their episode
@@ -183,6 +191,7 @@ class Task:
         gym.register(
             id=self.gym_id,
             entry_point=self.entry_point,
+            vector_entry_point=self.vector_entry_point,
             max_episode_steps=self.max_episode_steps,
             kwargs=dict(self.kwargs),
         )
@@ -195,6 +204,22 @@ class Task:
                               "make_parallel")
         self.register()
         return gym.make(self.gym_id, reward=reward, **config)
+
+    def make_vector(self, num_envs: int, reward: str = "sparse", native: bool = True,
+                    **config: Any) -> gym.vector.VectorEnv:
+        """``num_envs`` copies of the env as one vector env with same-step autoreset: the task's own
+        (:attr:`vector_entry_point`) if it has one and ``native``, else Gymnasium's ``SyncVectorEnv`` of
+        :meth:`make`."""
+        check_reward_setting(reward)
+        if self.multi_agent:
+            raise DomainError(f"{self.name} is a multi-agent task (a PettingZoo ParallelEnv): build it with "
+                              "make_parallel")
+        self.register()
+        if native and self.vector_entry_point is not None:
+            return gym.make_vec(self.gym_id, num_envs, vectorization_mode="vector_entry_point", reward=reward,
+                                **config)
+        return gym.vector.SyncVectorEnv([lambda: self.make(reward=reward, **config) for _ in range(num_envs)],
+                                        autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
 
     def make_parallel(self, reward: str = "sparse", **config: Any) -> Any:
         """Build a multi-agent task's PettingZoo ``ParallelEnv``. ``config`` overrides the task's defaults."""

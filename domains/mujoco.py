@@ -238,6 +238,7 @@ def _task(name: str, env_name: str, description: str, **defaults: Any) -> Task:
         name=name,
         env_name=env_name,
         entry_point="domains.mujoco:make_sparse_env",
+        vector_entry_point="domains.mujoco_vector:make_sparse_vector_env",
         description=description,
         kwargs={"task": name, "indicator_threshold": _TASKS[name][1], "success_distance": _TASKS[name][2],
                 **defaults},

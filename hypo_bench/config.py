@@ -43,6 +43,7 @@ def neutral_fields(cls: type) -> set[str]:
 
 
 RECIPES = ("auto", "learner", "expert")
+VECTOR_ENVS = ("native", "sync")
 MAX_ENVS = 1024
 """Most environments one run steps side by side (and evaluates on): they are built in one process."""
 MAX_STEPS = 10**12
@@ -56,7 +57,9 @@ class TrainConfig:
     total_steps: int = setting(1_000_000, low=1, high=MAX_STEPS)
     """Env steps to train for, summed over the vector envs (offline algorithms: gradient steps)."""
     num_envs: int = setting(8, low=1, high=MAX_ENVS)
-    """Environments stepped side by side (Gymnasium SyncVectorEnv, same-step autoreset)."""
+    """Environments stepped side by side (one vector env, same-step autoreset)."""
+    vector_env: str = neutral_setting("native", choices=VECTOR_ENVS)
+    """native: the task's own vector env where it has one (equal step for step to sync); sync: SyncVectorEnv."""
     seed: int = neutral_setting(0, low=0, high=SEED_MAX)
     """The run seed: every random stream derives from it (hypo_bench.seeding)."""
     reward: str = setting("sparse", choices=REWARD_SETTINGS)

@@ -5,7 +5,9 @@ hypo-bench contract: both rewards in every step's ``info``, the reward returned 
 the chosen setting, ``is_success`` (a bool) on the last step of an episode, finite observations
 inside the observation space, and the same seed giving the same trajectory.
 An env with the optional simulator-state hooks also gets ``check_sim_state_hooks`` under random
-actions (a domain's own tests can call it from states random actions do not reach).
+actions (a domain's own tests can call it from states random actions do not reach), and a task with its own
+vector env (``Task.vector_entry_point``) gets ``check_vector_env``: equal step for step to Gymnasium's
+``SyncVectorEnv`` of the single env.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.utils.env_checker import check_env
 
-from domains.base import REWARD_SETTINGS, SIM_STATE_HOOKS, Domain, Task
+from domains.base import REWARD_SETTINGS, SIM_STATE_HOOKS, VECTOR_SIM_STATE_HOOKS, Domain, Task
 from hypo_bench.files import load_state, save_state
 from hypo_bench.multiagent import make_task_env
 
@@ -104,6 +106,57 @@ def check_task(domain: Domain, task_name: str, steps: int = 300, **config: Any) 
         finally:
             env.close()
     _check_hooks_if_any(task, steps, **config)
+    if task.vector_entry_point is not None:
+        for reward in REWARD_SETTINGS:
+            check_vector_env(task, reward, steps=steps, **config)
+
+
+def assert_same_output(a: Any, b: Any, where: str = "output") -> None:
+    """Two envs' outputs (tuples, info dicts, arrays, object arrays of arrays) equal in structure, dtype and
+    value, bit for bit (NaN only where both have NaN); AssertionError names the first difference's path."""
+    if isinstance(a, dict):
+        assert isinstance(b, dict) and set(a) == set(b), f"{where}: keys {sorted(a)} != {sorted(b)}"
+        for key in a:
+            assert_same_output(a[key], b[key], f"{where}.{key}")
+        return
+    if isinstance(a, tuple | list):
+        assert isinstance(b, tuple | list) and len(a) == len(b), f"{where}: {len(a)} items, not {len(b)}"
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            assert_same_output(x, y, f"{where}[{i}]")
+        return
+    a, b = np.asarray(a), np.asarray(b)
+    assert a.dtype == b.dtype and a.shape == b.shape, f"{where}: {a.dtype}{a.shape} != {b.dtype}{b.shape}"
+    if a.dtype == object and a.ndim == 0:
+        assert a.item() == b.item(), f"{where}: {a} != {b}"
+    elif a.dtype == object:
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            assert (x is None) == (y is None), f"{where}[{i}]: {x!r} != {y!r}"
+            if x is not None:
+                assert_same_output(x, y, f"{where}[{i}]")
+    else:
+        assert np.array_equal(a, b, equal_nan=a.dtype.kind in "fc"), f"{where}: {a} != {b}"
+
+
+def check_vector_env(task: Task, reward: str = "sparse", steps: int = 300, num_envs: int = 3, **config: Any) -> None:
+    """The task's own vector env against Gymnasium's ``SyncVectorEnv`` of its single env (same-step autoreset),
+    under the same seeded random actions: the same reset, every step's output (info included) and, with the
+    hooks, the same simulator states at the end."""
+    native = task.make_vector(num_envs, reward=reward, **config)
+    sync = task.make_vector(num_envs, reward=reward, native=False, **config)
+    try:
+        assert native.metadata.get("autoreset_mode") == gym.vector.AutoresetMode.SAME_STEP, \
+            "a task's vector env autoresets on the same step"
+        assert_same_output(sync.reset(seed=5), native.reset(seed=5), "reset")
+        sync.action_space.seed(5)
+        for step in range(steps):
+            actions = sync.action_space.sample()
+            assert_same_output(sync.step(actions.copy()), native.step(actions.copy()), f"step {step}")
+        if all(callable(getattr(native, hook, None)) for hook in VECTOR_SIM_STATE_HOOKS):
+            singles = [env.unwrapped.get_sim_state() for env in sync.envs]
+            assert_same_output(singles, native.get_sim_states(), "simulator states")
+    finally:
+        native.close()
+        sync.close()
 
 
 def _check_hooks_if_any(task: Any, steps: int, **config: Any) -> None:

@@ -30,7 +30,7 @@ import torch
 
 from agents.base import Algorithm, AlgorithmError
 from agents.rollout import Demonstrations, Rollout
-from domains.base import SIM_STATE_HOOKS, Domain, ReferenceScores, Task
+from domains.base import SIM_STATE_HOOKS, VECTOR_SIM_STATE_HOOKS, Domain, ReferenceScores, Task
 from hypo_bench.callbacks import Callback
 from hypo_bench.config import TrainConfig, check_train
 from hypo_bench.evaluation import clip_actions
@@ -149,6 +149,10 @@ class Trainer:
     def _make_vector_env(self) -> gym.vector.VectorEnv:
         task, cfg = self.ctx.task, self.config
 
+        if not task.multi_agent:
+            return task.make_vector(cfg.num_envs, reward=cfg.reward, native=cfg.vector_env == "native",
+                                    **cfg.env_config)
+
         def make() -> gym.Env:
             return make_task_env(task, reward=cfg.reward, **cfg.env_config)
 
@@ -198,6 +202,8 @@ class Trainer:
         }
 
     def _sim_states(self) -> list[Any] | None:
+        if all(callable(getattr(self.envs, hook, None)) for hook in VECTOR_SIM_STATE_HOOKS):
+            return self.envs.get_sim_states()
         envs = [env.unwrapped for env in self.envs.envs]
         if not all(callable(getattr(env, hook, None)) for env in envs for hook in SIM_STATE_HOOKS):
             return None
@@ -230,11 +236,13 @@ class Trainer:
         if sim_states is None:
             self.reseeded_at.append(self.global_step)
             return
-        envs = [env.unwrapped for env in self.envs.envs]
-        if len(sim_states) != len(envs):
-            raise HarnessError(f"the checkpoint holds {len(sim_states)} env states for {len(envs)} envs")
-        for env, sim_state in zip(envs, sim_states, strict=True):
-            env.set_sim_state(sim_state)
+        if len(sim_states) != self.config.num_envs:
+            raise HarnessError(f"the checkpoint holds {len(sim_states)} env states for {self.config.num_envs} envs")
+        if all(callable(getattr(self.envs, hook, None)) for hook in VECTOR_SIM_STATE_HOOKS):
+            self.envs.set_sim_states(sim_states)
+        else:
+            for env, sim_state in zip((env.unwrapped for env in self.envs.envs), sim_states, strict=True):
+                env.set_sim_state(sim_state)
         self.obs = np.asarray(state["obs"])
         self.ep_return = np.asarray(state["ep_return"], dtype=np.float64).copy()
         self.ep_length = np.asarray(state["ep_length"], dtype=int).copy()

@@ -165,10 +165,14 @@ def test_a_resume_continues_the_same_episodes_and_says_when_it_cannot(tmp_path, 
     expected = _untimed(_rows(full_dir))
     middle = 2048
 
-    def resumed_copy(name, drop_states):
+    def resumed_copy(name, drop_states, vector_env=None):
         run_dir = tmp_path / name / full_dir.name
         shutil.copytree(full_dir, run_dir)
         (run_dir / "summary.json").unlink()
+        if vector_env is not None:  # the same run on the other vector env: a neutral setting
+            record = json.loads((run_dir / "config.json").read_text())
+            record["train"]["vector_env"] = vector_env
+            (run_dir / "config.json").write_text(json.dumps(record))
         state = load_state(run_dir / "checkpoints" / f"step_{middle:09d}.pt", "checkpoint")
         assert state["global_step"] == middle and len(state["sim_states"]) == 2
         if drop_states:
@@ -181,6 +185,9 @@ def test_a_resume_continues_the_same_episodes_and_says_when_it_cannot(tmp_path, 
     run_dir, rows, summary = resumed_copy("exact", drop_states=False)
     assert rows == expected
     assert (summary["resumed_at"], summary["reseeded_at"]) == ([middle], [])
+    if domain == "mujoco":  # trained on the MuJoCo vector env, resumed on Gymnasium's SyncVectorEnv
+        _, rows, summary = resumed_copy("on-sync", drop_states=False, vector_env="sync")
+        assert rows == expected and summary["reseeded_at"] == []
 
     run_dir, rows, summary = resumed_copy("reseeded", drop_states=True)
     assert [r["step"] for r in rows] == [r["step"] for r in expected]
