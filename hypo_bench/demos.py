@@ -338,6 +338,12 @@ def choose_from_run(s: Setup, args: argparse.Namespace, qualities: list[float] |
     provisional = ReferenceScores(rand.dense_return, expert_round[expert_step])
     logged_norm = {step: provisional.normalize(logged[step]) for step in ckpts if step in logged}
     chosen = []
+
+    def pick(partial_step: int, selection: dict[str, Any]) -> Chosen:
+        checkpoints = {"expert": load_checkpoint(ckpts[expert_step]), "partial": load_checkpoint(ckpts[partial_step])}
+        return Chosen(load_policy(ckpts[expert_step]), load_policy(ckpts[partial_step]), expert_step, partial_step,
+                      rand, run_dir, _run_command(run_dir), checkpoints, selection)
+
     rate = getattr(args, "success_rate", None)
     if rate is not None:  # by the success rate: the logged evaluations' rates nearest it, re-evaluated
         candidates = nearest_candidates(_logged(run_dir, "eval/success_rate"), rate, args.candidates)
@@ -350,9 +356,7 @@ def choose_from_run(s: Setup, args: argparse.Namespace, qualities: list[float] |
                      "partial_expert": {"episodes": args.candidate_episodes, "seed": s.seeds["partial_selection"],
                                         "dense_returns": {str(k): r.dense_return for k, r in results.items()},
                                         "success_rates": {str(k): r.success_rate for k, r in results.items()}}}
-        checkpoints = {"expert": load_checkpoint(ckpts[expert_step]), "partial": load_checkpoint(ckpts[partial_step])}
-        return [Chosen(load_policy(ckpts[expert_step]), load_policy(ckpts[partial_step]), expert_step, partial_step,
-                       rand, run_dir, _run_command(run_dir), checkpoints, selection)]
+        return [pick(partial_step, selection)]
     for quality in qualities or [args.quality]:
         near = sorted(logged_norm, key=lambda step: abs(logged_norm[step] - quality))[: args.candidates]
         candidate_returns: dict[str, float] = {}
@@ -367,10 +371,7 @@ def choose_from_run(s: Setup, args: argparse.Namespace, qualities: list[float] |
         selection = {"expert": expert_selection, "quality": quality,
                      "partial_expert": {"episodes": args.candidate_episodes, "seed": s.seeds["partial_selection"],
                                         "dense_returns": candidate_returns}}
-        checkpoints = {"expert": load_checkpoint(ckpts[expert_step]),
-                       "partial": load_checkpoint(ckpts[partial_step])}
-        chosen.append(Chosen(load_policy(ckpts[expert_step]), load_policy(ckpts[partial_step]), expert_step,
-                             partial_step, rand, run_dir, _run_command(run_dir), checkpoints, selection))
+        chosen.append(pick(partial_step, selection))
     return chosen
 
 
