@@ -165,6 +165,7 @@ class SparseLocomotionVectorEnv(gym.vector.VectorEnv):
         self._elapsed = np.zeros(num_envs, dtype=np.int64)
         self._clip_count = np.zeros(num_envs, dtype=np.int64)
         self._needs_forces = self.robot.kind == "ant"
+        self._was_reset = False
         nq, nv = self.model.nq, self.model.nv
         self._qpos, self._qvel = np.zeros((num_envs, nq)), np.zeros((num_envs, nv))
         self._cfrc = np.zeros((num_envs, self.model.nbody, 6)) if self._needs_forces else None
@@ -236,12 +237,15 @@ class SparseLocomotionVectorEnv(gym.vector.VectorEnv):
                 raise DomainError(f"{len(seeds)} seeds for {self.num_envs} envs")
         for i, s in enumerate(seeds):
             self._reset_one(i, s)
+        self._was_reset = True
         self._gather(range(self.num_envs))
         self._x0 = self._x_positions()
         info = {"x_progress": np.zeros(self.num_envs), "_x_progress": np.ones(self.num_envs, dtype=bool)}
         return self._observe(slice(None)), info
 
     def step(self, actions: Any):
+        if not self._was_reset:  # as Gymnasium's OrderEnforcing wrapper around each single env
+            raise gym.error.ResetNeeded("Cannot call env.step() before calling env.reset()")
         actions = self._check_actions(actions)
         robot, model, n = self.robot, self.model, self.num_envs
         before = self._x_positions() if robot.kind == "ant" else None

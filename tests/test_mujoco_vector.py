@@ -111,6 +111,8 @@ def test_sim_states_are_the_single_envs_and_resume_exactly(task):
 
 def test_refusals_are_one_domain_error():
     native = native_envs("hopper", 2)
+    with pytest.raises(gym.error.ResetNeeded):  # as SyncVectorEnv's single envs
+        native.step(np.zeros((2, 3), dtype=np.float32))
     native.reset(seed=0)
     with pytest.raises(DomainError, match="holds 3 actions, not 2"):
         native.step(np.zeros((3, 3), dtype=np.float32))
