@@ -77,7 +77,7 @@ class EvalCallback(Callback):
         self.episodes, self.every, self.every_early, self.early_until = episodes, every, every_early, early_until
         self.render_to = render_to
         """Render one episode of the final policy into this folder (``final_episode.gif``)."""
-        self.envs: list[gym.Env] | None = None
+        self.envs: list[gym.Env] | gym.vector.VectorEnv | None = None
 
     def init(self, trainer: Trainer) -> None:
         super().init(trainer)
@@ -104,6 +104,9 @@ class EvalCallback(Callback):
             self._render_final()
 
     def close(self) -> None:
+        if isinstance(self.envs, gym.vector.VectorEnv):
+            self.envs.close()
+            return
         for env in self.envs or []:
             env.close()
 
@@ -113,12 +116,17 @@ class EvalCallback(Callback):
             every = self.every_early
         return (self.trainer.global_step // every + 1) * every
 
-    def _make_envs(self) -> list[gym.Env]:
+    def _make_envs(self) -> list[gym.Env] | gym.vector.VectorEnv:
         if self.envs is None:  # made at the first evaluation, as the loop's envs are made first
-            ctx, env_config = self.trainer.ctx, self.trainer.config.env_config
-            render = {"render_mode": "rgb_array"} if self.render_to is not None else {}
-            self.envs = [make_task_env(ctx.task, reward="dense", **env_config, **(render if i == 0 else {}))
-                         for i in range(self.episodes)]
+            ctx, config = self.trainer.ctx, self.trainer.config
+            task, env_config = ctx.task, config.env_config
+            if (self.render_to is None and task.vector_entry_point is not None and not task.multi_agent
+                    and config.vector_env == "native"):
+                self.envs = task.make_vector(self.episodes, reward="dense", **env_config)
+            else:
+                render = {"render_mode": "rgb_array"} if self.render_to is not None else {}
+                self.envs = [make_task_env(task, reward="dense", **env_config, **(render if i == 0 else {}))
+                             for i in range(self.episodes)]
         return self.envs
 
     def evaluate(self, render: bool = False) -> EvalResult:

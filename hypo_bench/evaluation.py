@@ -1,9 +1,10 @@
 """Evaluation episodes on the dense reward, and normalized scores.
 
-Evaluation runs ``episodes`` environments side by side, one episode each, so the policy is
-queried once per step for all of them. The training loop evaluates every time on the same start
-states (seeds ``eval_seed .. eval_seed + episodes - 1``), so two evaluations of a run differ by
-the policy only, and a resumed run evaluates as an uninterrupted one would.
+Evaluation runs ``episodes`` environments side by side, one episode each, so the policy is queried once per
+step for all of them: single envs, or a task's own vector env (the same episodes, bit for bit: the policy sees
+the same batches, and the envs whose episode has ended step idle until the rest end). The training loop
+evaluates every time on the same start states (seeds ``eval_seed .. eval_seed + episodes - 1``), so two
+evaluations of a run differ by the policy only, and a resumed run evaluates as an uninterrupted one would.
 """
 
 from __future__ import annotations
@@ -76,13 +77,15 @@ def clip_actions(actions: np.ndarray, space: gym.Space) -> np.ndarray:
 
 
 def run_episodes(
-    envs: list[gym.Env],
+    envs: list[gym.Env] | gym.vector.VectorEnv,
     policy: Policy,
     seed: int,
     render_first: bool = False,
     max_steps: int = 100_000,
 ) -> EvalResult:
     """Run one episode in each env (seeds ``seed + i``) with a batched ``policy(obs) -> actions``."""
+    if isinstance(envs, gym.vector.VectorEnv):
+        return _run_vector_episodes(envs, policy, seed, max_steps)
     n = len(envs)
     obs = [env.reset(seed=seed + i)[0] for i, env in enumerate(envs)]
     for i, env in enumerate(envs):
@@ -115,6 +118,41 @@ def run_episodes(
                 still.append(i)
         active = still
     return EvalResult(dense.tolist(), sparse.tolist(), successes, lengths.tolist(), frames)
+
+
+def _run_vector_episodes(envs: gym.vector.VectorEnv, policy: Policy, seed: int, max_steps: int) -> EvalResult:
+    """:func:`run_episodes` on a same-step-autoreset vector env: the first episode of each env. The policy sees
+    the observations of the envs still in their first episode, in order (the batches the single envs give it);
+    the others step with an idle action and their steps are not counted."""
+    n, space = envs.num_envs, envs.single_action_space
+    obs, _ = envs.reset(seed=seed)  # env i from seed + i, as the single envs
+    if isinstance(space, gym.spaces.Box):
+        idle = np.broadcast_to(np.clip(0, space.low, space.high).astype(space.dtype), (n, *space.shape)).copy()
+    else:
+        idle = np.full(n, int(getattr(space, "start", 0)), dtype=np.int64)
+    dense, sparse = np.zeros(n), np.zeros(n)
+    lengths = np.zeros(n, dtype=int)
+    successes = [False] * n
+    active = np.ones(n, dtype=bool)
+    for _ in range(max_steps):
+        if not active.any():
+            break
+        live = np.nonzero(active)[0]
+        actions = idle.copy()
+        actions[live] = clip_actions(policy(obs[live]), space)
+        obs, _, terminated, truncated, infos = envs.step(actions)
+        ended = terminated | truncated
+        final = infos.get("final_info", {})
+        for i in live:
+            info = final if ended[i] else infos
+            dense[i] += info["dense_reward"][i]
+            sparse[i] += info["sparse_reward"][i]
+            lengths[i] += 1
+            if ended[i]:
+                has_success = final.get("_is_success")
+                successes[i] = bool(has_success is not None and has_success[i] and final["is_success"][i])
+                active[i] = False
+    return EvalResult(dense.tolist(), sparse.tolist(), successes, lengths.tolist(), [])
 
 
 def random_policy(space: gym.Space, seed: int) -> Policy:

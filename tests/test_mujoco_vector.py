@@ -150,3 +150,24 @@ def test_the_conformance_check_finds_a_vector_env_that_differs(monkeypatch):
     monkeypatch.setattr(SparseLocomotionVectorEnv, "step", off_by_one_ulp)
     with pytest.raises(AssertionError, match="step 0"):
         check_vector_env(DOMAIN.task("hopper"), steps=60)
+
+
+@pytest.mark.parametrize("policy_file", ["partial_expert.pt", "expert.pt"])
+def test_evaluation_on_the_vector_env_gives_the_single_envs_episodes(policy_file):
+    """The shipped policies (episodes of many lengths: the envs that end first step idle) and a random policy
+    (its draws depend on the batches it is given): every episode's returns, length and success to the bit."""
+    from hypo_bench.evaluation import random_policy, run_episodes
+    from hypo_bench.policies import greedy, load_policy
+    from hypo_bench.registry import DATA_DIR
+
+    task = DOMAIN.task("hopper")
+    policy = greedy(load_policy(DATA_DIR / "mujoco" / "hopper" / policy_file))
+    singles = [task.make(reward="dense") for _ in range(6)]
+    expected = run_episodes(singles, policy, seed=40)
+    assert len(set(expected.lengths)) > 1 or policy_file == "expert.pt"
+    got = run_episodes(task.make_vector(6, reward="dense"), policy, seed=40)
+    assert got == expected
+    space = task.make().action_space
+    expected = run_episodes(singles, random_policy(space, 3), seed=7)
+    assert len(set(expected.lengths)) > 1
+    assert run_episodes(task.make_vector(6, reward="dense"), random_policy(space, 3), seed=7) == expected
