@@ -145,7 +145,8 @@ class Task:
     vector_entry_point: str | Callable[..., gym.vector.VectorEnv] | None = None
     """Optional: builds ``num_envs`` copies of the env as one vector env (``num_envs=``, ``reward=`` and the config),
     with same-step autoreset and equal step for step to Gymnasium's ``SyncVectorEnv`` of :meth:`make`
-    (Gymnasium's ``vector_entry_point``: ``gymnasium.make_vec(id, n, vectorization_mode="vector_entry_point")``)."""
+    (Gymnasium's ``vector_entry_point``: ``gymnasium.make_vec(id, n, vectorization_mode="vector_entry_point")``);
+    it may take ``threads=`` (see :meth:`make_vector`)."""
     multi_agent: bool = False
     """True: ``entry_point`` builds a PettingZoo ``ParallelEnv`` (built with :meth:`make_parallel`, never
     registered with Gymnasium), whose agents share one observation and one action space, all end their episode
@@ -205,19 +206,21 @@ class Task:
         self.register()
         return gym.make(self.gym_id, reward=reward, **config)
 
-    def make_vector(self, num_envs: int, reward: str = "sparse", native: bool = True,
+    def make_vector(self, num_envs: int, reward: str = "sparse", native: bool = True, threads: int = 1,
                     **config: Any) -> gym.vector.VectorEnv:
         """``num_envs`` copies of the env as one vector env with same-step autoreset: the task's own
         (:attr:`vector_entry_point`) if it has one and ``native``, else Gymnasium's ``SyncVectorEnv`` of
-        :meth:`make`."""
+        :meth:`make`. ``threads`` > 1 is passed to the task's own vector env (it takes ``threads=``: the threads
+        it may step its envs on, the numbers the same with any count); the others step on one."""
         check_reward_setting(reward)
         if self.multi_agent:
             raise DomainError(f"{self.name} is a multi-agent task (a PettingZoo ParallelEnv): build it with "
                               "make_parallel")
         self.register()
         if native and self.vector_entry_point is not None:
+            extra = {"threads": threads} if threads > 1 else {}
             return gym.make_vec(self.gym_id, num_envs, vectorization_mode="vector_entry_point", reward=reward,
-                                **config)
+                                **config, **extra)
         return gym.vector.SyncVectorEnv([lambda: self.make(reward=reward, **config) for _ in range(num_envs)],
                                         autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
 

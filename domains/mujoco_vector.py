@@ -14,6 +14,7 @@ noise, ``include_cfrc_ext_in_observation``) mean what they mean there.
 from __future__ import annotations
 
 import math
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
 
@@ -131,11 +132,14 @@ class _Robot:
 class SparseLocomotionVectorEnv(gym.vector.VectorEnv):
     """``num_envs`` copies of a sparse locomotion env (:func:`domains.mujoco.make_sparse_env`'s), stepped as
     one, with same-step autoreset. The simulator-state hooks are per env: :meth:`get_sim_states`,
-    :meth:`set_sim_states`."""
+    :meth:`set_sim_states`. ``threads`` > 1 steps the envs' physics on that many threads (MuJoCo releases the
+    GIL in ``mj_step``; each env's numbers are the same with any count)."""
 
-    def __init__(self, num_envs: int, task: str, reward: str = "sparse", **config: Any) -> None:
+    def __init__(self, num_envs: int, task: str, reward: str = "sparse", threads: int = 1, **config: Any) -> None:
         if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
             raise DomainError(f"num_envs must be a positive whole number, got {num_envs!r}")
+        if not isinstance(threads, int) or isinstance(threads, bool) or threads < 1:
+            raise DomainError(f"threads must be a positive whole number, got {threads!r}")
         if config.get("full_info") or config.get("render_mode") is not None:
             raise DomainError("the MuJoCo vector env has neither the v5 env's own info keys nor rendering: "
                               "use Gymnasium's SyncVectorEnv (--set train.vector_env=sync)")
@@ -166,6 +170,9 @@ class SparseLocomotionVectorEnv(gym.vector.VectorEnv):
         self._clip_count = np.zeros(num_envs, dtype=np.int64)
         self._needs_forces = self.robot.kind == "ant"
         self._was_reset = False
+        threads = min(threads, num_envs)
+        self._pool = ThreadPoolExecutor(threads, thread_name_prefix="mujoco") if threads > 1 else None
+        self._chunks = [list(chunk) for chunk in np.array_split(np.arange(num_envs), threads)]
         nq, nv = self.model.nq, self.model.nv
         self._qpos, self._qvel = np.zeros((num_envs, nq)), np.zeros((num_envs, nv))
         self._cfrc = np.zeros((num_envs, self.model.nbody, 6)) if self._needs_forces else None
@@ -225,6 +232,15 @@ class SparseLocomotionVectorEnv(gym.vector.VectorEnv):
             checked.append(action)
         return np.stack(checked)
 
+    def _physics(self, indices: Any, actions: np.ndarray) -> None:
+        model, skip = self.model, self.robot.frame_skip
+        for i in indices:
+            d = self.datas[i]
+            d.ctrl[:] = actions[i]
+            mujoco.mj_step(model, d, nstep=skip)
+            if self._needs_forces:  # Ant's contact cost reads cfrc_ext, which only this computes
+                mujoco.mj_rnePostConstraint(model, d)
+
     # ------------------------------------------------------------------ the vector env API
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
         if seed is None:
@@ -247,14 +263,14 @@ class SparseLocomotionVectorEnv(gym.vector.VectorEnv):
         if not self._was_reset:  # as Gymnasium's OrderEnforcing wrapper around each single env
             raise gym.error.ResetNeeded("Cannot call env.step() before calling env.reset()")
         actions = self._check_actions(actions)
-        robot, model, n = self.robot, self.model, self.num_envs
+        robot, n = self.robot, self.num_envs
         before = self._x_positions() if robot.kind == "ant" else None
         x_before = self._qpos[:, 0].copy()
-        for i, d in enumerate(self.datas):
-            d.ctrl[:] = actions[i]
-            mujoco.mj_step(model, d, nstep=robot.frame_skip)
-            if self._needs_forces:  # Ant's contact cost reads cfrc_ext, which only this computes
-                mujoco.mj_rnePostConstraint(model, d)
+        if self._pool is None:
+            self._physics(range(n), actions)
+        else:
+            for done in [self._pool.submit(self._physics, chunk, actions) for chunk in self._chunks]:
+                done.result()
         self._gather(range(n))
         self._elapsed += 1
         x_after = self._x_positions()
@@ -312,6 +328,8 @@ class SparseLocomotionVectorEnv(gym.vector.VectorEnv):
         return paid.astype(np.float64)
 
     def close(self, **kwargs: Any) -> None:
+        if self._pool is not None:
+            self._pool.shutdown()
         self._single.close()
 
     # ------------------------------------------------------------------ exact resume, per env

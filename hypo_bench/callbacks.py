@@ -122,7 +122,7 @@ class EvalCallback(Callback):
             task, env_config = ctx.task, config.env_config
             if (self.render_to is None and task.vector_entry_point is not None and not task.multi_agent
                     and config.vector_env == "native"):
-                self.envs = task.make_vector(self.episodes, reward="dense", **env_config)
+                self.envs = task.make_vector(self.episodes, reward="dense", threads=config.env_threads, **env_config)
             else:
                 render = {"render_mode": "rgb_array"} if self.render_to is not None else {}
                 self.envs = [make_task_env(task, reward="dense", **env_config, **(render if i == 0 else {}))

@@ -60,6 +60,8 @@ class TrainConfig:
     """Environments stepped side by side (one vector env, same-step autoreset)."""
     vector_env: str = neutral_setting("native", choices=VECTOR_ENVS)
     """native: the task's own vector env where it has one (equal step for step to sync); sync: SyncVectorEnv."""
+    env_threads: int = neutral_setting(1, low=1, high=64)
+    """Threads a task's own vector env steps its envs on (the MuJoCo tasks); the numbers are the same with any."""
     seed: int = neutral_setting(0, low=0, high=SEED_MAX)
     """The run seed: every random stream derives from it (hypo_bench.seeding)."""
     reward: str = setting("sparse", choices=REWARD_SETTINGS)

@@ -151,7 +151,7 @@ class Trainer:
 
         if not task.multi_agent:
             return task.make_vector(cfg.num_envs, reward=cfg.reward, native=cfg.vector_env == "native",
-                                    **cfg.env_config)
+                                    threads=cfg.env_threads, **cfg.env_config)
 
         def make() -> gym.Env:
             return make_task_env(task, reward=cfg.reward, **cfg.env_config)

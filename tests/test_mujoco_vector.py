@@ -171,3 +171,15 @@ def test_evaluation_on_the_vector_env_gives_the_single_envs_episodes(policy_file
     expected = run_episodes(singles, random_policy(space, 3), seed=7)
     assert len(set(expected.lengths)) > 1
     assert run_episodes(task.make_vector(6, reward="dense"), random_policy(space, 3), seed=7) == expected
+
+
+def test_physics_on_two_threads_gives_the_same_numbers():
+    # Ant: the contact forces are computed on the worker threads too.
+    sync, native = sync_envs("ant", 4, max_episode_steps=25), native_envs("ant", 4, max_episode_steps=25, threads=2)
+    rng = np.random.default_rng(2)
+    assert_same_output(sync.reset(seed=1), native.reset(seed=1), "reset")
+    for step in range(60):
+        actions = actions_for(sync.single_action_space, rng, 4, step)
+        assert_same_output(sync.step(actions.copy()), native.step(actions.copy()), f"step {step}")
+    native.close()
+    assert native._pool is not None and native._pool._shutdown

@@ -29,6 +29,7 @@ CHANGED_LOOP = {
     "total_steps": 128, "num_envs": 2, "seed": 5, "reward": "dense", "eval_every": 64, "eval_episodes": 2,
     "eval_every_early": 32, "eval_early_until": 64, "snapshot_policies": True, "torch_threads": 2,
     "progress": False, "tensorboard": False, "render_final": True, "recipe": "learner", "vector_env": "sync",
+    "env_threads": 2,
 }
 
 
