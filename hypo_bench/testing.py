@@ -107,8 +107,8 @@ def check_task(domain: Domain, task_name: str, steps: int = 300, **config: Any) 
             env.close()
     _check_hooks_if_any(task, steps, **config)
     if task.vector_entry_point is not None:
-        for reward in REWARD_SETTINGS:
-            check_vector_env(task, reward, steps=steps, **config)
+        for reward in REWARD_SETTINGS:  # a hundred steps of three envs: several resets of every env
+            check_vector_env(task, reward, steps=min(steps, 100), **config)
 
 
 def assert_same_output(a: Any, b: Any, where: str = "output") -> None:
