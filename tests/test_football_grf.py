@@ -163,9 +163,16 @@ def test_the_academy_list_is_gfootballs(grf):
 def test_check_domain_on_the_grf_backend(grf):
     # catches: a missing info key, reward != info[setting], is_success missing at the end, an observation
     # outside the space, and the same seed not repeating the trajectory (the engine seed not set per reset)
-    from hypo_bench.testing import check_domain
+    # The multi-agent tasks choose their agents (agent_players), which the engine's view does not: they refuse it.
+    from hypo_bench.testing import check_task
 
-    check_domain(DOMAIN, steps=300, backend="grf")
+    single = [name for name, task in DOMAIN.tasks.items() if not task.multi_agent]
+    assert single == ["breakthrough", "3v1"]
+    for name in single:
+        check_task(DOMAIN, name, steps=300, backend="grf")
+    for name in set(DOMAIN.tasks) - set(single):
+        with pytest.raises(DomainError, match="agent_players is the stand-in's"):
+            DOMAIN.task(name).make_parallel(backend="grf")
 
 
 def test_gymnasium_check_env_with_sticky_bits(grf):
