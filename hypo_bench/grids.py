@@ -34,6 +34,17 @@ PRESETS: dict[str, dict[str, Any]] = {
     "paper-mujoco": {"tasks": ["mujoco/hopper", "mujoco/walker2d", "mujoco/halfcheetah", "mujoco/ant"],
                      "algos": ["hypo", "ppo", "bc", "gail", "pofd", "logo"], "seeds": list(range(10)),
                      "steps": 6_000_000, "out": "runs/paper-mujoco"},
+    # HYPO and its sparse-PPO control at the paper's budgets (Figure 4: Hopper and Ant 6M, Walker2d and
+    # HalfCheetah 10M), three seeds; HYPO's schedules stay at 500k steps, as in the authors' code. HalfCheetah
+    # at the authors' own 2 m levels as well:
+    #   python -m hypo_bench.sweep --preset paper-budgets --tasks mujoco/halfcheetah --set env.level_size=2
+    "paper-budgets": {"tasks": ["mujoco/hopper", "mujoco/walker2d", "mujoco/halfcheetah", "mujoco/ant"],
+                      "algos": ["hypo", "ppo"], "seeds": [0, 1, 2],
+                      "task_settings": {"mujoco/hopper": {"train.total_steps": 6_000_000},
+                                        "mujoco/ant": {"train.total_steps": 6_000_000},
+                                        "mujoco/walker2d": {"train.total_steps": 10_000_000},
+                                        "mujoco/halfcheetah": {"train.total_steps": 10_000_000}},
+                      "out": "runs/paper-budgets"},
     # The MuJoCo suite (docs/results.md): HYPO against its sparse-PPO control, each task at its own budget
     # (Walker2d 3M, the others 2M). Hopper's HYPO row has seeds 3 and 4 too:
     #   python -m hypo_bench.sweep --preset mujoco-suite --tasks mujoco/hopper --algos hypo --seeds 3,4

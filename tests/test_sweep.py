@@ -330,3 +330,24 @@ def test_the_readme_presets_run_what_the_readme_commands_run(preset):
         bare = make_plan(args.domain, args.task, args.algo, settings=run.cli_settings(args))
         swept = spec.plan()
         assert (swept.train, swept.ctx.algo_config) == (bare.train, bare.ctx.algo_config), spec.name
+
+
+def test_the_paper_budgets_preset_is_the_suite_at_the_papers_budgets():
+    # Figure 4's budgets per task, HYPO's schedules at the authors' 500k; otherwise the bare command with
+    # --steps (a setting the preset added would make these runs another configuration than the suite's).
+    from hypo_bench import run
+    from hypo_bench.plan import make_plan
+
+    budgets = {"hopper": 6_000_000, "ant": 6_000_000, "walker2d": 10_000_000, "halfcheetah": 10_000_000}
+    specs = sweep.expand(sweep.PRESETS["paper-budgets"])
+    assert {(s.task, s.algo, s.seed) for s in specs} == {(t, a, k) for t in budgets for a in ("hypo", "ppo")
+                                                         for k in (0, 1, 2)}
+    for spec in (s for s in specs if s.seed == 0):
+        swept = spec.plan()
+        assert swept.train.total_steps == budgets[spec.task], spec.name
+        if spec.algo == "hypo":
+            assert swept.ctx.algo_config.eta_steps == swept.ctx.algo_config.kl_steps == 500_000
+        args = run.build_parser().parse_args(["--domain", "mujoco", "--task", spec.task, "--algo", spec.algo,
+                                              "--steps", str(budgets[spec.task]), "--no-progress"])
+        bare = make_plan(args.domain, args.task, args.algo, settings=run.cli_settings(args))
+        assert (swept.train, swept.ctx.algo_config) == (bare.train, bare.ctx.algo_config), spec.name
