@@ -148,7 +148,6 @@ class Trainer:
 
     def _make_vector_env(self) -> gym.vector.VectorEnv:
         task, cfg = self.ctx.task, self.config
-
         if not task.multi_agent:
             return task.make_vector(cfg.num_envs, reward=cfg.reward, native=cfg.vector_env == "native",
                                     threads=cfg.env_threads, **cfg.env_config)
