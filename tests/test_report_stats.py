@@ -196,7 +196,8 @@ def test_a_setting_added_after_a_run_compares_as_its_default(tmp_path, capsys):
 
 # The loop settings that may differ between the seeds of one aggregate, with two values of each.
 NEUTRAL_LOOP = {"seed": (0, 1), "progress": (True, False), "tensorboard": (True, False), "torch_threads": (1, 4),
-                "render_final": (False, True), "snapshot_policies": (False, True)}
+                "render_final": (False, True), "snapshot_policies": (False, True), "vector_env": ("native", "sync"),
+                "env_threads": (1, 2)}
 
 
 def test_the_neutral_loop_settings_are_marked_on_train_config():
