@@ -178,24 +178,14 @@ class SparseLocomotionEnv(gym.Env):
     def get_sim_state(self) -> dict[str, Any]:
         """The simulator's integration state (qpos, qvel, warm start, ...), both reset RNGs and the
         episode's progress counters."""
-        model, data = self._base.model, self._base.data
-        physics = np.empty(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_INTEGRATION))
-        mujoco.mj_getState(model, data, physics, mujoco.mjtState.mjSTATE_INTEGRATION)
-        # Ant-v5 reads its torso's xpos (derived, from the last step's forward pass) before it steps.
-        return {"physics": physics, "xpos": data.xpos.copy(), "base_rng": self._base.np_random.bit_generator.state,
+        return {**physics_state(self._base.model, self._base.data),
+                "base_rng": self._base.np_random.bit_generator.state,
                 "rng": self.np_random.bit_generator.state, "x0": self._x0, "max_level": self._max_level,
                 "elapsed": self._elapsed, "clip_count": self._clip_count}
 
     def set_sim_state(self, state: dict[str, Any]) -> None:
         """Put back what :meth:`get_sim_state` returned."""
-        model, data = self._base.model, self._base.data
-        physics = np.asarray(state["physics"], dtype=np.float64)
-        if physics.shape != (mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_INTEGRATION),):
-            raise DomainError(f"a simulator state of {physics.size} numbers does not fit this model")
-        mujoco.mj_setState(model, data, physics, mujoco.mjtState.mjSTATE_INTEGRATION)
-        # The next step recomputes every other derived quantity from the state (no mj_forward here: it
-        # would give xpos of the restored qpos, not the lagging one the original env held).
-        data.xpos[:] = state["xpos"]
+        put_physics_state(self._base.model, self._base.data, state)
         self._base.np_random.bit_generator.state = state["base_rng"]
         self.np_random.bit_generator.state = state["rng"]
         self._x0, self._max_level, self._elapsed = float(state["x0"]), int(state["max_level"]), int(state["elapsed"])
@@ -218,6 +208,25 @@ class SparseLocomotionEnv(gym.Env):
     @property
     def init_qvel(self) -> np.ndarray:
         return self._base.init_qvel
+
+
+def physics_state(model: mujoco.MjModel, data: mujoco.MjData) -> dict[str, np.ndarray]:
+    """The physics part of a saved env state: MuJoCo's integration state and the body positions."""
+    physics = np.empty(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_INTEGRATION))
+    mujoco.mj_getState(model, data, physics, mujoco.mjtState.mjSTATE_INTEGRATION)
+    # Ant-v5 reads its torso's xpos (derived, from the last step's forward pass) before it steps.
+    return {"physics": physics, "xpos": data.xpos.copy()}
+
+
+def put_physics_state(model: mujoco.MjModel, data: mujoco.MjData, state: dict[str, Any]) -> None:
+    """Put back what :func:`physics_state` saved (one DomainError if it is of another model's size)."""
+    physics = np.asarray(state["physics"], dtype=np.float64)
+    if physics.shape != (mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_INTEGRATION),):
+        raise DomainError(f"a simulator state of {physics.size} numbers does not fit this model")
+    mujoco.mj_setState(model, data, physics, mujoco.mjtState.mjSTATE_INTEGRATION)
+    # The next step recomputes every other derived quantity from the state (no mj_forward here: it
+    # would give xpos of the restored qpos, not the lagging one the original env held).
+    data.xpos[:] = state["xpos"]
 
 
 def make_sparse_env(task: str, reward: str = "sparse", **config: Any) -> SparseLocomotionEnv:

@@ -30,7 +30,7 @@ from gymnasium.vector.utils import batch_space
 
 from domains import base
 from domains.base import DomainError
-from domains.mujoco import make_sparse_env
+from domains.mujoco import make_sparse_env, physics_state, put_physics_state
 
 _INFO_KEYS = ("x_progress", "sparse_reward", "dense_reward", "max_level", base.ACTION_CLIP_COUNT)
 """What the single env's step info holds (``full_info=False``), in its order; the last step adds is_success."""
@@ -335,15 +335,12 @@ class SparseLocomotionVectorEnv(gym.vector.VectorEnv):
     # ------------------------------------------------------------------ exact resume, per env
     def get_sim_states(self) -> list[dict[str, Any]]:
         """Each env's state in :meth:`domains.mujoco.SparseLocomotionEnv.get_sim_state`'s format."""
-        size = mujoco.mj_stateSize(self.model, mujoco.mjtState.mjSTATE_INTEGRATION)
         states = []
         for i, d in enumerate(self.datas):
-            physics = np.empty(size)
-            mujoco.mj_getState(self.model, d, physics, mujoco.mjtState.mjSTATE_INTEGRATION)
             for rngs in (self._base_rngs, self._outer_rngs):
                 if rngs[i] is None:  # never seeded: drawn from entropy on first use, as Gymnasium's np_random
                     rngs[i], _ = seeding.np_random()
-            states.append({"physics": physics, "xpos": d.xpos.copy(),
+            states.append({**physics_state(self.model, d),
                            "base_rng": self._base_rngs[i].bit_generator.state,
                            "rng": self._outer_rngs[i].bit_generator.state, "x0": float(self._x0[i]),
                            "max_level": int(self._max_level[i]), "elapsed": int(self._elapsed[i]),
@@ -354,13 +351,8 @@ class SparseLocomotionVectorEnv(gym.vector.VectorEnv):
         """Put back what :meth:`get_sim_states` (or the single envs' ``get_sim_state``) returned."""
         if len(states) != self.num_envs:
             raise DomainError(f"{len(states)} simulator states for {self.num_envs} envs")
-        size = mujoco.mj_stateSize(self.model, mujoco.mjtState.mjSTATE_INTEGRATION)
         for i, (d, state) in enumerate(zip(self.datas, states, strict=True)):
-            physics = np.asarray(state["physics"], dtype=np.float64)
-            if physics.shape != (size,):
-                raise DomainError(f"a simulator state of {physics.size} numbers does not fit this model")
-            mujoco.mj_setState(self.model, d, physics, mujoco.mjtState.mjSTATE_INTEGRATION)
-            d.xpos[:] = state["xpos"]
+            put_physics_state(self.model, d, state)
             for rngs, key in ((self._base_rngs, "base_rng"), (self._outer_rngs, "rng")):
                 rng = np.random.Generator(np.random.PCG64())
                 rng.bit_generator.state = state[key]
