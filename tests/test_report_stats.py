@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 from hypo_bench import report
+from hypo_bench.registry import HarnessError
 from hypo_bench.report.stats import aggregate_iqm, probability_of_improvement
 
 SCORES = hnp.arrays(np.float64, hnp.array_shapes(min_dims=1, max_dims=2, max_side=12),
@@ -95,7 +96,7 @@ def test_offline_runs_are_told_apart_for_the_curves():
 
 
 def _synthetic(tmp_path, task, algo, seed, level, config=None, *, name=None, scores=None, demos=None, demo=27.5,
-               train=None):
+               train=None, settings=None):
     """A finished run whose every evaluation scores ``level`` (so its last-10 mean is ``level``), or
     ``scores``; ``demos`` is the run's record of its demo dataset (config.json and summary.json)."""
     scores = [level] * 12 if scores is None else scores
@@ -112,7 +113,8 @@ def _synthetic(tmp_path, task, algo, seed, level, config=None, *, name=None, sco
                "references": {"random": 10.0, "expert": 110.0, "demo_normalized": demo},
                "demos": demos or {"path": "x"}, "online": True}
     (run / "summary.json").write_text(json.dumps(summary))
-    record = {"algo_config": config or {"lr": 1}, "train": {"seed": seed, **(train or {})}}
+    record = {"algo_config": config or {"lr": 1}, "train": {"seed": seed, **(train or {})},
+              "settings": {"train.seed": str(seed), **(settings or {})}}
     if demos:
         record["demos"] = demos
     (run / "config.json").write_text(json.dumps(record))
@@ -156,6 +158,29 @@ def test_aggregates_and_improvement_match_rliable_computed_directly(tmp_path):
     for name in ("table.md", "scores.csv", "aggregates.csv", "improvement.csv", "curves.png", "profiles.png"):
         assert (tmp_path / "report" / name).is_file(), name
     assert "Probability of improvement" in (tmp_path / "report" / "table.md").read_text()
+
+
+def test_a_switch_is_reported_apart_with_label_by_and_multi_agent_hypo_is_the_reference(tmp_path):
+    # The joint discriminator is mahypo with one setting changed: one report measures it against the default.
+    for seed, level in enumerate([80, 85, 90]):
+        _synthetic(tmp_path, "team", "mahypo", seed, float(level), {"disc_kind": "agent"})
+        _synthetic(tmp_path, "team", "mahypo", seed, float(level) - 50, {"disc_kind": "joint"},
+                   name=f"team-mahypo-joint-s{seed}", settings={"disc_kind": "joint"})
+        _synthetic(tmp_path, "team", "mappo", seed, float(seed))
+    runs = report.find_runs([tmp_path])
+    with pytest.raises(HarnessError, match="different configs.*disc_kind"):
+        report.group_runs(runs)  # without the label the two are one aggregate of two experiments
+    groups = report.group_runs(runs, label_by=("disc_kind", "kl_min"))
+    assert sorted(a for _, _, a in groups) == ["mahypo", "mahypo disc_kind=joint", "mappo"]
+    assert [r["last"] for r in groups[("mujoco", "team", "mahypo disc_kind=joint")]] == [30.0, 35.0, 40.0]
+    # No hypo runs on the task: multi-agent HYPO's improvement is measured, on each other group.
+    improvement = {r["algo"]: r["P(hypo > algo)"] for r in report.improvement_rows(groups, reps=100)}
+    assert improvement == {"mahypo disc_kind=joint": 1.0, "mappo": 1.0}
+    report.write_report(groups, tmp_path / "report", [], "python -m hypo_bench.report x")
+    assert "of `mahypo`" in (tmp_path / "report" / "table.md").read_text()
+    assert report.main([str(tmp_path), "--label-by", "disc_kind", "--out", str(tmp_path / "cli")]) == 0
+    with open(tmp_path / "cli" / "scores.csv", newline="") as fh:
+        assert {row["algo"] for row in csv.DictReader(fh)} == {"mahypo", "mahypo disc_kind=joint", "mappo"}
 
 
 def test_a_report_without_hypo_writes_an_empty_improvement_table_not_an_empty_file(tmp_path):

@@ -55,6 +55,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--renormalize", action="store_true",
                    help="normalize every run against its task's current shipped references, not the ones it "
                         "recorded (runs made before the task's data was remade)")
+    p.add_argument("--label-by", action="append", default=[], metavar="KEY",
+                   help="report the runs that set KEY (an algorithm, train. or env. setting, as given to --set) "
+                        "apart from their algorithm's other runs, labelled 'ALGO KEY=VALUE' (repeatable)")
     p.add_argument("--demo-study", action="store_true",
                    help="a demo count/quality study: scores by (task, algo, demo quality, demo episodes); the runs "
                         "of one algorithm may differ only in their demos; --out writes demo_study.md/.csv/.png")
@@ -69,9 +72,9 @@ def _parser() -> argparse.ArgumentParser:
 
 def _headline(p: argparse.ArgumentParser, args: argparse.Namespace) -> int:
     """``--headline``: print the table (and write it to ``--out``)."""
-    if args.plot or args.compact or args.demo_study or args.allow_mixed or args.renormalize:
-        p.error("--headline reads report folders: --plot, --compact, --demo-study, --allow-mixed and "
-                "--renormalize are for run folders")
+    if args.plot or args.compact or args.demo_study or args.allow_mixed or args.renormalize or args.label_by:
+        p.error("--headline reads report folders: --plot, --compact, --demo-study, --allow-mixed, --renormalize "
+                "and --label-by are for run folders")
     notes = dict(n.split("=", 1) for n in args.note if "=" in n)
     if len(notes) != len(args.note):
         p.error("--note takes TASK=TEXT")
@@ -92,6 +95,8 @@ def main(argv: list[str] | None = None) -> int:
     for; 0 on success, 2 with one error line on a harness error."""
     p = _parser()
     args = p.parse_args(argv)
+    if args.demo_study and args.label_by:
+        p.error("--label-by is for the runs table; a demo study groups by its demos")
     if args.demo_study and (args.plot or args.compact):
         p.error("--plot and --compact are for the runs table; with --demo-study, --out writes the figure")
     if args.note and not args.headline:
@@ -119,7 +124,8 @@ def main(argv: list[str] | None = None) -> int:
                 write_study(study, args.out, partial, command)
                 print(f"demo study: {args.out / 'demo_study.md'}")
             return 0
-        groups = group_runs(runs, allow_mixed=args.allow_mixed, renormalize=args.renormalize)
+        groups = group_runs(runs, allow_mixed=args.allow_mixed, renormalize=args.renormalize,
+                            label_by=tuple(args.label_by))
         print(table(groups, markdown=args.markdown, compact=args.compact))
         if args.plot:
             plot(groups, args.plot)

@@ -23,7 +23,8 @@ from hypo_bench.report.figures import is_online
 from hypo_bench.report.stats import iqm_interval
 from hypo_bench.report.tables import HEADER
 
-COLUMNS = {"hypo": "HYPO", "ppo": "PPO (sparse)", "bc": "BC", "gail": "GAIL", "pofd": "POfD", "logo": "LOGO"}
+COLUMNS = {"hypo": "HYPO", "ppo": "PPO (sparse)", "bc": "BC", "gail": "GAIL", "pofd": "POfD", "logo": "LOGO",
+           "mahypo": "MA-HYPO", "mappo": "MAPPO (sparse)", "magail": "MA-GAIL", "mabc": "BC (per agent)"}
 """The algorithms' columns, in order, with their headers; another algorithm gets a column of its own name."""
 
 

@@ -255,16 +255,27 @@ def algo_label(summary: dict[str, Any]) -> str:
     return summary["algo"] if summary.get("reward") != "dense" else f"{summary['algo']} (dense)"
 
 
-def group_runs(runs: list[Path], allow_mixed: bool = False, renormalize: bool = False) -> Groups:
+def set_label(run: Path, label_by: tuple[str, ...]) -> str:
+    """`` KEY=VALUE`` for each of ``label_by`` the run's own settings layer set (its command's ``--set``, or
+    its sweep's), in the order given; "" if it set none of them."""
+    settings = config_record(run).get("settings")
+    settings = settings if isinstance(settings, dict) else {}
+    return "".join(f" {key}={settings[key]}" for key in label_by if key in settings)
+
+
+def group_runs(runs: list[Path], allow_mixed: bool = False, renormalize: bool = False,
+               label_by: tuple[str, ...] = ()) -> Groups:
     """Runs by (domain, task, algorithm); runs of one group with different configs or references are
     refused unless ``allow_mixed`` (an aggregate over them would mix two experiments or two scales).
-    ``renormalize``: every run against its task's current shipped references (:func:`renormalize_run`)."""
+    ``renormalize``: every run against its task's current shipped references (:func:`renormalize_run`).
+    ``label_by``: settings whose runs are grouped apart, as ``algo KEY=VALUE`` (:func:`set_label`): a
+    switch measured against its algorithm's default in one report."""
     groups: Groups = defaultdict(list)
     for run in runs:
         data = load_run(run, renormalize)
         data["identity"] = {**config_identity(run), "references": reference_scale(data["summary"])}
         s = data["summary"]
-        groups[(s["domain"], s["task"], algo_label(s))].append(data)
+        groups[(s["domain"], s["task"], algo_label(s) + set_label(run, label_by))].append(data)
     if not allow_mixed:
         refuse_mixed(groups, "one aggregate")
     return dict(sorted(groups.items()))

@@ -119,9 +119,14 @@ def aggregate_rows(groups: Groups, reps: int = 2000, seed: int = 0) -> list[dict
     return rows
 
 
-def improvement_rows(groups: Groups, reference: str = "hypo", reps: int = 2000, seed: int = 0) -> list[dict[str, Any]]:
-    """The probability that ``reference`` improves on each other algorithm (rliable), per task and across
-    tasks, with 95% stratified-bootstrap intervals."""
+REFERENCES = ("hypo", "mahypo")
+"""The algorithms whose improvement a report measures, the first a task has: HYPO, or HYPO for a team."""
+
+
+def improvement_rows(groups: Groups, references: tuple[str, ...] = REFERENCES, reps: int = 2000,
+                     seed: int = 0) -> list[dict[str, Any]]:
+    """The probability that the task's reference (the first of ``references`` it has runs of) improves on each
+    other algorithm (rliable), per task and across tasks, with 95% stratified-bootstrap intervals."""
     from rliable import library as rly
 
     def row(task: str, algo: str, x: np.ndarray, y: np.ndarray) -> dict[str, Any]:
@@ -132,9 +137,10 @@ def improvement_rows(groups: Groups, reference: str = "hypo", reps: int = 2000, 
 
     rows = []
     for domain, task in sorted({(d, t) for d, t, _ in groups}):
-        ref = groups.get((domain, task, reference))
-        if ref is None:
+        reference = next((a for a in references if (domain, task, a) in groups), None)
+        if reference is None:
             continue
+        ref = groups[(domain, task, reference)]
         for (d, t, algo), runs in groups.items():
             if (d, t) != (domain, task) or algo == reference:
                 continue
@@ -142,7 +148,8 @@ def improvement_rows(groups: Groups, reference: str = "hypo", reps: int = 2000, 
             if np.all(np.isfinite(x)) and np.all(np.isfinite(y)):
                 rows.append(row(f"{domain}/{task}", algo, x, y))
     matrices = cross_task_matrices(groups)
-    if reference in matrices:
+    reference = next((a for a in references if a in matrices), None)
+    if reference is not None:
         for algo, matrix in matrices.items():
             if algo != reference:
                 rows.append(row(f"all {matrix.shape[1]} tasks", algo, matrices[reference], matrix))

@@ -12,7 +12,7 @@ import numpy as np
 
 from hypo_bench.report.figures import plot, plot_profiles
 from hypo_bench.report.runs import Groups, as_float, diverged_lines, partial_lines, provenance_lines
-from hypo_bench.report.stats import IMPROVEMENT_COLUMNS, aggregate_rows, improvement_rows, iqm_interval
+from hypo_bench.report.stats import IMPROVEMENT_COLUMNS, REFERENCES, aggregate_rows, improvement_rows, iqm_interval
 
 HEADER = ["domain/task", "algo", "seeds", "steps", "last-10 mean per seed", "IQM [95% CI]",
           "passed demo + 25 (first step)", "final normalized (mean, min..max)", "final success", "demo", "steps/s"]
@@ -123,8 +123,10 @@ def _renormalized_lines(groups: Groups) -> list[str]:
     return lines
 
 
-def _statistics_lines(aggregates: list[dict[str, Any]], improvements: list[dict[str, Any]]) -> list[str]:
-    """table.md's rliable sections: the aggregates, and HYPO's probabilities of improvement if any."""
+def _statistics_lines(aggregates: list[dict[str, Any]], improvements: list[dict[str, Any]],
+                      team_tasks: tuple[str, ...] = ()) -> list[str]:
+    """table.md's rliable sections: the aggregates, and HYPO's probabilities of improvement if any (on
+    ``team_tasks``, multi-agent HYPO's)."""
     lines = ["## IQM, median and mean (rliable, 95% stratified bootstrap)", ""]
     lines.append(_markdown([{**r, "IQM [CI]": f"{r['IQM']:.1f} [{r['IQM_low']:.1f}, {r['IQM_high']:.1f}]",
                              "median [CI]": f"{r['median']:.1f} [{r['median_low']:.1f}, {r['median_high']:.1f}]",
@@ -134,7 +136,8 @@ def _statistics_lines(aggregates: list[dict[str, Any]], improvements: list[dict[
     if improvements:
         cells = [{**r, "P(HYPO > algo) [CI]": f"{r['P(hypo > algo)']:.2f} [{r['low']:.2f}, {r['high']:.2f}]"}
                  for r in improvements]
-        lines += ["", "## Probability of improvement of HYPO (rliable)", "",
+        team = f"; on {', '.join(team_tasks)}, of `mahypo`" if team_tasks else ""
+        lines += ["", f"## Probability of improvement of HYPO (rliable{team})", "",
                   _markdown(cells, ["task", "algo", "P(HYPO > algo) [CI]"])]
     return lines
 
@@ -152,7 +155,9 @@ def write_report(groups: Groups, out: Path, partial: list[Path], command: str,
     lines = [f"Made by `{command}`.", ""] + provenance_lines([r["path"] for rs in groups.values() for r in rs])
     lines += _renormalized_lines(groups) + partial_lines(partial) + diverged_lines(list(diverged))
     lines += ["## Runs", "", table(groups, markdown=True), ""]
-    lines += _statistics_lines(aggregates, improvements)
+    team_tasks = tuple(sorted({f"{d}/{t}" for d, t, a in groups
+                               if a == REFERENCES[1] and (d, t, REFERENCES[0]) not in groups}))
+    lines += _statistics_lines(aggregates, improvements, team_tasks)
     lines += ["", "![learning curves](curves.png)"]
     if has_profiles:
         lines += ["", "![performance profiles](profiles.png)"]
