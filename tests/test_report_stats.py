@@ -183,6 +183,43 @@ def test_a_switch_is_reported_apart_with_label_by_and_multi_agent_hypo_is_the_re
         assert {row["algo"] for row in csv.DictReader(fh)} == {"mahypo", "mahypo disc_kind=joint", "mappo"}
 
 
+def test_report_folders_keep_their_runs_records_and_pool_into_one_report(tmp_path):
+    # Long runs finish in different sessions, their folders are not kept: each run's report folder is
+    # reported again, pooled, and gives the aggregate the run folders would have given.
+    demos = {"path": "/elsewhere/checkout/hypo_bench/data/mujoco/hopper/demos", "episodes_used": 10}
+    levels = {0: 80.0, 1: 90.0, 2: 70.0}
+    for seed, level in levels.items():
+        _synthetic(tmp_path / "runs", "hopper", "hypo", seed, level, scores=[level - 5] * 3 + [level] * 10,
+                   demos=demos)
+        folder = tmp_path / "runs" / f"hopper-hypo-s{seed}"
+        assert report.main([str(folder), "--out", str(tmp_path / f"seed{seed}")]) == 0
+    assert report.main([str(tmp_path / "runs"), "--out", str(tmp_path / "direct")]) == 0
+    kept = tmp_path / "seed1" / "records" / "hopper-hypo-s1"
+    assert sorted(p.name for p in kept.iterdir()) == ["config.json", "metrics.csv", "summary.json"]
+    assert json.loads((kept / "config.json").read_text())["demos"]["path"] == "hypo_bench/data/mujoco/hopper/demos"
+    # Pooled: the same scores as from the run folders; seed 0 reached twice (its report and a pooled one) once.
+    folders = [str(tmp_path / f"seed{seed}") for seed in levels]
+    assert report.main([*folders, "--out", str(tmp_path / "pooled")]) == 0
+    assert report.main([str(tmp_path / "pooled"), folders[0], "--out", str(tmp_path / "again")]) == 0
+
+    def scores(name):
+        with open(tmp_path / name / "scores.csv", newline="") as fh:
+            return sorted((r["seed"], float(r["last10_normalized"]), r["passed_step"]) for r in csv.DictReader(fh))
+
+    assert scores("pooled") == scores("direct") == scores("again") == [("0", 80.0, "0"), ("1", 90.0, "0"),
+                                                                          ("2", 70.0, "0")]
+    table = (tmp_path / "pooled" / "table.md").read_text()
+    assert "| mujoco/hopper | hypo | 3 | 12,000 |" in table
+    # A report remade from its own records keeps them.
+    assert report.main([str(tmp_path / "pooled"), "--out", str(tmp_path / "pooled")]) == 0
+    assert scores("pooled") == scores("direct")
+    # Two different runs under one name are not pooled silently.
+    other = tmp_path / "other" / "records"
+    _synthetic(other, "hopper", "hypo", 0, 10.0)
+    with pytest.raises(HarnessError, match="two run folders named hopper-hypo-s0"):
+        report.find_runs([tmp_path / "seed0", tmp_path / "other"])
+
+
 def test_a_report_without_hypo_writes_an_empty_improvement_table_not_an_empty_file(tmp_path):
     # A report of baselines only (the dense-core runs) has no probability of improvement to give: a
     # 0-byte improvement.csv made pandas.read_csv raise; the header alone reads as an empty table.

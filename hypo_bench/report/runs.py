@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -40,7 +41,24 @@ def find_runs(paths: list[Path]) -> list[Path]:
         else:
             candidates = sorted(p.parent for p in root.rglob("summary.json"))
         runs += [p for p in candidates if (p / "metrics.csv").is_file()]
-    return runs
+    # One run reached twice (its folder and a report's records of it, or two reports' records) counts once.
+    seen: dict[str, Path] = {}
+    unique = []
+    for run in runs:
+        first = seen.setdefault(run.name, run)
+        if first is run:
+            unique.append(run)
+        elif _summary_text(first) != _summary_text(run):
+            raise HarnessError(f"two run folders named {run.name} with different summaries: {first} and {run}")
+    return unique
+
+
+def _summary_text(run: Path) -> Any:
+    """A run's summary.json as a record (None if unreadable), to tell two copies of one run from two runs."""
+    try:
+        return _shipped_path(json.loads((run / "summary.json").read_text()))
+    except (OSError, ValueError):
+        return None
 
 
 def split_diverged(runs: list[Path]) -> tuple[list[Path], list[tuple[Path, dict[str, Any]]]]:
@@ -228,9 +246,10 @@ def config_identity(run: Path) -> dict[str, Any]:
     except (KeyError, HarnessError):  # an algorithm no longer registered: its record as it stands
         pass
     neutral = neutral_fields(TrainConfig)
-    return {"algo_config": algo_config,
-            "train": {k: v for k, v in train.items() if k not in neutral},
-            "env": record.get("env"), "demos": [demos.get("path"), demos.get("episodes_used")]}
+    # Local paths as a report's records keep them: the same shipped demos from two checkouts are one dataset.
+    return _shipped_path({"algo_config": algo_config,
+                          "train": {k: v for k, v in train.items() if k not in neutral},
+                          "env": record.get("env"), "demos": [demos.get("path"), demos.get("episodes_used")]})
 
 
 def _differences(a: Any, b: Any, prefix: str = "") -> list[str]:
@@ -348,6 +367,59 @@ def provenance_lines(run_dirs: list[Path]) -> list[str]:
         lines.append(f"Resumed after a stop with the simulator states restored ({len(resumed[True])} run(s); "
                      f"the numbers of an uninterrupted run): " + ", ".join(resumed[True]) + ".")
     return lines + [""] if lines else []
+
+
+RECORDS = "records"
+"""A report folder's copy of its runs' records (below it: one folder per run), so that it can be reported
+again, pooled with others, once the run folders are gone."""
+
+
+def _shipped_path(value: Any) -> Any:
+    """A local absolute path in a record as it can be shipped: a path into the project's data from
+    ``hypo_bench/data/`` on, any other by its last part; other values as they are."""
+    if isinstance(value, dict):
+        return {k: _shipped_path(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_shipped_path(v) for v in value]
+    if isinstance(value, str) and value.startswith("/"):
+        head, mark, tail = value.partition("/hypo_bench/data/")
+        return f"hypo_bench/data/{tail}" if mark else Path(value).name
+    return value
+
+
+def write_records(runs: list[Path], folder: Path) -> None:
+    """Copy each run's ``summary.json``, ``config.json`` and the evaluation rows and columns of its
+    ``metrics.csv`` (all a report reads) to ``folder/records/<run>/``, replacing what was there; local
+    paths as :func:`_shipped_path` gives them (the same shipped demos read from two checkouts compare equal)."""
+    copies = {}
+    for run in runs:
+        try:
+            with open(run / "metrics.csv", newline="") as fh:
+                rows = list(csv.DictReader(fh))
+            files = {name: json.loads((run / name).read_text()) for name in ("summary.json", "config.json")
+                     if (run / name).is_file()}
+        except (OSError, ValueError, csv.Error) as exc:
+            raise HarnessError(f"cannot copy the records of {run}: {exc}") from None
+        columns = [c for c in (rows[0] if rows else {}) if c in ("step", "wall_time_s") or c.startswith("eval/")]
+        kept = [{c: r[c] for c in columns} for r in rows if r.get("eval/normalized_score") not in (None, "")]
+        copies[run.name] = (files, columns, kept)
+    fresh = folder / (RECORDS + ".new")
+    shutil.rmtree(fresh, ignore_errors=True)
+    for name, (files, columns, kept) in copies.items():
+        (fresh / name).mkdir(parents=True)
+        for file, record in files.items():
+            (fresh / name / file).write_text(json.dumps(_shipped_path(record), indent=1) + "\n")
+        with open(fresh / name / "metrics.csv", "w", newline="") as fh:
+            writer = csv.DictWriter(fh, columns)
+            writer.writeheader()
+            writer.writerows(kept)
+    # Swapped in whole, after every source was read: a report made from this folder's own records rewrites them.
+    old = folder / (RECORDS + ".old")
+    shutil.rmtree(old, ignore_errors=True)
+    if (folder / RECORDS).exists():
+        (folder / RECORDS).rename(old)
+    fresh.rename(folder / RECORDS)
+    shutil.rmtree(old, ignore_errors=True)
 
 
 def partial_lines(partial: list[Path]) -> list[str]:

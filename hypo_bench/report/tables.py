@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from hypo_bench.report.figures import plot, plot_profiles
-from hypo_bench.report.runs import Groups, as_float, diverged_lines, partial_lines, provenance_lines
+from hypo_bench.report.runs import Groups, as_float, diverged_lines, partial_lines, provenance_lines, write_records
 from hypo_bench.report.stats import IMPROVEMENT_COLUMNS, REFERENCES, aggregate_rows, improvement_rows, iqm_interval
 
 HEADER = ["domain/task", "algo", "seeds", "steps", "last-10 mean per seed", "IQM [95% CI]",
@@ -145,8 +145,10 @@ def _statistics_lines(aggregates: list[dict[str, Any]], improvements: list[dict[
 def write_report(groups: Groups, out: Path, partial: list[Path], command: str,
                  diverged: list[tuple[Path, dict[str, Any]]] = ()) -> None:
     """The report folder: table.md (everything, ready to paste), scores.csv, aggregates.csv,
-    improvement.csv, curves.png, profiles.png; ``diverged`` runs are listed, not averaged."""
+    improvement.csv, curves.png, profiles.png, and the runs' records (:func:`write_records`: the folder
+    can be reported again, alone or pooled with others); ``diverged`` runs are listed, not averaged."""
     out.mkdir(parents=True, exist_ok=True)
+    write_records([r["path"] for rs in groups.values() for r in rs] + [run for run, _ in diverged], out)
     aggregates = aggregate_rows(groups)
     improvements = improvement_rows(groups)
     _write_csvs(groups, out, aggregates, improvements)
