@@ -1,8 +1,9 @@
 """Driving domain: random-action speed per setting, random-policy references, and the task choice.
 
     python benchmarks/driving_speed.py [--seconds 10] [--repeats 3] [--episodes 50] [--parts speed,random,candidates]
+    python benchmarks/driving_speed.py --parts vector      # the envpool backend against highway-env, 8 envs
 
-Three parts, printed as tables:
+Four parts, printed as tables:
 
 * ``speed``: env steps/s with uniform-random actions (resets included, one process) for each driving
   task under a few settings (simulation and policy frequency, vehicle count, rendering: an
@@ -21,6 +22,9 @@ Three parts, printed as tables:
   roundabout-v0) under their own success notions (merge: past the ramp, x > 370 m, no crash;
   highway-fast: its 30 s without a crash; roundabout: onto its exit road within its 11 s, no crash),
   for a random policy and each constant action: why ``highway`` asks for an arrival distance.
+* ``vector`` (not in the default ``--parts``): ``parking`` with walls on 8 envs, envpool's pool
+  (``env.backend=envpool``) against the highway-env adapter's SyncVectorEnv, each through the harness's
+  vector env.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -110,6 +115,49 @@ def measure_speed(seconds: float, repeats: int, tasks: tuple[str, ...] = ("parki
         r = rates[name]
         print(f"{name:<62} {statistics.median(r):>8.1f} {min(r):>5.0f}-{max(r):<5.0f} "
               f"{statistics.median(ratios[name]):>9.4f}", flush=True)
+
+
+VECTOR_ENVS = 8
+"""Envs of the ``vector`` part's vector envs (the training loop's default)."""
+
+
+def vector_rate(envs: gym.vector.VectorEnv, seconds: float) -> float:
+    """Env steps/s (all envs) of a vector env under pre-drawn uniform-random actions, autoresets included."""
+    envs.reset(seed=0)
+    rng = np.random.default_rng(0)
+    actions = rng.uniform(-1, 1, (256, envs.num_envs, 2)).astype(np.float32)
+    n, start = 0, time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        for k in range(32):
+            envs.step(actions[(n + k) % 256])
+        n += 32
+    elapsed = time.perf_counter() - start
+    envs.close()
+    return n * envs.num_envs / elapsed
+
+
+def measure_vector(seconds: float, repeats: int) -> None:
+    """``parking`` with walls (what envpool serves), 8 envs: the envpool backend's pool against Gymnasium's
+    SyncVectorEnv of the highway-env adapter, interleaved, with Hopper-v5 before each row."""
+    from domains.driving import DOMAIN
+
+    _quiet_highway_env()
+    task = DOMAIN.task("parking")
+    rows = {"highway-env (SyncVectorEnv of the adapter)": lambda: task.make_vector(VECTOR_ENVS, add_walls=True),
+            "envpool (env.backend=envpool)": lambda: task.make_vector(VECTOR_ENVS, backend="envpool", add_walls=True)}
+    rates: dict[str, list[float]] = {name: [] for name in rows}
+    hopper = []
+    for _ in range(repeats):
+        for name, make in rows.items():
+            hopper.append(hopper_rate(min(seconds, HOPPER_SECONDS)))
+            rates[name].append(vector_rate(make(), seconds))
+    base = statistics.median(rates[next(iter(rows))])
+    print(f"\nparking, add_walls=true, {VECTOR_ENVS} envs, random actions (Hopper-v5 raw: "
+          f"{statistics.median(hopper):,.0f} steps/s, median of {len(hopper)})")
+    print(f"{'vector env':<48} {'steps/s':>9} {'range':>15} {'x highway-env':>14}")
+    for name, r in rates.items():
+        print(f"{name:<48} {statistics.median(r):>9,.0f} {min(r):>7,.0f}-{max(r):<7,.0f} "
+              f"{statistics.median(r) / base:>14.1f}", flush=True)
 
 
 # ----------------------------------------------------------------------------------------- policies
@@ -278,6 +326,8 @@ def main() -> None:
         measure_random(args.episodes, tuple(args.tasks.split(",")))
     if "candidates" in parts:
         measure_candidates(args.episodes)
+    if "vector" in parts:
+        measure_vector(args.seconds, args.repeats)
 
 
 if __name__ == "__main__":

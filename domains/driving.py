@@ -40,6 +40,9 @@ from domains.base import Domain, DomainError, Task, check_reward_setting, settin
 # any other Dict observation is concatenated in sorted key order.
 GOAL_KEYS = ("observation", "achieved_goal", "desired_goal")
 
+BACKENDS = ("highway-env", "envpool")
+"""Simulators of ``parking`` (``env.backend``)."""
+
 # The typed fields that are highway-env config keys; highway_config may not set them again.
 _TYPED_KEYS = ("simulation_frequency", "policy_frequency", "duration", "vehicles_count", "add_walls")
 
@@ -70,6 +73,9 @@ class ParkingConfig:
     so crashing never ends the episode cheaper than standing still (False: highway-env's reward as is)."""
     highway_config: dict[str, Any] = field(default_factory=dict)
     """Other keys of highway-env's ``ParkingEnv.default_config()``, passed to its ``configure()``."""
+    backend: str = setting("highway-env", choices=BACKENDS, data_neutral=True)
+    """The simulator: highway-env itself, or envpool's C++ port of it (the envpool extra; walls on, no parked
+    cars: ``domains/driving_envpool.py``). The same dynamics and rewards, so the same data."""
 
 
 @dataclass
@@ -318,12 +324,8 @@ class DrivingEnv(gym.Env):
         crashed = bool(base_info["crashed"])
         info = self._progress(obs)
         if self.task == "parking":
-            success = bool(base_info["is_success"]) and not crashed
-            sparse = self.cfg.crash_reward if crashed else (self.cfg.success_reward if success else 0.0)
-            if crashed and self.cfg.crash_charges_time_left:
-                # highway-env's reward is negative every step, so without this a crash (-5 once) ends the
-                # episode cheaper than driving on: a dense PPO expert learned to hit a wall in 15 steps.
-                dense = float(dense) - info["goal_distance"] * max(self.max_episode_steps - self._elapsed, 0)
+            sparse, dense, success = parking_rewards(self.cfg, float(dense), crashed, bool(base_info["is_success"]),
+                                                     info["goal_distance"], self.max_episode_steps - self._elapsed)
         else:
             sparse = 0.0
             if crashed:
@@ -356,6 +358,19 @@ class DrivingEnv(gym.Env):
         return self._base
 
 
+def parking_rewards(cfg: ParkingConfig, dense: float, crashed: bool, parked: bool, goal_distance: float,
+                    steps_left: int) -> tuple[float, float, bool]:
+    """One parking step's sparse reward, dense reward and success, from highway-env's reward (``dense``), its
+    crash and success flags and its weighted goal distance; ``steps_left`` to the time limit."""
+    success = parked and not crashed
+    sparse = cfg.crash_reward if crashed else (cfg.success_reward if success else 0.0)
+    if crashed and cfg.crash_charges_time_left:
+        # highway-env's reward is negative every step, so without this a crash (-5 once) ends the
+        # episode cheaper than driving on: a dense PPO expert learned to hit a wall in 15 steps.
+        dense = dense - goal_distance * max(steps_left, 0)
+    return float(sparse), float(dense), success
+
+
 def make_config(task: str, **config: Any) -> Any:
     """The task's config dataclass from keyword settings; an unknown key is one :class:`DomainError`."""
     if task not in _TASKS:
@@ -374,9 +389,29 @@ def make_config(task: str, **config: Any) -> Any:
 
 
 def make_env(reward: str = "sparse", task: str = "parking", render_mode: str | None = None,
-             **config: Any) -> DrivingEnv:
-    """Entry point Gymnasium calls for ``hypo_bench/Driving<Task>-v0``."""
-    return DrivingEnv(task=task, reward=reward, render_mode=render_mode, config=make_config(task, **config))
+             **config: Any) -> gym.Env:
+    """Entry point Gymnasium calls for ``hypo_bench/Driving<Task>-v0``: a :class:`DrivingEnv`, or on
+    ``backend="envpool"`` a :class:`domains.driving_envpool.EnvpoolParkingEnv`."""
+    cfg = make_config(task, **config)
+    if getattr(cfg, "backend", "highway-env") == "envpool":
+        from domains.driving_envpool import EnvpoolParkingEnv
+
+        return EnvpoolParkingEnv(reward=reward, render_mode=render_mode, config=cfg)
+    return DrivingEnv(task=task, reward=reward, render_mode=render_mode, config=cfg)
+
+
+def make_vector_env(num_envs: int, reward: str = "sparse", task: str = "parking", threads: int = 1,
+                    **config: Any) -> gym.vector.VectorEnv:
+    """Gymnasium's ``vector_entry_point`` for ``hypo_bench/DrivingParking-v0``: on ``backend="envpool"`` one
+    envpool pool of ``num_envs`` (:class:`domains.driving_envpool.EnvpoolParkingVectorEnv`), else Gymnasium's
+    ``SyncVectorEnv`` of :func:`make_env` with same-step autoreset."""
+    cfg = make_config(task, **config)
+    if getattr(cfg, "backend", "highway-env") == "envpool":
+        from domains.driving_envpool import EnvpoolParkingVectorEnv
+
+        return EnvpoolParkingVectorEnv(num_envs, reward=reward, config=cfg, threads=threads)
+    return gym.vector.SyncVectorEnv([lambda: make_env(reward, task, **config) for _ in range(num_envs)],
+                                    autoreset_mode=gym.vector.AutoresetMode.SAME_STEP)
 
 
 def _task(name: str) -> Task:
@@ -390,6 +425,7 @@ def _task(name: str) -> Task:
         kwargs={"task": name},
         references=None,  # measured references ship with the harness's data
         config_class=config_class,
+        vector_entry_point="domains.driving:make_vector_env" if name == "parking" else None,
     )
 
 

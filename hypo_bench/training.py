@@ -203,6 +203,8 @@ class Trainer:
     def _sim_states(self) -> list[Any] | None:
         if all(callable(getattr(self.envs, hook, None)) for hook in VECTOR_SIM_STATE_HOOKS):
             return self.envs.get_sim_states()
+        if not hasattr(self.envs, "envs"):  # a task's own vector env without the hooks
+            return None
         envs = [env.unwrapped for env in self.envs.envs]
         if not all(callable(getattr(env, hook, None)) for env in envs for hook in SIM_STATE_HOOKS):
             return None
@@ -239,6 +241,9 @@ class Trainer:
             raise HarnessError(f"the checkpoint holds {len(sim_states)} env states for {self.config.num_envs} envs")
         if all(callable(getattr(self.envs, hook, None)) for hook in VECTOR_SIM_STATE_HOOKS):
             self.envs.set_sim_states(sim_states)
+        elif not hasattr(self.envs, "envs"):
+            raise HarnessError("the checkpoint holds env states and this task's vector env cannot take them "
+                               "(resume with the settings it was made with)")
         else:
             for env, sim_state in zip((env.unwrapped for env in self.envs.envs), sim_states, strict=True):
                 env.set_sim_state(sim_state)
