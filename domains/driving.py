@@ -69,8 +69,14 @@ class ParkingConfig:
     crash_reward: float = sparse_setting(-1.0)
     """Sparse reward on the step the car hits a wall or a parked vehicle (the episode ends)."""
     crash_charges_time_left: bool = True
-    """Dense reward: a crash also costs the steps left to the time limit at the crash step's goal distance,
+    """Dense reward: a crash also costs the steps left to the time limit at the crash step's per-step cost,
     so crashing never ends the episode cheaper than standing still (False: highway-env's reward as is)."""
+    heading_weight: float = setting(0.0, low=0)
+    """Dense reward: a further cost per step of this weight times the heading error (``|cos h - cos h_goal| +
+    |sin h - sin h_goal|``, 0 to 2.8); highway-env's own weight on it is 0.02 under a square root, so a car
+    standing in the spot reversed costs only 0.2 a step (docs/driving.md)."""
+    success_bonus: float = setting(0.0, low=0)
+    """Dense reward added on the step the car is parked (highway-env's success test)."""
     highway_config: dict[str, Any] = field(default_factory=dict)
     """Other keys of highway-env's ``ParkingEnv.default_config()``, passed to its ``configure()``."""
     backend: str = setting("highway-env", choices=BACKENDS, data_neutral=True)
@@ -325,7 +331,8 @@ class DrivingEnv(gym.Env):
         info = self._progress(obs)
         if self.task == "parking":
             sparse, dense, success = parking_rewards(self.cfg, float(dense), crashed, bool(base_info["is_success"]),
-                                                     info["goal_distance"], self.max_episode_steps - self._elapsed)
+                                                     info["goal_distance"], self.max_episode_steps - self._elapsed,
+                                                     heading_error(self.flatten(obs)))
         else:
             sparse = 0.0
             if crashed:
@@ -358,16 +365,28 @@ class DrivingEnv(gym.Env):
         return self._base
 
 
+def heading_error(obs: np.ndarray) -> float:
+    """``|cos h - cos h_goal| + |sin h - sin h_goal|`` of a flat parking observation (the car's cosine and sine
+    at 4 and 5, the goal's at 16 and 17)."""
+    car, goal = np.asarray(obs[4:6], np.float64), np.asarray(obs[16:18], np.float64)
+    return float(abs(car[0] - goal[0]) + abs(car[1] - goal[1]))
+
+
 def parking_rewards(cfg: ParkingConfig, dense: float, crashed: bool, parked: bool, goal_distance: float,
-                    steps_left: int) -> tuple[float, float, bool]:
+                    steps_left: int, heading: float = 0.0) -> tuple[float, float, bool]:
     """One parking step's sparse reward, dense reward and success, from highway-env's reward (``dense``), its
-    crash and success flags and its weighted goal distance; ``steps_left`` to the time limit."""
+    crash and success flags, its weighted goal distance and the :func:`heading_error`; ``steps_left`` to the
+    time limit."""
     success = parked and not crashed
     sparse = cfg.crash_reward if crashed else (cfg.success_reward if success else 0.0)
+    heading_cost = cfg.heading_weight * heading
+    dense -= heading_cost
     if crashed and cfg.crash_charges_time_left:
         # highway-env's reward is negative every step, so without this a crash (-5 once) ends the
         # episode cheaper than driving on: a dense PPO expert learned to hit a wall in 15 steps.
-        dense = dense - goal_distance * max(steps_left, 0)
+        dense -= (goal_distance + heading_cost) * max(steps_left, 0)
+    if success:
+        dense += cfg.success_bonus
     return float(sparse), float(dense), success
 
 

@@ -27,6 +27,7 @@ from gymnasium.vector.utils import batch_space
 
 from domains import base
 from domains.base import DomainError
+from domains.driving import GOAL_KEYS, DrivingEnv, ParkingConfig, heading_error, parking_rewards
 
 ENVPOOL_TASK = "Parking-v0"
 """envpool's id of highway-env's ``parking-v0``."""
@@ -64,8 +65,6 @@ class _Parking:
     highway-env env built with the same settings), and building a pool."""
 
     def __init__(self, reward: str, config: Any) -> None:
-        from domains.driving import DrivingEnv
-
         base.check_reward_setting(reward)
         check_envpool_config(config)
         self.envpool = _envpool()
@@ -92,8 +91,6 @@ class _Parking:
 
     def flatten(self, obs: dict[str, np.ndarray]) -> np.ndarray:
         """Rows of envpool's Dict observation as DrivingEnv's flat float32 vectors, ``[N, 18]``."""
-        from domains.driving import GOAL_KEYS
-
         return np.concatenate([np.asarray(obs[k], dtype=np.float32) for k in GOAL_KEYS], axis=1)
 
     def goal_distance(self, obs: dict[str, np.ndarray]) -> np.ndarray:
@@ -118,8 +115,6 @@ class EnvpoolParkingEnv(gym.Env):
     def __init__(self, reward: str = "sparse", render_mode: str | None = None, config: Any = None) -> None:
         if render_mode is not None:
             raise DomainError("env.backend=envpool does not render: use the highway-env backend to draw")
-        from domains.driving import ParkingConfig
-
         self._parking = _Parking(reward, config if config is not None else ParkingConfig(add_walls=True))
         self.cfg = self._parking.cfg
         self.task = "parking"
@@ -144,17 +139,16 @@ class EnvpoolParkingEnv(gym.Env):
     def step(self, action):
         if self._pool is None:
             raise gym.error.ResetNeeded("Cannot call env.step() before calling env.reset()")
-        from domains.driving import parking_rewards
-
         action, clipped = base.check_action("driving/parking", self.action_space, action)
         self._clip_count += clipped
         obs, dense, terminated, truncated, pool_info = self._pool.step(np.asarray(action, np.float32)[None])
         self._elapsed += 1
         goal_distance = float(self._parking.goal_distance(obs)[0])
         crashed = bool(pool_info["crashed"][0])
+        flat = self._parking.flatten(obs)[0]
         sparse, dense_value, success = parking_rewards(
             self.cfg, float(dense[0]), crashed, bool(pool_info["is_success"][0]), goal_distance,
-            self.max_episode_steps - self._elapsed)
+            self.max_episode_steps - self._elapsed, heading_error(flat))
         terminated = bool(terminated[0])
         truncated = (bool(truncated[0]) or self._elapsed >= self.max_episode_steps) and not terminated
         info = {"goal_distance": goal_distance, "sparse_reward": sparse, "dense_reward": dense_value,
@@ -162,7 +156,7 @@ class EnvpoolParkingEnv(gym.Env):
         if terminated or truncated:
             info["is_success"] = success
         reward = sparse if self.reward_setting == "sparse" else dense_value
-        return self._parking.flatten(obs)[0], reward, terminated, truncated, info
+        return flat, reward, terminated, truncated, info
 
     def close(self) -> None:
         self._pool = None
@@ -175,8 +169,6 @@ class EnvpoolParkingVectorEnv(gym.vector.VectorEnv):
     def __init__(self, num_envs: int, reward: str = "sparse", config: Any = None, threads: int = 1) -> None:
         if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
             raise DomainError(f"num_envs must be a positive whole number, got {num_envs!r}")
-        from domains.driving import ParkingConfig
-
         self._parking = _Parking(reward, config if config is not None else ParkingConfig(add_walls=True))
         self.cfg = self._parking.cfg
         self.reward_setting = reward
@@ -235,8 +227,6 @@ class EnvpoolParkingVectorEnv(gym.vector.VectorEnv):
     def step(self, actions: Any):
         if self._pool is None:
             raise gym.error.ResetNeeded("Cannot call env.step() before calling env.reset()")
-        from domains.driving import parking_rewards
-
         actions = self._check_actions(actions)
         obs, dense, terminated, truncated, pool_info = self._pool.step(actions)
         self._elapsed += 1
@@ -245,13 +235,13 @@ class EnvpoolParkingVectorEnv(gym.vector.VectorEnv):
         crashed = np.asarray(pool_info["crashed"], dtype=bool)
         parked = np.asarray(pool_info["is_success"], dtype=bool)
         sparse, dense_values, success = np.zeros(n), np.zeros(n), np.zeros(n, dtype=bool)
+        flat = self._parking.flatten(obs)
         for i in range(n):
             sparse[i], dense_values[i], success[i] = parking_rewards(
                 self.cfg, float(dense[i]), bool(crashed[i]), bool(parked[i]), float(goal_distance[i]),
-                self.max_episode_steps - int(self._elapsed[i]))
+                self.max_episode_steps - int(self._elapsed[i]), heading_error(flat[i]))
         terminated = np.asarray(terminated, dtype=bool).copy()
         truncated = (np.asarray(truncated, dtype=bool) | (self._elapsed >= self.max_episode_steps)) & ~terminated
-        flat = self._parking.flatten(obs)
         step_info = {"goal_distance": goal_distance, "sparse_reward": sparse, "dense_reward": dense_values,
                      "crashed": crashed, "speed": np.asarray(pool_info["speed"], np.float64),
                      base.ACTION_CLIP_COUNT: self._clip_count.copy()}

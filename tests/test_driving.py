@@ -381,3 +381,23 @@ def test_building_stepping_and_rendering_print_nothing():
                                if k not in ("DISPLAY", "WAYLAND_DISPLAY", "SDL_VIDEODRIVER", "PYTHONWARNINGS")})
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert proc.stdout == "" and proc.stderr == "", (proc.stdout, proc.stderr)
+
+
+def test_parking_rewards_heading_term_crash_charge_and_success_bonus():
+    # By hand: highway-env's reward -0.3 at goal distance 0.3; the car reversed against a goal facing +y
+    # (cos 0, sin 1 against cos 0, sin -1): heading error 2; weight 0.5 costs 1 a step.
+    from domains.driving import heading_error, make_config, parking_rewards
+
+    obs = np.zeros(18, np.float32)
+    obs[4:6], obs[16:18] = (0.0, -1.0), (0.0, 1.0)
+    assert heading_error(obs) == 2.0
+    cfg = make_config("parking", heading_weight=0.5, success_bonus=10.0)
+    assert parking_rewards(cfg, -0.3, False, False, 0.3, 50, 2.0) == (0.0, pytest.approx(-1.3), False)
+    # A crash with 50 steps left: the step's cost (0.3 + 1) for each of them, and the sparse -1.
+    assert parking_rewards(cfg, -5.3, True, False, 0.3, 50, 2.0) == (-1.0, pytest.approx(-5.3 - 1 - 1.3 * 50), False)
+    # Parked: +1 sparse, the bonus on the dense reward; a crash on the same step is no success.
+    assert parking_rewards(cfg, -0.05, False, True, 0.05, 50, 0.1) == (1.0, pytest.approx(-0.05 - 0.05 + 10), True)
+    assert parking_rewards(cfg, -5.05, True, True, 0.05, 0, 0.1)[2] is False
+    # The defaults are the reward as it was (no heading term, no bonus).
+    default = make_config("parking")
+    assert parking_rewards(default, -0.3, False, True, 0.3, 50, 2.0) == (1.0, -0.3, True)

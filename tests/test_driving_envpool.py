@@ -33,12 +33,13 @@ def _start_highway_env_at(highway: object, obs: np.ndarray) -> np.ndarray:
     return highway.flatten(base.observation_type.observe())
 
 
-@pytest.mark.parametrize("reward", ["dense", "sparse"])
-def test_envpool_steps_as_highway_env_does_through_resets(reward):
+@pytest.mark.parametrize(("reward", "shaping"), [("dense", {}), ("sparse", {}),
+                                               ("dense", {"heading_weight": 0.5, "success_bonus": 5.0})])
+def test_envpool_steps_as_highway_env_does_through_resets(reward, shaping):
     # Six episodes, seeded and continued: random steering (reaches the 8 s time limit) and full throttle
     # (into a wall: the crash, its -1 and the dense charge for the steps left).
-    pool = make_env(reward=reward, backend="envpool", duration=8, **WALLS)
-    highway = make_env(reward=reward, duration=8, **WALLS)
+    pool = make_env(reward=reward, backend="envpool", duration=8, **WALLS, **shaping)
+    highway = make_env(reward=reward, duration=8, **WALLS, **shaping)
     rng = np.random.default_rng(0)
     ends = []
     for episode in range(6):
