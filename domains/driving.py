@@ -77,6 +77,9 @@ class ParkingConfig:
     standing in the spot reversed costs only 0.2 a step (docs/driving.md)."""
     success_bonus: float = setting(0.0, low=0)
     """Dense reward added on the step the car is parked (highway-env's success test)."""
+    crash_penalty: float = setting(0.0, low=0)
+    """Dense reward: a further cost on the step the car crashes (highway-env's own is 5; the time-left charge
+    is small for a crash next to the spot)."""
     highway_config: dict[str, Any] = field(default_factory=dict)
     """Other keys of highway-env's ``ParkingEnv.default_config()``, passed to its ``configure()``."""
     backend: str = setting("highway-env", choices=BACKENDS, data_neutral=True)
@@ -385,6 +388,8 @@ def parking_rewards(cfg: ParkingConfig, dense: float, crashed: bool, parked: boo
         # highway-env's reward is negative every step, so without this a crash (-5 once) ends the
         # episode cheaper than driving on: a dense PPO expert learned to hit a wall in 15 steps.
         dense -= (goal_distance + heading_cost) * max(steps_left, 0)
+    if crashed:
+        dense -= cfg.crash_penalty
     if success:
         dense += cfg.success_bonus
     return float(sparse), float(dense), success

@@ -391,10 +391,11 @@ def test_parking_rewards_heading_term_crash_charge_and_success_bonus():
     obs = np.zeros(18, np.float32)
     obs[4:6], obs[16:18] = (0.0, -1.0), (0.0, 1.0)
     assert heading_error(obs) == 2.0
-    cfg = make_config("parking", heading_weight=0.5, success_bonus=10.0)
+    cfg = make_config("parking", heading_weight=0.5, success_bonus=10.0, crash_penalty=7.0)
     assert parking_rewards(cfg, -0.3, False, False, 0.3, 50, 2.0) == (0.0, pytest.approx(-1.3), False)
-    # A crash with 50 steps left: the step's cost (0.3 + 1) for each of them, and the sparse -1.
-    assert parking_rewards(cfg, -5.3, True, False, 0.3, 50, 2.0) == (-1.0, pytest.approx(-5.3 - 1 - 1.3 * 50), False)
+    # A crash with 50 steps left: the step's cost (0.3 + 1) for each of them, the penalty, the sparse -1.
+    crash = parking_rewards(cfg, -5.3, True, False, 0.3, 50, 2.0)
+    assert crash == (-1.0, pytest.approx(-5.3 - 1 - 1.3 * 50 - 7), False)
     # Parked: +1 sparse, the bonus on the dense reward; a crash on the same step is no success.
     assert parking_rewards(cfg, -0.05, False, True, 0.05, 50, 0.1) == (1.0, pytest.approx(-0.05 - 0.05 + 10), True)
     assert parking_rewards(cfg, -5.05, True, True, 0.05, 0, 0.1)[2] is False
