@@ -395,3 +395,31 @@ def check_action(task: str, space: gym.Space, action: Any) -> tuple[Any, bool]:
             raise action_error(task, action, space, "is not an integer in range")
         return action, False
     return action, False
+
+
+def check_action_batch(task: str, space: gym.Space, batch_space: gym.Space, actions: Any,
+                       clip_counts: np.ndarray) -> np.ndarray:
+    """A task's own vector env's ``actions``, one :func:`check_action` per row (as each env of Gymnasium's
+    ``SyncVectorEnv`` checks its own), stacked; ``clip_counts[i]`` counts row ``i``'s clipped steps."""
+    try:
+        rows = list(actions)
+    except TypeError:
+        raise action_error(task, actions, batch_space, "is not a batch of actions") from None
+    if len(rows) != len(clip_counts):
+        raise action_error(task, actions, batch_space, f"holds {len(rows)} actions, not {len(clip_counts)}")
+    checked = []
+    for i, row in enumerate(rows):
+        action, clipped = check_action(task, space, row)
+        clip_counts[i] += clipped
+        checked.append(action)
+    return np.stack(checked)
+
+
+def merged_info(values: Mapping[str, np.ndarray], mask: np.ndarray, dtypes: Mapping[str, Any]) -> dict[str, np.ndarray]:
+    """Gymnasium's ``SyncVectorEnv`` merged ``info`` of the envs in ``mask``: each key's values there (zero
+    elsewhere) in the single env's batched dtype (``dtypes``), and its ``_key`` mask."""
+    out: dict[str, np.ndarray] = {}
+    for key, value in values.items():
+        out[key] = np.where(mask, value, 0).astype(dtypes[key])
+        out[f"_{key}"] = mask.copy()
+    return out

@@ -188,21 +188,9 @@ class EnvpoolParkingVectorEnv(gym.vector.VectorEnv):
 
     def _check_actions(self, actions: Any) -> np.ndarray:
         """The actions each env steps with (``domains.base.check_action`` per row), clip counts updated."""
-        space, n = self.single_action_space, self.num_envs
-        try:
-            rows = list(actions)
-        except TypeError:
-            raise base.action_error("driving/parking", actions, self.action_space,
-                                    "is not a batch of actions") from None
-        if len(rows) != n:
-            raise base.action_error("driving/parking", actions, self.action_space,
-                                    f"holds {len(rows)} actions, not {n}")
-        checked = []
-        for i, row in enumerate(rows):
-            action, clipped = base.check_action("driving/parking", space, row)
-            self._clip_count[i] += clipped
-            checked.append(np.asarray(action, np.float32))
-        return np.stack(checked)
+        checked = base.check_action_batch("driving/parking", self.single_action_space, self.action_space, actions,
+                                          self._clip_count)
+        return checked.astype(np.float32)
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
         if seed is not None and not isinstance(seed, int):
@@ -271,11 +259,6 @@ class EnvpoolParkingVectorEnv(gym.vector.VectorEnv):
         self._pool = None
 
 
+
 def _masked(values: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, np.ndarray]:
-    """SyncVectorEnv's merged info of the envs in ``mask``: each key's values there (zero elsewhere) and its
-    ``_key`` mask."""
-    out: dict[str, np.ndarray] = {}
-    for key, value in values.items():
-        out[key] = np.where(mask, value, 0).astype(_INFO_TYPES[key])
-        out[f"_{key}"] = mask.copy()
-    return out
+    return base.merged_info(values, mask, _INFO_TYPES)

@@ -219,18 +219,7 @@ class SparseLocomotionVectorEnv(gym.vector.VectorEnv):
         if type(actions) is np.ndarray and actions.shape == (n, *space.shape) and actions.dtype.kind == "f":
             if np.all(actions >= space.low) and np.all(actions <= space.high):  # the common case, as it is
                 return actions
-        try:
-            rows = list(actions)
-        except TypeError:
-            raise base.action_error(self.task_name, actions, self.action_space, "is not a batch of actions") from None
-        if len(rows) != n:
-            raise base.action_error(self.task_name, actions, self.action_space, f"holds {len(rows)} actions, not {n}")
-        checked = []
-        for i, row in enumerate(rows):
-            action, clipped = base.check_action(self.task_name, space, row)
-            self._clip_count[i] += clipped
-            checked.append(action)
-        return np.stack(checked)
+        return base.check_action_batch(self.task_name, space, self.action_space, actions, self._clip_count)
 
     def _physics(self, indices: Any, actions: np.ndarray) -> None:
         model, skip = self.model, self.robot.frame_skip
@@ -311,13 +300,7 @@ class SparseLocomotionVectorEnv(gym.vector.VectorEnv):
 
     @staticmethod
     def _masked(values: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, np.ndarray]:
-        """SyncVectorEnv's merged info of the envs in ``mask``: each key's values there (zero elsewhere) and its
-        ``_key`` mask."""
-        out: dict[str, np.ndarray] = {}
-        for key, value in values.items():
-            out[key] = np.where(mask, value, 0).astype(_INFO_TYPES[key])
-            out[f"_{key}"] = mask.copy()
-        return out
+        return base.merged_info(values, mask, _INFO_TYPES)
 
     def _sparse(self, progress: np.ndarray) -> np.ndarray:
         if self.sparse_mode == "indicator":
