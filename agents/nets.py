@@ -85,9 +85,37 @@ def layer_init(layer: nn.Linear, gain: float = math.sqrt(2.0)) -> nn.Linear:
 
 
 ACTIVATIONS = {"tanh": nn.Tanh, "relu": nn.ReLU}
+_TORCH_ACTIVATIONS = {nn.Tanh: torch.tanh, nn.ReLU: torch.relu}
 
 
-def mlp(in_dim: int, hidden: Sequence[int], out_dim: int, activation: str = "tanh", out_gain: float = 1.0):
+class MLP(nn.Sequential):
+    """An :func:`mlp`: a ``Sequential`` of ``Linear`` and activation layers (its state-dict keys) whose
+    forward calls ``linear`` and the activation directly. Each submodule call costs a few microseconds of
+    Python, which on a minibatch of 64 is a measurable share of the update; the arithmetic is the same
+    operations on the same tensors, so the numbers are the same to the bit."""
+
+    def __init__(self, *layers: nn.Module) -> None:
+        super().__init__(*layers)
+        self._steps: list | None = None
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self._steps is None:
+            self._steps = [(m.weight, m.bias) if isinstance(m, nn.Linear) else _TORCH_ACTIVATIONS[type(m)]
+                           for m in self]
+        for step in self._steps:
+            x = nn.functional.linear(x, step[0], step[1]) if isinstance(step, tuple) else step(x)
+        return x
+
+    def __setstate__(self, state: dict) -> None:
+        super().__setstate__(state)
+        self._steps = None
+
+    def _apply(self, fn, recurse: bool = True):  # noqa: ANN001, ANN202 - torch's signature
+        self._steps = None  # .to() / .float() may replace the parameters: rebuild from the layers
+        return super()._apply(fn, recurse)
+
+
+def mlp(in_dim: int, hidden: Sequence[int], out_dim: int, activation: str = "tanh", out_gain: float = 1.0) -> MLP:
     """``Linear + activation`` per hidden layer, then a linear output layer."""
     if activation not in ACTIVATIONS:
         raise ValueError(f"unknown activation {activation!r} (valid: {', '.join(ACTIVATIONS)})")
@@ -97,7 +125,7 @@ def mlp(in_dim: int, hidden: Sequence[int], out_dim: int, activation: str = "tan
         layers += [layer_init(nn.Linear(last, width)), ACTIVATIONS[activation]()]
         last = width
     layers.append(layer_init(nn.Linear(last, out_dim), gain=out_gain))
-    return nn.Sequential(*layers)
+    return MLP(*layers)
 
 
 # --------------------------------------------------------------------------------------------

@@ -109,6 +109,10 @@ class PPOHooks:
         return torch.zeros(()), {}
 
 
+PPO_LOSS_METRICS = ("losses/policy_loss", "losses/value_loss", "losses/entropy", "losses/approx_kl", "losses/clipfrac")
+"""The metrics every minibatch step returns, in :meth:`PPO.minibatch_step`'s order."""
+
+
 class PPO(PPOHooks, ActorAlgorithm):
     """Proximal policy optimization (clipped surrogate, GAE, truncation bootstrapping)."""
 
@@ -272,12 +276,10 @@ class PPO(PPOHooks, ActorAlgorithm):
         self.optimizer.step()
         with torch.no_grad():
             approx_kl = ((log_ratio.exp() - 1) - log_ratio).mean()
+            # one conversion for the five (each .item() is a separate call); the same float32 values
+            values = torch.stack([pg_loss, v_loss, entropy, approx_kl, clipfrac]).tolist()
         return {
-            "losses/policy_loss": pg_loss.item(),
-            "losses/value_loss": v_loss.item(),
-            "losses/entropy": entropy.item(),
-            "losses/approx_kl": approx_kl.item(),
-            "losses/clipfrac": clipfrac.item(),
+            **dict(zip(PPO_LOSS_METRICS, values, strict=True)),
             **{k: float(v) for k, v in extra_metrics.items()},
         }
 

@@ -5,9 +5,9 @@
     python benchmarks/numbers_unchanged.py --compare /tmp/before /tmp/after
 
 Each run goes through the real CLI (``python -m hypo_bench.run``): HYPO on every domain, PPO, BC, GAIL,
-POfD and LOGO on Hopper, dense PPO on football, and the demo pipeline on Hopper. ``fingerprint.json``
-holds every metrics.csv column except the timing ones (wall time, steps/s), and the demo pipeline's
-references; ``--compare`` lists every value that differs and exits 1 if any does.
+POfD and LOGO on Hopper, dense PPO on football, multi-agent HYPO and MAPPO on breakthrough-ma, and the demo
+pipeline on Hopper. ``fingerprint.json`` holds every metrics.csv column except the timing ones (wall time,
+steps/s), and the demo pipeline's references; ``--compare`` lists every value that differs and exits 1 if any does.
 """
 
 from __future__ import annotations
@@ -37,6 +37,8 @@ RUNS: dict[str, list[str]] = {
     "football-ppo-dense": ["--domain", "football", "--algo", "ppo", "--reward", "dense", "--steps", "8192"],
     "uav-hypo": ["--domain", "uav", "--algo", "hypo", "--steps", "4096"],
     "driving-hypo": ["--domain", "driving", "--algo", "hypo", "--steps", "4096"],
+    "football-ma-mahypo": ["--domain", "football", "--task", "breakthrough-ma", "--algo", "mahypo", "--steps", "8192"],
+    "football-ma-mappo": ["--domain", "football", "--task", "breakthrough-ma", "--algo", "mappo", "--steps", "8192"],
 }
 DEMOS = ["--domain", "mujoco", "--task", "hopper", "--steps", "4096", "--episodes", "2", "--reference-episodes",
          "2", "--candidate-episodes", "2", "--eval-every", "2048", "--eval-early-until", "0"]

@@ -282,3 +282,67 @@ def test_closed_form_gaussian_loss_matches_autograd(per_dim_ratio, clip_vloss, a
     torch.testing.assert_close(loss_b, loss_a)
     for a, b in zip(grads_a, grads_b, strict=True):
         torch.testing.assert_close(b, a, atol=1e-6, rtol=1e-5)
+
+
+def test_mlp_forward_is_the_sequential_forward_to_the_bit_through_training_and_copies():
+    """The MLP calls ``linear`` and the activation itself: it must keep seeing the live parameters after
+    FlatAdam moves them into its flat buffer and steps them, after ``load_state_dict``, in a deep copy and
+    after a dtype change, and give exactly what ``nn.Sequential`` gives on the same layers."""
+    import copy
+
+    from agents.nets import mlp
+    from agents.optim import FlatAdam
+
+    torch.manual_seed(0)
+    for activation in ("tanh", "relu"):
+        net = mlp(5, (8, 8), 2, activation)
+        x = torch.randn(16, 5)
+
+        def sequential(module, inputs):
+            return torch.nn.Sequential.forward(module, inputs)
+
+        assert torch.equal(net(x), sequential(net, x))
+        opt = FlatAdam(net.parameters(), lr=0.05)  # re-points every parameter's data at the flat buffer
+        for _ in range(3):
+            opt.zero_grad()
+            net(x).pow(2).mean().backward()
+            opt.step()
+            assert torch.equal(net(x), sequential(net, x))
+        other = mlp(5, (8, 8), 2, activation)
+        other(x)  # built its steps before the load
+        other.load_state_dict(net.state_dict())
+        assert torch.equal(other(x), net(x))
+        twin = copy.deepcopy(net)
+        with torch.no_grad():
+            twin[0].weight.add_(1.0)
+        assert torch.equal(net(x), sequential(net, x)) and not torch.equal(twin(x), net(x))
+        assert torch.equal(twin(x), sequential(twin, x))
+        net.double()
+        assert net(x.double()).dtype == torch.float64
+        assert torch.equal(net(x.double()), sequential(net, x.double()))
+
+
+def test_minibatch_step_reports_each_loss_under_its_own_name():
+    """The five losses leave the step as one converted list: each must keep its name (by hand here, on the
+    nets as they were before the step)."""
+    torch.manual_seed(0)
+    algo = _ppo(norm_adv=False)
+    n = 8
+    mb = {"obs": torch.randn(n, 3), "actions": torch.randn(n, 2), "returns": torch.randn(n) * 3.0,
+          "old_values": torch.zeros(n), "advantages": torch.randn(n)}
+    with torch.no_grad():
+        dist = algo.actor(mb["obs"])
+        mb["old_log_probs"] = dist.log_prob(mb["actions"]) - 0.3  # ratio e^0.3: outside the clip range
+        ratio = torch.exp(dist.log_prob(mb["actions"]) - mb["old_log_probs"])
+        adv = mb["advantages"]
+        policy = torch.maximum(-adv * ratio, -adv * torch.clamp(ratio, 0.8, 1.2)).mean().item()
+        value = 0.5 * ((algo.critic(mb["obs"]) - mb["returns"]) ** 2).mean().item()
+        entropy = dist.entropy().mean().item()  # summed over the action dimensions (average_action_dims off)
+        log_ratio = torch.full((n,), 0.3)
+        kl = ((log_ratio.exp() - 1) - log_ratio).mean().item()
+    metrics = algo.minibatch_step(mb)
+    assert metrics["losses/policy_loss"] == pytest.approx(policy, rel=1e-5)
+    assert metrics["losses/value_loss"] == pytest.approx(value, rel=1e-5)
+    assert metrics["losses/entropy"] == pytest.approx(entropy, rel=1e-5)
+    assert metrics["losses/approx_kl"] == pytest.approx(kl, rel=1e-4)
+    assert metrics["losses/clipfrac"] == 1.0
