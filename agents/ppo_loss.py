@@ -60,11 +60,12 @@ class GaussianPPOLoss(torch.autograd.Function):
             adv = advantages
             count = batch
         ratio = torch.exp(log_ratio)
-        unclipped = -adv * ratio
-        clipped = -adv * torch.clamp(ratio, 1.0 - clip_coef, 1.0 + clip_coef)
+        neg_adv = -adv
+        unclipped = neg_adv * ratio
+        clipped = neg_adv * torch.clamp(ratio, 1.0 - clip_coef, 1.0 + clip_coef)
         policy_loss = torch.maximum(unclipped, clipped).mean()
         # dL/dlog pi: the unclipped term carries the gradient where it is the larger one.
-        g_lp = torch.where(unclipped >= clipped, -adv * ratio, 0.0) / count
+        g_lp = torch.where(unclipped >= clipped, unclipped, 0.0) / count
         if not per_dim_ratio:
             g_lp = g_lp.unsqueeze(-1)
         grad_mean = g_lp * z * inv_std
