@@ -2,7 +2,8 @@
 
 Two tasks over highway-env 1.12.2 (pinned), each a :class:`DrivingEnv` with a typed config:
 
-* ``parking`` (default): highway-env's ``parking-v0`` (continuous acceleration and steering). Sparse:
+* ``parking`` (default): highway-env's ``parking-v0`` (continuous acceleration and steering) on its walled
+  lot, 40 s at 3 decisions a second. Sparse:
   +1 on the step the car is parked (highway-env's success test; the episode ends), -1 on a crash (the
   episode ends), 0 otherwise. Dense: highway-env's own reward (minus the weighted goal distance per step,
   -5 on a crash), and a crash also costs the goal distance for every step left to the time limit (with
@@ -17,7 +18,7 @@ desired_goal``; highway: the 5 x 5 Kinematics table row by row); see :class:`Dri
 
 Settings chosen by measurement (``benchmarks/driving_speed.py``): why ``highway`` and not merge or
 roundabout (a random policy or one constant action solves those), the vehicle count and frequencies
-kept, parking's 20 s limit and no walls, the speed, and the shipped data: docs/driving.md (its tables,
+kept, parking's walled lot, 40 s limit and 3 Hz, the speed, and the shipped data: docs/driving.md (its tables,
 and "Why these settings").
 """
 
@@ -55,15 +56,16 @@ class ParkingConfig:
 
     simulation_frequency: int = setting(15, low=1, high=1000)
     """Simulation steps per second (highway-env's parking: 15); a multiple of ``policy_frequency``."""
-    policy_frequency: int = setting(5, low=1, high=1000)
-    """Agent decisions per second (highway-env's parking: 5)."""
-    duration: float = setting(20.0, low=0, low_open=True)
-    """Time limit in simulated seconds, a truncation (highway-env's parking: 100): 20 s are 100 steps at 5 Hz."""
+    policy_frequency: int = setting(3, low=1, high=1000)
+    """Agent decisions per second (highway-env's parking: 5); 3: fewer decisions an episode, which a demo-guided
+    learner turns into parks where at 5 it does not (docs/driving.md)."""
+    duration: float = setting(40.0, low=0, low_open=True)
+    """Time limit in simulated seconds, a truncation (highway-env's parking: 100): 40 s are 120 steps at 3 Hz,
+    time for a car that starts facing away to turn within the walls."""
     vehicles_count: int = setting(0, low=0, high=200)
     """Parked vehicles in random spots (highway-env's parking: 0; its parking-parked-v0: 10)."""
-    add_walls: bool = False
-    """Walls around the lot (highway-env's parking: on). Off: with them a dense PPO expert learned to crash
-    into them (docs/driving.md; highway-env issue #473)."""
+    add_walls: bool = True
+    """Walls around the lot (highway-env's parking: on); a crash into one ends the episode."""
     success_reward: float = sparse_setting(1.0)
     """Sparse reward on the step the car is parked (highway-env's success test; the episode ends)."""
     crash_reward: float = sparse_setting(-1.0)

@@ -2,7 +2,7 @@
 
 envpool 1.2.5 (the ``envpool`` extra) steps ``Parking-v0`` in C++, with highway-env 1.12.2's kinematics,
 observation, reward and success test, at about 280 times highway-env's rate. What it cannot do decides what
-it serves: its lot always has walls (``env.add_walls=true`` is required), it has no parked cars, no other
+it serves: its lot always has walls (``env.add_walls=false`` is refused), it has no parked cars, no other
 highway-env config keys and no rendering; and it draws its resets from its own generator, so a seed gives
 other episodes than highway-env's (equal dynamics, other start states: ``tests/test_driving_envpool.py``
 copies envpool's start into highway-env and compares the two step for step).
@@ -41,7 +41,7 @@ def check_envpool_config(cfg: Any) -> None:
     """One :class:`DomainError` line for a ``ParkingConfig`` envpool's parking cannot serve."""
     problems = []
     if not cfg.add_walls:
-        problems.append("its lot always has walls: set env.add_walls=true")
+        problems.append("its lot always has walls: env.add_walls=false is not served")
     if cfg.vehicles_count:
         problems.append("it has no parked cars: leave env.vehicles_count at 0")
     if not float(cfg.duration).is_integer():
@@ -115,7 +115,7 @@ class EnvpoolParkingEnv(gym.Env):
     def __init__(self, reward: str = "sparse", render_mode: str | None = None, config: Any = None) -> None:
         if render_mode is not None:
             raise DomainError("env.backend=envpool does not render: use the highway-env backend to draw")
-        self._parking = _Parking(reward, config if config is not None else ParkingConfig(add_walls=True))
+        self._parking = _Parking(reward, config if config is not None else ParkingConfig())
         self.cfg = self._parking.cfg
         self.task = "parking"
         self.reward_setting = reward
@@ -169,7 +169,7 @@ class EnvpoolParkingVectorEnv(gym.vector.VectorEnv):
     def __init__(self, num_envs: int, reward: str = "sparse", config: Any = None, threads: int = 1) -> None:
         if not isinstance(num_envs, int) or isinstance(num_envs, bool) or num_envs < 1:
             raise DomainError(f"num_envs must be a positive whole number, got {num_envs!r}")
-        self._parking = _Parking(reward, config if config is not None else ParkingConfig(add_walls=True))
+        self._parking = _Parking(reward, config if config is not None else ParkingConfig())
         self.cfg = self._parking.cfg
         self.reward_setting = reward
         self.num_envs = num_envs

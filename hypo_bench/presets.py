@@ -81,8 +81,9 @@ TABLE: dict[str, tuple[Preset, ...]] = {
         Preset("train.eval_episodes", 10, "10 courses an evaluation"),
     ),
     "driving": (
-        Preset("train.total_steps", 500_000, "the learners' budget on driving"),
-        Preset("train.total_steps", 1_000_000, "the dense expert's budget", when="expert"),
+        Preset("train.total_steps", 1_000_000, "the learners' budget on driving: HYPO parks from about 500k"),
+        Preset("train.total_steps", 20_000, "BC trains offline: gradient steps", algo="bc"),
+        Preset("train.total_steps", 2_000_000, "the dense expert parks in 98.5% at 2M, 91% at 1M", when="expert"),
         Preset("train.eval_episodes", 20, "an evaluation is cheap, and 5 fixed starts swung by whole parks"),
     ),
 }

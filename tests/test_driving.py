@@ -107,8 +107,8 @@ def test_parking_crash_pays_minus_one_and_terminates():
     assert reward == -1.0 and info["sparse_reward"] == -1.0 and info["crashed"] is True
     assert terminated and not truncated and info["is_success"] is False
     # Dense: highway-env's own (the weighted goal distance and its -5 collision term), and the goal
-    # distance again for each of the 99 steps left of the 100-step limit.
-    assert info["dense_reward"] == pytest.approx(-info["goal_distance"] * 100 - 5.0)
+    # distance again for each of the 119 steps left of the 120-step limit (40 s at 3 Hz).
+    assert info["dense_reward"] == pytest.approx(-info["goal_distance"] * 120 - 5.0)
     # Charged as staying put: never cheaper than the rest of the episode at that distance.
     env = DOMAIN.make("parking", reward="dense", crash_charges_time_left=False, add_walls=True)
     env.reset(seed=0)
@@ -133,7 +133,7 @@ def test_parking_dense_reward_is_highway_envs_own_but_for_a_crash():
     from highway_env.envs.parking_env import ParkingEnv
 
     ours = DOMAIN.make("parking", reward="dense")
-    ref = ParkingEnv(config={"duration": 20, "add_walls": False})
+    ref = ParkingEnv(config={"duration": 40, "policy_frequency": 3, "add_walls": True})
     o1, _ = ours.reset(seed=5)
     o2, _ = ref.reset(seed=5)
     np.testing.assert_array_equal(o1, np.concatenate([o2[k] for k in GOAL_KEYS]).astype(np.float32))
@@ -141,7 +141,7 @@ def test_parking_dense_reward_is_highway_envs_own_but_for_a_crash():
     for t in range(20):
         a = rng.uniform(-1, 1, 2).astype(np.float32)
         s1, s2 = ours.step(a), ref.step(a)
-        charge = s1[4]["goal_distance"] * (99 - t) if s1[4]["crashed"] else 0.0
+        charge = s1[4]["goal_distance"] * (119 - t) if s1[4]["crashed"] else 0.0
         assert s1[1] == pytest.approx(s2[1] - charge) and s1[4]["dense_reward"] == pytest.approx(s1[1])
         assert s1[2] == s2[2]
         if s1[2]:
@@ -149,10 +149,10 @@ def test_parking_dense_reward_is_highway_envs_own_but_for_a_crash():
 
 
 def test_parking_time_limit_is_a_truncation_with_is_success_only_at_the_end():
-    env = DOMAIN.make("parking", reward="sparse", duration=4.0)  # 4 s at 5 Hz: 20 steps
+    env = DOMAIN.make("parking", reward="sparse", duration=4.0)  # 4 s at 3 Hz: 12 steps
     env.reset(seed=0)
     steps, reward, terminated, truncated, infos = _run_to_end(env, np.zeros(2, np.float32))  # stands still
-    assert steps == 20 and truncated and not terminated and reward == 0.0
+    assert steps == 12 and truncated and not terminated and reward == 0.0
     assert infos[-1]["is_success"] is False and all("is_success" not in i for i in infos[:-1])
     assert all({"sparse_reward", "dense_reward"} <= set(i) for i in infos)
 
@@ -306,10 +306,11 @@ def test_typed_fields_and_highway_config_reach_highway_env():
     parking = DOMAIN.make("parking", highway_config={"screen_width": 300})
     parking.reset(seed=0)
     assert _base(parking).config["screen_width"] == 300
-    assert _base(parking).config["add_walls"] is False and not _base(parking).road.objects[1:]  # goal only
-    walled = DOMAIN.make("parking", add_walls=True)
-    walled.reset(seed=0)
-    assert _base(walled).config["add_walls"] is True and len(_base(walled).road.objects) == 1 + 4  # goal, 4 walls
+    assert _base(parking).config["add_walls"] is True and len(_base(parking).road.objects) == 1 + 4  # goal, 4 walls
+    assert (_base(parking).config["policy_frequency"], _base(parking).config["duration"]) == (3, 40.0)
+    open_lot = DOMAIN.make("parking", add_walls=False)
+    open_lot.reset(seed=0)
+    assert _base(open_lot).config["add_walls"] is False and not _base(open_lot).road.objects[1:]  # goal only
 
 
 def test_highway_config_parses_from_the_command_line():

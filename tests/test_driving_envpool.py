@@ -76,7 +76,7 @@ def test_the_training_loop_gets_the_envpool_pool():
 
 
 @pytest.mark.parametrize(("settings", "says"), [
-    ({}, "always has walls"),
+    ({"add_walls": False}, "always has walls"),
     ({"vehicles_count": 3, **WALLS}, "no parked cars"),
     ({"highway_config": {"screen_width": 300}, **WALLS}, "no other highway-env keys"),
     ({"duration": 7.5, **WALLS}, "whole seconds"),
@@ -89,9 +89,35 @@ def test_what_envpool_cannot_serve_is_one_error(settings, says):
 def test_an_envpool_run_through_the_cli_and_a_refused_one(tmp_path):
     base = [sys.executable, "-m", "hypo_bench.run", "--domain", "driving", "--task", "parking", "--algo", "ppo",
             "--steps", "2048", "--out", str(tmp_path), "--set", "env.backend=envpool"]
-    refused = subprocess.run(base, capture_output=True, text=True, timeout=300)
+    refused = subprocess.run(base + ["--set", "env.add_walls=false"], capture_output=True, text=True, timeout=300)
     assert refused.returncode == 2, refused.stderr
     assert refused.stderr.count("\n") == 1 and "always has walls" in refused.stderr
-    done = subprocess.run(base + ["--set", "env.add_walls=true", "--set", "train.eval_episodes=2"],
+    done = subprocess.run(base + ["--set", "train.eval_episodes=2"],
                           capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
+
+
+# The shipped data of parking recorded on envpool: the default lot, and the walled 40 s lot at 5 Hz.
+RECORDED_ON_ENVPOOL = ["", "policy_frequency=5"]
+
+
+@pytest.mark.parametrize("variant", RECORDED_ON_ENVPOOL)
+def test_the_shipped_parking_policies_replay_their_recorded_parked_rates(variant):
+    # catches: an expert or references file moved to another variant's folder (the lot's defaults changed
+    # once), a reference replayed under the task's current defaults instead of its recorded env_config, and
+    # a change to the success test or the dense reward.
+    import json
+
+    from hypo_bench.demos import evaluate_fixed
+    from hypo_bench.policies import greedy, load_policy
+    from hypo_bench.registry import DATA_DIR
+
+    folder = DATA_DIR / "driving" / "parking" / variant
+    refs = json.loads((folder / "references.json").read_text())
+    task = DOMAIN.task("parking")
+    for name, prefix in (("expert.pt", "expert"), ("partial_expert.pt", "partial_expert")):
+        result = evaluate_fixed(task, greedy(load_policy(folder / name)), refs[f"{prefix}_seed"],
+                                refs[f"{prefix}_episodes"], refs["env_config"])
+        assert np.mean(result.successes) == pytest.approx(refs[f"{prefix}_success_rate"], abs=1e-12), name
+        if prefix == "expert":
+            assert np.mean(result.dense_returns) == pytest.approx(refs["expert"], rel=1e-6)

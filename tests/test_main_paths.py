@@ -152,11 +152,19 @@ def test_hypo_on_every_mujoco_task_s_shipped_demos(tmp_path_factory, task):
 @pytest.mark.parametrize("domain, task", [*(("mujoco", t) for t in MUJOCO_TASKS), ("driving", "parking")])
 def test_each_pipeline_task_ships_a_partial_expert_from_its_expert_run(domain, task):
     """The data the issues ask for: random below the demos below the expert; a partial expert at about 25
-    normalized, an earlier checkpoint of the expert's own run (not a noised good policy); 10 demo
-    episodes; the command that remakes it."""
+    normalized, an earlier checkpoint of the expert's own run (not a noised good policy), or on a task with
+    a success event, one chosen by its success rate whose demos hold that event; 10 demo episodes; the
+    command that remakes it."""
     refs = shipped_references(domain, task)
     assert refs["random"] < refs["demo"] < refs["expert"]
-    assert 15.0 <= refs["demo_normalized"] <= 35.0 and 15.0 <= refs["partial_expert_normalized"] <= 35.0
+    requested_rate = refs.get("selection", {}).get("success_rate")
+    if requested_rate is None:
+        assert 15.0 <= refs["demo_normalized"] <= 35.0 and 15.0 <= refs["partial_expert_normalized"] <= 35.0
+    else:  # parking: chosen by its parked rate (issue 37), not by the dense score
+        assert abs(refs["partial_expert_success_rate"] - requested_rate) <= 0.1
+        assert refs["partial_expert_success_rate"] < refs["expert_success_rate"]
+        assert 1 <= refs["demo_successes"] < refs["demo_episodes"]
+        assert f"--success-rate {requested_rate}" in refs["command"]
     assert refs["partial_expert_step"] < refs["expert_step"]
     assert refs["demo_episodes"] == 10 == len(dataset_returns(DATA / domain / task / "demos"))
     assert refs["command"].startswith(f"python -m hypo_bench.demos --domain {domain} --task {task}")
