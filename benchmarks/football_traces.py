@@ -8,7 +8,8 @@
 ``OUT/TASK/BACKEND/POLICY.npz`` (and ``.json``) for each ``--policies`` entry: ``random`` (uniform),
 ``builtin`` (nobody driven: GRF's built-in AI, the stand-in's scripted players), the probes
 ``run_at_defender`` and ``short_pass`` (only the carrier driven), the task's shipped ``expert`` and
-``partial_expert`` (greedy), and ``NAME=PATH`` for any other policy file or checkpoint. Each policy's
+``partial_expert`` (greedy), and ``NAME=PATH`` for any other policy file or checkpoint (``--policy NAME=PATH``
+for a path with commas). Each policy's
 episodes use the same seeds on both backends. ``report`` computes every statistic of
 :mod:`domains.football.traces` on both and prints the table: the stand-in's value, the real engine's
 mean and 95% interval, and whether the stand-in agrees (inside the interval or within 15%).
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 from pathlib import Path
 from typing import Any
 
@@ -98,7 +100,10 @@ def main() -> None:
     rec = sub.add_parser("record", help="record traces of the policies on one backend")
     rec.add_argument("--task", default="3v1", choices=("3v1", "breakthrough"))
     rec.add_argument("--backend", default="grf", choices=("standin", "grf"))
-    rec.add_argument("--policies", default=",".join(DEFAULT_POLICIES))
+    rec.add_argument("--policies", default=None,
+                     help=f"comma-separated built-in names or NAME=PATH (default: {','.join(DEFAULT_POLICIES)})")
+    rec.add_argument("--policy", action="append", default=[], metavar="NAME=PATH",
+                     help="one policy file, its path taken whole (a data variant's folder has commas); repeatable")
     rec.add_argument("--episodes", type=int, default=100)
     rec.add_argument("--dynamics", default="v1", choices=("v1", "calibrated"), help="the stand-in's (standin only)")
     rec.add_argument("--set", action="append", default=[], metavar="KNOB=VALUE",
@@ -135,10 +140,16 @@ def main() -> None:
             knobs = env_settings(DOMAIN.task(args.task), parse_pairs(args.set), "--set")
         except HarnessError as exc:
             p.error(str(exc))
+        if args.policies is None and not args.policy:
+            args.policies = ",".join(DEFAULT_POLICIES)
+        items = (args.policies.split(",") if args.policies else []) + args.policy
+        if any("=" not in item for item in args.policy):
+            p.error("--policy takes NAME=PATH")
         command = (f"python benchmarks/football_traces.py record --task {args.task} --backend {args.backend} "
-                   f"--dynamics {args.dynamics} --policies {args.policies} --episodes {args.episodes}"
+                   f"--dynamics {args.dynamics}" + (f" --policies {args.policies}" if args.policies else "")
+                   + "".join(f" --policy {shlex.quote(item)}" for item in args.policy) + f" --episodes {args.episodes}"
                    + "".join(f" --set {item}" for item in args.set) + f" --out {args.out}")
-        for name, path in policies_of(args.task, args.policies.split(",")).items():
+        for name, path in policies_of(args.task, items).items():
             trace = record(args.task, args.backend, name, path, args.episodes, command, args.dynamics, knobs)
             trace.save(args.out / args.task / folder_name(args.backend, args.dynamics) / f"{name}.npz")
             print(f"{args.backend} {name}: {trace.episodes} episodes, {len(trace.action)} steps, "

@@ -202,6 +202,16 @@ def test_cli_records_and_reports(tmp_path: Path) -> None:
     frozen = Trace.load(tmp_path / "frozen" / "3v1" / "standin" / "random.npz")
     assert frozen.meta["settings"]["defender_speed"] == 0 and "--set defender_speed=0" in frozen.meta["command"]
     assert np.all(frozen.right[:, 1] == frozen.right[0, 1])
+    # catches: --policy split on its commas (a data variant's folder, e.g. dynamics=calibrated,randomize=0.3)
+    variant = tmp_path / "dynamics=calibrated,randomize=0.3"
+    variant.mkdir()
+    (variant / "expert.pt").write_bytes((ROOT / "hypo_bench" / "data" / "football" / "3v1" / "expert.pt").read_bytes())
+    subprocess.run([sys.executable, script, "record", "--task", "3v1", "--backend", "standin", "--policy",
+                    f"mine={variant / 'expert.pt'}", "--episodes", "1", "--out", str(tmp_path / "variant")],
+                   check=True, cwd=ROOT)
+    mine = Trace.load(tmp_path / "variant" / "3v1" / "standin" / "mine.npz")
+    assert mine.meta["policy_path"] == str(variant / "expert.pt")
+    assert not (tmp_path / "variant" / "3v1" / "standin" / "random.npz").exists()  # only what was asked
 
 
 SAMPLE = ROOT / "results" / "football-traces" / "sample"
