@@ -140,11 +140,11 @@ def main() -> None:
             knobs = env_settings(DOMAIN.task(args.task), parse_pairs(args.set), "--set")
         except HarnessError as exc:
             p.error(str(exc))
+        if any("=" not in item for item in args.policy):
+            p.error("--policy takes NAME=PATH")
         if args.policies is None and not args.policy:
             args.policies = ",".join(DEFAULT_POLICIES)
         items = (args.policies.split(",") if args.policies else []) + args.policy
-        if any("=" not in item for item in args.policy):
-            p.error("--policy takes NAME=PATH")
         command = (f"python benchmarks/football_traces.py record --task {args.task} --backend {args.backend} "
                    f"--dynamics {args.dynamics}" + (f" --policies {args.policies}" if args.policies else "")
                    + "".join(f" --policy {shlex.quote(item)}" for item in args.policy) + f" --episodes {args.episodes}"

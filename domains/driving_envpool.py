@@ -259,6 +259,5 @@ class EnvpoolParkingVectorEnv(gym.vector.VectorEnv):
         self._pool = None
 
 
-
 def _masked(values: dict[str, np.ndarray], mask: np.ndarray) -> dict[str, np.ndarray]:
     return base.merged_info(values, mask, _INFO_TYPES)
