@@ -73,11 +73,18 @@ def counts(task: str) -> tuple[int, int, int]:
     return len(layout.left), len(layout.right), layout.carrier
 
 
-def task_settings(task: str, backend: str) -> dict[str, Any]:
-    """The task's own settings (its difficulty knobs, as ``hypo_bench.run`` builds it) and the backend."""
+def task_settings(task: str, backend: str, dynamics: str = "v1") -> dict[str, Any]:
+    """The task's own settings (its difficulty knobs, as ``hypo_bench.run`` builds it), the backend and the
+    stand-in's dynamics (``v1`` is the default's; the engine has its own)."""
     from domains.football import DOMAIN
 
-    return {**DOMAIN.task(task).kwargs, "backend": backend}
+    settings = {**DOMAIN.task(task).kwargs, "backend": backend}
+    return settings if backend == "grf" or dynamics == "v1" else {**settings, "dynamics": dynamics}
+
+
+def backend_key(backend: str, dynamics: str) -> str:
+    """A backend's key in the record: ``standin``, ``standin-calibrated`` or ``grf``."""
+    return backend if backend == "grf" or dynamics == "v1" else f"{backend}-{dynamics}"
 
 
 def layout(task: str, backend: str, resets: int) -> dict[str, Any]:
@@ -99,30 +106,34 @@ def layout(task: str, backend: str, resets: int) -> dict[str, Any]:
 
 
 def episodes(task: str, backend: str, act: Callable[[np.ndarray, np.random.Generator], int], n: int,
-             seed_base: int) -> dict[str, Any]:
-    """Goal rate, length and end reasons of ``n`` episodes of ``act`` (seeds ``seed_base``..)."""
+             seed_base: int, dynamics: str = "v1") -> dict[str, Any]:
+    """Goal rate, length, dense return (GRF's ``scoring,checkpoints``) and end reasons of ``n`` episodes
+    of ``act`` (seeds ``seed_base``..)."""
     from domains.football import make_env
 
-    env = make_env(**task_settings(task, backend))
+    env = make_env(**task_settings(task, backend, dynamics))
     rng = np.random.default_rng(seed_base)
-    goals, lengths, ends = 0, [], Counter()
+    goals, lengths, dense_returns, ends = 0, [], [], Counter()
     start = time.perf_counter()
     for i in range(n):
         obs, _ = env.reset(seed=seed_base + i)
-        length = 0
+        length, dense = 0, 0.0
         while True:
             obs, _, terminated, truncated, info = env.step(act(obs, rng))
             length += 1
+            dense += float(info["dense_reward"])
             if terminated or truncated:
                 break
         goals += bool(info.get("is_success"))
         lengths.append(length)
+        dense_returns.append(dense)
         ends[str(info.get("end_reason", "truncated" if truncated else "?"))] += 1
     elapsed = time.perf_counter() - start
     env.close()
     low, high = wilson(goals, n)
     return {"episodes": n, "goals": goals, "goal_rate": goals / n, "goal_rate_low": low, "goal_rate_high": high,
-            "length": mean_interval(lengths), "end_reasons": dict(sorted(ends.items())),
+            "length": mean_interval(lengths), "dense_return": mean_interval(dense_returns),
+            "end_reasons": dict(sorted(ends.items())),
             "steps_per_s": sum(lengths) / elapsed}
 
 
@@ -188,9 +199,11 @@ def probes(task: str, backend: str, n: int) -> dict[str, Any]:
                            "steps_after_press": mean_interval(released) if len(released) > 1 else released}}
 
 
-def measure_policies(task: str, backend: str, policies: dict[str, Path], n: int) -> dict[str, Any]:
+def measure_policies(task: str, backend: str, policies: dict[str, Path], n: int,
+                     dynamics: str = "v1") -> dict[str, Any]:
     """``policies`` by name, each over the same ``n`` fresh seeds."""
-    return {name: {**episodes(task, backend, policy_actor(path), n, SEED_BASES["policies"]), "path": str(path)}
+    return {name: {**episodes(task, backend, policy_actor(path), n, SEED_BASES["policies"], dynamics),
+                   "path": str(path)}
             for name, path in policies.items()}
 
 
@@ -245,6 +258,8 @@ def main() -> None:
     p.add_argument("--policy", action="append", default=[], metavar="NAME=PATH",
                    help="another policy file or checkpoint to measure on each backend (repeatable)")
     p.add_argument("--only-policies", action="store_true", help="measure only the --policy ones")
+    p.add_argument("--dynamics", default="v1", choices=("v1", "calibrated"),
+                   help="the stand-in's dynamics for --only-policies (recorded as backend standin-calibrated)")
     p.add_argument("--out", type=Path)
     args = p.parse_args()
     policies = {}
@@ -255,20 +270,23 @@ def main() -> None:
         policies[name] = Path(path)
     if args.only_policies and not policies:
         p.error("--only-policies needs at least one --policy")
+    if args.dynamics != "v1" and not args.only_policies:
+        p.error("--dynamics is for --only-policies (the fidelity table is of the v1 stand-in)")
     data = Path(__file__).resolve().parent.parent / "hypo_bench" / "data" / "football" / args.task
     command = "python benchmarks/football_fidelity.py " + " ".join(
         f"--{k.replace('_', '-')} {v}" for k, v in vars(args).items()
-        if v not in (None, False, []) and k != "policy") + "".join(f" --policy {item}" for item in args.policy)
+        if v not in (None, False, [], "v1") and k != "policy") + "".join(f" --policy {item}" for item in args.policy)
     # An existing file of the same task keeps the other backends' results (each with its own command).
     record = json.loads(args.out.read_text()) if args.out and args.out.exists() else {}
     if record.get("task") != args.task:
         record = {"task": args.task, "results": {}, "commands": {}, "versions": {}}
     for backend in args.backends.split(","):
         versions = provenance.versions()  # before measuring: the commit that runs, not the one at the end
+        key = backend_key(backend, args.dynamics)
         if args.only_policies:
-            measured = measure_policies(args.task, backend, policies, args.policy_episodes)
-            record.setdefault("policies", {}).setdefault(backend, {}).update(measured)
-            record.setdefault("policy_commands", {})[backend] = command
+            measured = measure_policies(args.task, backend, policies, args.policy_episodes, args.dynamics)
+            record.setdefault("policies", {}).setdefault(key, {}).update(measured)
+            record.setdefault("policy_commands", {})[key] = command
         else:
             record["results"][backend] = measure(args.task, backend, args.random_episodes, args.policy_episodes,
                                                  args.probe_episodes, data)
@@ -276,7 +294,7 @@ def main() -> None:
                 record.setdefault("policies", {}).setdefault(backend, {}).update(
                     measure_policies(args.task, backend, policies, args.policy_episodes))
             record["commands"][backend] = command
-        record["versions"][backend] = versions
+        record["versions"][key] = versions
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(record, indent=1) + "\n")
@@ -284,8 +302,10 @@ def main() -> None:
         print(markdown(args.task, record["results"]))
     for backend, measured in record.get("policies", {}).items():
         for name, r in measured.items():
+            dense = f", dense return {r['dense_return']['mean']:.3f}" if "dense_return" in r else ""
             print(f"{backend} {name}: {r['goals']}/{r['episodes']} goals ({100 * r['goal_rate']:.1f}%, "
-                  f"{100 * r['goal_rate_low']:.1f}-{100 * r['goal_rate_high']:.1f}), length {r['length']['mean']:.1f}")
+                  f"{100 * r['goal_rate_low']:.1f}-{100 * r['goal_rate_high']:.1f}), length {r['length']['mean']:.1f}"
+                  f"{dense}")
 
 
 if __name__ == "__main__":

@@ -65,3 +65,31 @@ def test_only_policies_adds_them_and_keeps_what_the_file_held(tmp_path):
     assert "--only-policies" in command and f"--policy trained={expert}" in command
     bad = subprocess.run([sys.executable, str(SCRIPT), "--only-policies"], capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "--policy" in bad.stderr
+
+
+def test_dense_return_is_the_dense_rewards_sum_and_dynamics_reach_the_stand_in(fidelity):
+    # catches: the dense return summed from the step's (sparse) reward, and --dynamics not reaching make_env
+    import numpy as np
+
+    from domains.football import make_env
+
+    def act(obs, rng):
+        return int(rng.integers(19))
+
+    measured = fidelity.episodes("3v1", "standin", act, 5, seed_base=7)
+    env = make_env(**fidelity.task_settings("3v1", "standin"), reward="dense")
+    rng, returns = np.random.default_rng(7), []
+    for i in range(5):
+        env.reset(seed=7 + i)
+        total, done = 0.0, False
+        while not done:
+            _, reward, terminated, truncated, _ = env.step(act(None, rng))
+            total, done = total + reward, terminated or truncated
+        returns.append(total)
+    assert measured["dense_return"]["mean"] == pytest.approx(np.mean(returns))
+    assert measured["dense_return"]["mean"] > 0  # checkpoints pay while the carrier holds the ball
+    calibrated = fidelity.episodes("3v1", "standin", act, 5, seed_base=7, dynamics="calibrated")
+    assert calibrated["length"]["mean"] != measured["length"]["mean"]
+    assert fidelity.backend_key("standin", "calibrated") == "standin-calibrated"
+    assert fidelity.backend_key("grf", "calibrated") == "grf"
+    assert fidelity.task_settings("3v1", "grf", "calibrated").get("dynamics") is None
