@@ -142,6 +142,10 @@ class Task:
     config_class: type | None = None
     """The dataclass of the environment's settings (typed fields, one doc line each): ``--set env.X``
     values are parsed by its types and ``--show-config`` lists it. None: values pass through untyped."""
+    config_factory: Callable[..., Any] | None = None
+    """Optional: builds the settings from their values where a setting expands into others (football's
+    ``dynamics`` fills its knobs), so that a run's saved config holds every value the env runs with;
+    None: ``config_class(**values)``."""
     vector_entry_point: str | Callable[..., gym.vector.VectorEnv] | None = None
     """Optional: builds ``num_envs`` copies of the env as one vector env (``num_envs=``, ``reward=`` and the config),
     with same-step autoreset and equal step for step to Gymnasium's ``SyncVectorEnv`` of :meth:`make`
@@ -165,7 +169,7 @@ class Task:
             return None
         names = {f.name for f in fields(self.config_class)}
         values = {k: v for k, v in {**self.kwargs, **overrides}.items() if k in names}
-        return self.config_class(**values)
+        return (self.config_factory or self.config_class)(**values)
 
     def data_variant(self, env_config: Mapping[str, Any] | None) -> dict[str, Any]:
         """The part of ``env_config`` that changes what the shipped data measures (it selects a data

@@ -289,6 +289,26 @@ def test_the_shipped_calibrated_knobs_are_valid():
     assert isinstance(cfg, FootballConfig)
 
 
+def test_a_calibrated_runs_saved_config_holds_the_knobs_it_ran_with():
+    # catches: config.json listing the field defaults (v1's knobs) beside dynamics=calibrated, so that the
+    # saved config rebuilds another env than the one that ran
+    import dataclasses
+
+    from domains.football import DOMAIN
+    from hypo_bench.plan import config_record, make_plan
+
+    record = config_record(make_plan("football", "breakthrough", "ppo", settings={"env.dynamics": "calibrated"}))
+    knobs = json.loads(config.CALIBRATED_FILE.read_text())["knobs"]
+    task_own = DOMAIN.task("breakthrough").kwargs
+    assert record["env"]["dynamics"] == "calibrated" and knobs["kick_delay"] != 0
+    for key, value in knobs.items():
+        expected = task_own.get(key, value)  # a task's own setting wins over the preset
+        assert record["env"][key] == pytest.approx(expected), key
+    saved = make_config(**{k: v for k, v in record["env"].items() if k != "dynamics"})  # rebuilt as v1 + knobs
+    ran = make_config(**{**task_own, "dynamics": "calibrated"})
+    assert dataclasses.replace(saved, dynamics="calibrated") == ran
+
+
 # The stand-in before the calibrated mechanics (commit bfa07f6), hashed over 30 seeded random episodes of each
 # task's Gymnasium view (observations and dense rewards) and 60 steps of its PettingZoo view's state.
 V1_HASHES = {"breakthrough": (1856, "c2cce2a5bdaf232c23b8a9f06d68436a6161ac3edda288a7ac608a9fc05b751c"),

@@ -47,6 +47,7 @@ def _task(name: str, env_name: str, description: str, *, multi_agent: bool = Fal
         kwargs=config,
         references=None,  # measured references ship with the harness's data
         config_class=FootballConfig,
+        config_factory=make_config,
         multi_agent=multi_agent,
     )
 
