@@ -65,12 +65,24 @@ def test_the_headline_intervals_are_each_reports_aggregates():
 
 
 def test_the_demo_column_is_the_shipped_demo_line():
-    # The demos column is the runs' recorded demo line (table.md); it is the shipped references' too.
+    # The demos column is the runs' recorded demo line (table.md); it is the shipped references' too, those of
+    # the data the row's runs used (a data variant's for a run with data-changing env settings).
+    from hypo_bench import registry
+
     _, table = _readme_headline()
     for line in table.splitlines()[2:]:
         cells = [c.strip() for c in line.strip("|").split("|")]
         domain, task = cells[0].split(" ")[0].rstrip(",").split("/")
-        refs = json.loads((ROOT / "hypo_bench" / "data" / domain / task / "references.json").read_text())
+        folder = ROOT / re.search(r"\((results/[^)]+)/table\.md\)", cells[-1]).group(1)
+        dom = registry.get_domain(domain)
+        tsk = registry.get_task(dom, task)
+        configs = [json.loads(p.read_text()) for p in sorted((folder / "records").glob("*/config.json"))]
+        # a report without records predates them: its runs were the bare commands (its NOTE), the default data
+        env_configs = [c["train"]["env_config"] for c in configs if (c["domain"], c["task"]) == (domain, task)] or [{}]
+        data_dirs = {registry.task_data_dir(domain, tsk, env_config) for env_config in env_configs}
+        assert len(data_dirs) == 1, (line, data_dirs)  # one row, one dataset
+        data = data_dirs.pop()
+        refs = json.loads((data / "references.json").read_text())
         assert cells[-2] == f"{refs['demo_normalized']:.1f}", line
 
 
