@@ -79,11 +79,11 @@ def task_settings(task: str, backend: str, dynamics: str = "v1") -> dict[str, An
     from domains.football import DOMAIN
 
     settings = {**DOMAIN.task(task).kwargs, "backend": backend}
-    return settings if backend == "grf" or dynamics == "v1" else {**settings, "dynamics": dynamics}
+    return settings if backend == "grf" else {**settings, "dynamics": dynamics}
 
 
 def backend_key(backend: str, dynamics: str) -> str:
-    """A backend's key in the record: ``standin``, ``standin-calibrated`` or ``grf``."""
+    """A backend's name in a record or a traces folder: ``standin`` (v1), ``standin-calibrated`` or ``grf``."""
     return backend if backend == "grf" or dynamics == "v1" else f"{backend}-{dynamics}"
 
 

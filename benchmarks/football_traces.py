@@ -23,7 +23,7 @@ import shlex
 from pathlib import Path
 from typing import Any
 
-from football_fidelity import policy_actor  # the sibling script (benchmarks/ is on sys.path when run)
+from football_fidelity import backend_key, policy_actor, task_settings  # the sibling script, on sys.path
 
 from domains.football.config import make_config
 from domains.football.traces import POSITION_FLOOR, TEAM_POLICIES, Trace, compare, random_action, record_policy
@@ -37,19 +37,6 @@ SEED_BASES = {"random": 100_000, "builtin": 600_000, "run_at_defender": 400_000,
 """First episode seed of each policy (the same on both backends); other policies start at 500,000."""
 ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / "hypo_bench" / "data" / "football"
-
-
-def task_settings(task: str, backend: str, dynamics: str = "v1") -> dict[str, Any]:
-    """The task's own settings (as ``hypo_bench.run`` builds it), the backend and the stand-in's dynamics."""
-    from domains.football import DOMAIN
-
-    settings = {**DOMAIN.task(task).kwargs, "backend": backend}
-    return settings if backend == "grf" else {**settings, "dynamics": dynamics}
-
-
-def folder_name(backend: str, dynamics: str) -> str:
-    """Where a backend's traces go: ``grf``, ``standin`` (v1) or ``standin-calibrated``."""
-    return backend if backend == "grf" or dynamics == "v1" else f"{backend}-{dynamics}"
 
 
 def record(task: str, backend: str, name: str, path: Path | None, episodes: int, command: str,
@@ -151,7 +138,7 @@ def main() -> None:
                    + "".join(f" --set {item}" for item in args.set) + f" --out {args.out}")
         for name, path in policies_of(args.task, items).items():
             trace = record(args.task, args.backend, name, path, args.episodes, command, args.dynamics, knobs)
-            trace.save(args.out / args.task / folder_name(args.backend, args.dynamics) / f"{name}.npz")
+            trace.save(args.out / args.task / backend_key(args.backend, args.dynamics) / f"{name}.npz")
             print(f"{args.backend} {name}: {trace.episodes} episodes, {len(trace.action)} steps, "
                   f"{int(trace.goal.sum())} goals")
         return
